@@ -1,0 +1,48 @@
+# ReaTHM-CDPR: two commands on a fresh clone.
+#   make demo   set everything up, run the full graph against the simulator, record, report
+#   make test   set everything up and run the tests
+# Set-up is incremental: when .venv is current it costs seconds.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+PY_PACKAGES := reathm_common reathm_allocation reathm_numerical reathm_winch_driver reathm_sim reathm_bringup
+MSG_SOURCES := $(wildcard src/reathm_msgs/msg/*.msg src/reathm_msgs/srv/*.srv) \
+               src/reathm_msgs/CMakeLists.txt src/reathm_msgs/package.xml
+PKG_SOURCES := $(foreach p,$(PY_PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+
+# DDS stays on loopback for everything started from here (../shared/notes/ros2-in-a-venv.md).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+unexport ROS_STATIC_PEERS
+
+.PHONY: setup test demo demo-can bench clean
+
+setup: $(VENV)/.packages
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.requirements: requirements.txt | $(BIN)/python
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+$(VENV)/.msgs: $(VENV)/.requirements $(MSG_SOURCES) tools/build_interfaces.sh
+	tools/build_interfaces.sh $(VENV) src/reathm_msgs build/reathm_msgs
+	touch $@
+
+$(VENV)/.packages: $(VENV)/.msgs $(PKG_SOURCES)
+	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
+	    $(foreach p,$(PY_PACKAGES),-e src/$(p))
+	touch $@
+
+test: setup
+	ROS_DOMAIN_ID=0 $(BIN)/python -m pytest test
+
+demo: setup
+	ROS_DOMAIN_ID=42 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo
+
+bench: setup
+	ROS_DOMAIN_ID=60 $(BIN)/python bench/allocation.py
+
+clean:
+	rm -rf $(VENV) build runs

@@ -1,0 +1,83 @@
+# Surge decay test of the moored barge (C-2 section 3, Fig. 9 stiffnesses): the barge is held
+# at x = 0.2 m, released, and decays towards the mooring equilibrium at the origin.
+# Use together with config/rigs/barge_configuration_2.yaml.
+/**:
+  ros__parameters:
+    experiment:
+      name: barge_surge_decay
+      duration: 60.0                  # s after release
+
+    # Numerical substructure: linear mooring of C-2 eq. (1), no excitation (decay test).
+    numerical:
+      mooring:
+        model: linear
+        stiffness: [16.0, 30.0, 12.0] # k_x N/m, k_y N/m, k_psi N m/rad (C-2 Fig. 9)
+      excitation:                     # C-2 eq. (13), off for a decay test
+        enabled: false
+        frequency: 0.2                # w0, Hz
+        amplitude: [1.0, 1.0, 0.5]    # N, N, N m
+        phase: [0.0, 0.0, 0.0]        # rad
+
+    # Delay compensation of w_I (J-3 III-4 eqs. 14-16, N = 23, p = 3 as in J-3 V).
+    load_reference:
+      window: 23
+      order: 3
+      sample_period: 0.005            # s, the 200 Hz pose rate
+      # Loop delay estimate: mocap delay 0.010 + one 5 ms control cycle + servo tau_cs 0.015.
+      horizon: 0.030
+      gap_factor: 1.5
+
+    # Winch force control (J-3). The predictive feedforward (17) compensates the position
+    # feedforward delay tau_ws: the drum-angle sample's age at command time (about half a
+    # 5 ms cycle plus transport) and the servo delay tau_cs = 15 ms.
+    winch_controller:
+      controller: predictive
+      prediction:
+        horizon: 0.020                # s, tau_pred ~ tau_ws
+
+    # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
+    sim:
+      step: 0.001                     # s, fixed RK4 step (<= 1 ms)
+      publish_rate: 200.0             # Hz, winch state publication
+      seed: 1
+      initial_pose: [0.2, 0.0, 0.0]   # x m, y m, yaw rad: the decay offset, held until release
+      initial_pretension: 10.0        # N, = rig.safe_pretension
+      platform:
+        mass: 15.35                   # kg, ballasted barge (C-2 section 2.1)
+        # m (L^2 + B^2) / 12 with L = 2.0 m, B = 0.45 m (C-2 Table 1): mass evenly spread.
+        yaw_inertia: 5.38             # kg m^2
+        # Draft T = m / (rho L B) = 17 mm. Surge: 5 % of m (slender hull rule of thumb);
+        # sway: strip theory rho pi T^2 / 2 per metre gives ~0.9 kg, rounded up to 1.5 kg
+        # for the low-frequency limit; yaw: a_v L^2 / 12 (strip theory of a_v x^2).
+        added_mass: [0.77, 1.5, 0.5]  # kg, kg, kg m^2
+        # Linear hydrodynamic damping, assumed (C-2 identified it but does not publish it):
+        # about 5 % of critical in surge, 10 % in sway and yaw at the C-2 Fig. 9 stiffnesses.
+        damping: [1.6, 4.5, 1.7]      # N s/m, N s/m, N m s/rad
+      winch:                          # true plants (J-3 eqs. 1-5) vs the rig's nominal values
+        # The barge rig's winches as the loop issue specifies them: servo pure delay,
+        # clockspring, drum radius, straight cable. The further J-3 terms (drum inertia,
+        # viscous and Coulomb damping, angle-dependent force) are zero here; the 1-DOF rig
+        # scenarios (config/scenarios/) exercise them with the model-correcting controller.
+        servo_delay: 0.015            # s, tau_cs (J-3 V-B: ~15 ms)
+        drum_inertia: 0.0             # kg m^2, I_w
+        viscous_damping: 0.0          # N m s/rad, c_w
+        coulomb_damping: 0.0          # N m, c_s
+        angle_force: [0.0, 0.0]       # N, f_2 = k_1 sin(theta_w) + k_2 cos(theta_w)
+        spring_stiffness_scale: 1.0   # true k_theta / nominal
+        spring_offset_error: 0.0      # rad
+        spring_stiffness_rate: 0.0    # N/rad per s
+        spring_offset_rate: 0.0       # rad/s
+        drum_radius_scale: 1.0
+        drum_radius_growth_error: 0.0 # m/rad
+      load_cell:                      # eq. 2.8
+        scale_error: 0.0              # alpha
+        bias: 0.0                     # N, beta
+        noise: 0.02                   # N, std of eps
+        bias_rate: 0.0                # N/s
+      mocap:
+        rate: 200.0                   # Hz
+        delay: 0.010                  # s, acquisition to delivery
+        position_noise: 2.0e-4        # m, std
+        angle_noise: 5.0e-4           # rad, std
+      encoder:
+        counts_per_revolution: 0      # 0 = ideal encoders

@@ -1,0 +1,35 @@
+# Graph layout of the moored-barge surge decay test: which node runs on which computer role.
+# Read by reathm-launch (ROS 2 parameter YAML, like every config file of the project).
+# On the lab, run `reathm-launch THIS_FILE --role control` on the control-cycle computer,
+# `--role numerical` on the numerical-simulator computer, ...; `--all` runs them all here.
+reathm_launch:
+  ros__parameters:
+    graph:
+      name: barge_surge_decay
+      # Parameter files every node gets, in order (paths relative to this file).
+      parameter_files: [../rigs/barge_configuration_2.yaml, ../experiments/barge_surge_decay.yaml]
+      nodes: [basin_sim, numerical_substructure, load_reference, force_allocation, winch_controller]
+      # The run ends when this node exits (the simulator ends the experiment).
+      until_exit: basin_sim
+      basin_sim:
+        package: reathm_sim
+        executable: basin_sim
+        role: simulator
+      numerical_substructure:
+        package: reathm_numerical
+        executable: numerical_substructure
+        role: numerical
+      load_reference:
+        package: reathm_numerical
+        executable: load_reference
+        role: control
+      force_allocation:
+        package: reathm_allocation
+        executable: force_allocation
+        role: control
+      winch_controller:
+        package: reathm_winch_driver
+        executable: winch_controller
+        role: control
+        # One process per winch of the rig, named winch_controller_<cable>, -p winch_name:=<cable>.
+        for_each_cable: true

@@ -1,0 +1,1 @@
+"""Cable kinematics and force allocation for overconstrained cable-driven parallel robots."""

@@ -1,0 +1,93 @@
+"""Build a ForceAllocator from flat ROS 2 parameters (``allocation.*``) and the rig.
+
+Parameters (values per cable may be one number or a list of n numbers)::
+
+    allocation:
+      preferred_force: 10.0        # N, f_0 of J-2 eq. (5), within [rig.force_min, rig.force_max]
+      alpha: 20.0                  # N, alpha of eq. (5), > 0
+      c1: 0.1                      # barrier weight at f_min, > 0
+      c2: 0.1                      # barrier weight at f_max, > 0
+      max_iterations: 50           # Newton step cap (optional)
+      tolerance: 1.0e-9            # KKT residual norm for convergence (optional)
+      load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional)
+      slack:
+        enabled: false             # slacked version (optional, default false)
+        weights: [1.0, 1.0, 0.1]   # kappa per controlled DOF (rig.controlled_dofs order), > 0
+        quadratic: 1.0             # q (optional)
+        linear: 1.0                # c (optional)
+        smoothing: 1.0e-8          # eps (optional)
+
+The force bounds are the rig's (``rig.force_min``, ``rig.force_max``). Every problem raises
+reathm_common.params.ParameterError naming the dotted key.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from reathm_common.params import (
+    ParameterError,
+    get_bool,
+    get_float,
+    get_float_array,
+    get_int,
+    get_positive_float,
+)
+from reathm_common.rig import Rig, rig_from_params
+
+from reathm_allocation.allocation import ForceAllocator
+
+__all__ = ["allocator_from_params"]
+
+
+def _per_item(params: Mapping[str, Any], key: str, count: int, *, positive: bool = False,
+              default: Any = None) -> np.ndarray:
+    """One number or a list of ``count`` numbers."""
+    if key not in params and default is not None:
+        values = np.full(count, float(default))
+    else:
+        value = params.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            values = np.full(count, get_float(params, key))
+        else:
+            values = np.array(get_float_array(params, key, length=count))
+    if positive and np.any(values <= 0.0):
+        raise ParameterError(key, f"must be > 0, got {values.tolist()}")
+    return values
+
+
+def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> ForceAllocator:
+    """The ForceAllocator configured by ``allocation.*`` with bounds from ``rig`` (built from the
+    same ``params`` via reathm_common.rig.rig_from_params when not given)."""
+    if rig is None:
+        rig = rig_from_params(params)
+    cable_count = rig.cable_count
+    dof_count = len(rig.controlled_dofs)
+
+    preferred = _per_item(params, "allocation.preferred_force", cable_count)
+    if np.any(preferred <= rig.force_min) or np.any(preferred >= rig.force_max):
+        raise ParameterError(
+            "allocation.preferred_force",
+            f"must lie strictly inside [rig.force_min, rig.force_max] = "
+            f"[{rig.force_min.tolist()}, {rig.force_max.tolist()}], got {preferred.tolist()}")
+    alpha = _per_item(params, "allocation.alpha", cable_count, positive=True)
+    c1 = _per_item(params, "allocation.c1", cable_count, positive=True)
+    c2 = _per_item(params, "allocation.c2", cable_count, positive=True)
+    max_iterations = get_int(params, "allocation.max_iterations", 50, minimum=1)
+    tolerance = get_positive_float(params, "allocation.tolerance", 1e-9)
+    load_tolerance = get_positive_float(params, "allocation.load_tolerance", 1e-3)
+
+    slack_weights = None
+    slack_options: dict[str, float] = {}
+    if get_bool(params, "allocation.slack.enabled", False):
+        slack_weights = _per_item(params, "allocation.slack.weights", dof_count, positive=True)
+        slack_options = {
+            "slack_quadratic": get_positive_float(params, "allocation.slack.quadratic", 1.0),
+            "slack_linear": get_positive_float(params, "allocation.slack.linear", 1.0),
+            "slack_smoothing": get_positive_float(params, "allocation.slack.smoothing", 1e-8),
+        }
+    return ForceAllocator(rig.force_min, rig.force_max, preferred, alpha, c1, c2,
+                          slack_weights=slack_weights, max_iterations=max_iterations,
+                          tolerance=tolerance, load_tolerance=load_tolerance, **slack_options)

@@ -1,0 +1,122 @@
+"""force_allocation: w_ref and pose -> cable forces f_c (thesis eq. 2.7, J-2 eq. 5).
+
+Subscribes /reathm/platform/pose and /reathm/load/reference; publishes /reathm/cables/target
+(stamped with the stamp of w_ref, i.e. of the pose behind it) and one
+/reathm/allocation/status per solve. W(eta) is built from the pose carrying the same stamp as
+w_ref when it is at hand. The solver is warm-started from the previous converged solution.
+Rejected input (non-finite pose or w_ref, a zero-length cable) publishes no forces, so the
+winch controllers see f_c go stale and hold their safe pretension; it is reported.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections import OrderedDict
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.node import Node
+
+from reathm_allocation.config import allocator_from_params
+from reathm_allocation.kinematics import structure_matrix
+from reathm_common.rig import DOF_NAMES, rig_from_params
+from reathm_common.ros import (
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, pose_from_message,
+    run_node, wrench_from_message,
+)
+from reathm_msgs.msg import AllocationStatus, CableForces
+
+_POSE_MEMORY = 64  # poses kept to match w_ref stamps (0.3 s at 200 Hz)
+
+
+def _stamp_key(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ForceAllocationNode(Node):
+    def __init__(self) -> None:
+        super().__init__("force_allocation", allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        params = node_parameters(self)
+        self._rig = rig_from_params(params)
+        self._allocator = allocator_from_params(params, self._rig)
+        self._dofs = list(self._rig.controlled_dofs)
+        self._dof_names = [DOF_NAMES[i] for i in self._dofs]
+        self._exit_points = self._rig.exit_points
+        self._anchors = self._rig.anchors
+        self._poses: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._warm_start = None
+        self._counts = {"solves": 0, "rejected": 0, "not_converged": 0, "slacked": 0}
+        self._diagnostics = Diagnostics(self, "force allocation")
+        self._forces_publisher = self.create_publisher(CableForces, "/reathm/cables/target", LOOP_QOS)
+        self._status_publisher = self.create_publisher(AllocationStatus, "/reathm/allocation/status", LOOP_QOS)
+        self.create_subscription(PoseStamped, "/reathm/platform/pose", self._on_pose, LOOP_QOS)
+        self.create_subscription(WrenchStamped, "/reathm/load/reference", self._on_reference, LOOP_QOS)
+        self._diagnostics.report(OK, "waiting for pose and w_ref", self._counts)
+
+    def _on_pose(self, message: PoseStamped) -> None:
+        pose = pose_from_message(message)
+        if not np.all(np.isfinite(pose)):
+            self._reject(message.header, f"non-finite pose {pose.tolist()}")
+            return
+        self._poses[_stamp_key(message.header.stamp)] = pose
+        while len(self._poses) > _POSE_MEMORY:
+            self._poses.popitem(last=False)
+
+    def _on_reference(self, message: WrenchStamped) -> None:
+        if not self._poses:
+            self._diagnostics.report(WARN, "w_ref received before any pose: not allocated")
+            return
+        reference = wrench_from_message(message)[self._dofs]
+        if not np.all(np.isfinite(reference)):
+            self._reject(message.header, f"non-finite w_ref {reference.tolist()}")
+            return
+        pose = self._poses.get(_stamp_key(message.header.stamp))
+        if pose is None:
+            pose = next(reversed(self._poses.values()))
+        started = time.perf_counter()
+        try:
+            structure = structure_matrix(pose, self._exit_points, self._anchors, self._dofs)
+            solution = self._allocator.solve(structure, reference, warm_start=self._warm_start)
+        except ValueError as error:
+            self._reject(message.header, f"allocation impossible: {error}")
+            return
+        solve_time = time.perf_counter() - started
+        self._counts["solves"] += 1
+        if solution.converged:
+            self._warm_start = solution
+        else:
+            self._counts["not_converged"] += 1
+        if solution.slack_active:
+            self._counts["slacked"] += 1
+        self._forces_publisher.publish(CableForces(
+            header=message.header, cable_names=list(self._rig.cable_names),
+            forces=solution.forces.tolist()))
+        self._status_publisher.publish(AllocationStatus(
+            header=message.header, feasible=bool(solution.feasible),
+            slack_active=bool(solution.slack_active), converged=bool(solution.converged),
+            fallback=False, iterations=int(solution.iterations), solve_time=solve_time,
+            cost=float(solution.cost), dof_names=self._dof_names,
+            load_reference=reference.tolist(), load_error=solution.load_error.tolist(),
+            message="" if solution.converged and not solution.slack_active else solution.status))
+        if solution.slack_active:
+            self._diagnostics.report(WARN, "w_ref infeasible: slack in use", self._counts)
+        elif not solution.converged:
+            self._diagnostics.report(WARN, f"solver did not converge ({solution.status})", self._counts)
+        else:
+            self._diagnostics.report(OK, "allocating", self._counts)
+
+    def _reject(self, header, reason: str) -> None:
+        self._counts["rejected"] += 1
+        self._status_publisher.publish(AllocationStatus(
+            header=header, feasible=False, converged=False, fallback=True,
+            dof_names=self._dof_names, message=reason))
+        self._diagnostics.report(ERROR, f"input rejected, no forces published: {reason}", self._counts)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ForceAllocationNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""Read a ReaTHM run back from its rosbag2 bag into numpy arrays (ROS-free, ``rosbags``).
+
+Every series keeps both clocks: ``log_time`` (when the recorder received the message) and
+``stamp`` (the header stamp: acquisition time of the pose sample that started the chain), so
+latencies are differences of the two.
+"""
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from rosbags.highlevel import AnyReader
+
+from reathm_bringup.bagtypes import reathm_typestore
+
+__all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "yaw_from_quaternion"]
+
+PARAMETERS_KEY = "reathm.parameters"
+
+
+@dataclass
+class Series:
+    """One topic: times (s) and named value columns."""
+
+    log_time: np.ndarray
+    stamp: np.ndarray
+    values: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return int(self.log_time.size)
+
+    @property
+    def age(self) -> np.ndarray:
+        """log_time - stamp: how old each message was when the recorder got it (s)."""
+        return self.log_time - self.stamp
+
+
+@dataclass(frozen=True)
+class DiagnosticRecord:
+    log_time: float
+    name: str
+    level: int
+    message: str
+    values: dict[str, str]
+
+
+@dataclass
+class RunRecord:
+    parameters: dict[str, Any]
+    topics: dict[str, Series] = field(default_factory=dict)
+    diagnostics: list[DiagnosticRecord] = field(default_factory=list)
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+    def series(self, topic: str) -> Series:
+        if topic not in self.topics:
+            raise KeyError(f"the bag has no messages on {topic} (has {sorted(self.topics)})")
+        return self.topics[topic]
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _stamp(message) -> float:
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+def _row(message, msgtype: str) -> dict[str, Any]:
+    if msgtype == "geometry_msgs/msg/PoseStamped":
+        position, orientation = message.pose.position, message.pose.orientation
+        return {"x": position.x, "y": position.y, "z": position.z,
+                "yaw": yaw_from_quaternion(orientation.x, orientation.y, orientation.z, orientation.w)}
+    if msgtype == "geometry_msgs/msg/WrenchStamped":
+        force, torque = message.wrench.force, message.wrench.torque
+        return {"fx": force.x, "fy": force.y, "fz": force.z,
+                "mx": torque.x, "my": torque.y, "mz": torque.z}
+    if msgtype == "reathm_msgs/msg/CableForces":
+        return {"forces": np.asarray(message.forces, dtype=float)}
+    if msgtype == "reathm_msgs/msg/AllocationStatus":
+        return {"feasible": message.feasible, "slack_active": message.slack_active,
+                "converged": message.converged, "fallback": message.fallback,
+                "iterations": message.iterations, "solve_time": message.solve_time,
+                "cost": message.cost,
+                "load_error_norm": float(np.linalg.norm(np.asarray(message.load_error, dtype=float)))}
+    if msgtype == "reathm_msgs/msg/WinchCommand":
+        return {"shaft_angle": message.shaft_angle, "target_force": message.target_force,
+                "safe_mode": message.safe_mode}
+    if msgtype == "reathm_msgs/msg/WinchState":
+        return {"shaft_angle": message.shaft_angle, "drum_angle": message.drum_angle,
+                "drum_velocity": message.drum_velocity, "force": message.force,
+                "fault": message.fault}
+    if msgtype == "reathm_msgs/msg/WinchControllerState":
+        return {"target_force": message.target_force, "measured_force": message.measured_force,
+                "force_error": message.force_error, "prediction_horizon": message.prediction_horizon,
+                "spring_stiffness": message.spring_stiffness, "safe_mode": message.safe_mode}
+    if msgtype == "std_msgs/msg/Bool":
+        return {"data": message.data}
+    return {}
+
+
+def _stored_parameters(bag: Path) -> dict[str, Any]:
+    """The recorder's parameters, kept in metadata.yaml custom_data (rosbag2 format >= 6)."""
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())
+    custom_data = metadata["rosbag2_bagfile_information"].get("custom_data") or {}
+    return json.loads(custom_data[PARAMETERS_KEY]) if PARAMETERS_KEY in custom_data else {}
+
+
+def read_run(bag: str | Path) -> RunRecord:
+    """All topics of a run bag, column-wise, plus its diagnostics and stored parameters."""
+    bag = Path(bag)
+    typestore = reathm_typestore()
+    rows: dict[str, list[tuple[float, float, dict]]] = defaultdict(list)
+    record = RunRecord(parameters={})
+    with AnyReader([bag], default_typestore=typestore) as reader:
+        record.parameters = _stored_parameters(bag)
+        for connection in reader.connections:
+            record.message_counts[connection.topic] = connection.msgcount
+        for connection, timestamp, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            log_time = timestamp * 1e-9
+            if connection.msgtype == "diagnostic_msgs/msg/DiagnosticArray":
+                for status in message.status:
+                    level = status.level
+                    level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+                    record.diagnostics.append(DiagnosticRecord(
+                        log_time, status.name, level, status.message,
+                        {pair.key: pair.value for pair in status.values}))
+                continue
+            if not hasattr(message, "header"):
+                rows[connection.topic].append((log_time, math.nan, _row(message, connection.msgtype)))
+                continue
+            rows[connection.topic].append((log_time, _stamp(message), _row(message, connection.msgtype)))
+    for topic, entries in rows.items():
+        entries.sort(key=lambda entry: entry[0])
+        columns: dict[str, np.ndarray] = {}
+        if entries and entries[0][2]:
+            for key in entries[0][2]:
+                columns[key] = np.array([entry[2][key] for entry in entries])
+        record.topics[topic] = Series(np.array([entry[0] for entry in entries]),
+                                      np.array([entry[1] for entry in entries]), columns)
+    return record

@@ -1,0 +1,96 @@
+"""The graph layout: which nodes make up a run, with which parameter files, on which role.
+
+ROS-free: reads the layout file (a ROS 2 parameter YAML for the ``reathm_launch`` node, see
+``config/graphs/``) into :class:`GraphLayout`, which expands per-cable nodes and builds each
+process's command line.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from reathm_common.params import (
+    ParameterError,
+    get_bool,
+    get_str,
+    get_str_array,
+    load_parameter_file,
+    load_parameter_files,
+)
+from reathm_common.rig import rig_from_params
+
+__all__ = ["NodeSpec", "GraphLayout", "load_graph"]
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of the graph."""
+
+    name: str                     # ROS node name (unique in the graph)
+    package: str
+    executable: str
+    role: str
+    extra_parameters: tuple[tuple[str, str], ...] = ()   # -p name:=value pairs
+
+    def ros_arguments(self, parameter_files: Sequence[Path]) -> list[str]:
+        arguments = ["--ros-args", "-r", f"__node:={self.name}"]
+        for path in parameter_files:
+            arguments += ["--params-file", str(path)]
+        for key, value in self.extra_parameters:
+            arguments += ["-p", f"{key}:={value}"]
+        return arguments
+
+
+@dataclass(frozen=True)
+class GraphLayout:
+    name: str
+    parameter_files: tuple[Path, ...]
+    nodes: tuple[NodeSpec, ...]
+    until_exit: str | None
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(node.role for node in self.nodes))
+
+    def nodes_for(self, role: str | None) -> tuple[NodeSpec, ...]:
+        """The nodes of one computer role, or all of them for ``role=None``."""
+        if role is None:
+            return self.nodes
+        if role not in self.roles:
+            raise ParameterError("--role", f"unknown role {role!r}; the graph has {list(self.roles)}")
+        return tuple(node for node in self.nodes if node.role == role)
+
+    def parameters(self) -> dict[str, Any]:
+        """The merged parameters every node of the graph receives."""
+        return load_parameter_files(self.parameter_files)
+
+
+def load_graph(path: str | Path) -> GraphLayout:
+    """Read and validate a graph layout file; per-cable nodes are expanded from the rig."""
+    path = Path(path)
+    params: Mapping[str, Any] = load_parameter_file(path, "reathm_launch")
+    name = get_str(params, "graph.name")
+    parameter_files = tuple((path.parent / file).resolve()
+                            for file in get_str_array(params, "graph.parameter_files", min_length=1))
+    for file in parameter_files:
+        if not file.is_file():
+            raise ParameterError("graph.parameter_files", f"no such file: {file}")
+    shared = load_parameter_files(parameter_files)
+    nodes: list[NodeSpec] = []
+    for entry in get_str_array(params, "graph.nodes", min_length=1):
+        prefix = f"graph.{entry}."
+        package = get_str(params, prefix + "package")
+        executable = get_str(params, prefix + "executable")
+        role = get_str(params, prefix + "role")
+        if get_bool(params, prefix + "for_each_cable", False):
+            for cable in rig_from_params(shared).cable_names:
+                nodes.append(NodeSpec(f"{entry}_{cable}", package, executable, role,
+                                      (("winch_name", cable),)))
+        else:
+            nodes.append(NodeSpec(entry, package, executable, role))
+    until_exit = params.get("graph.until_exit")
+    if until_exit is not None and until_exit not in {node.name for node in nodes}:
+        raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
+    return GraphLayout(name, parameter_files, tuple(nodes), until_exit)

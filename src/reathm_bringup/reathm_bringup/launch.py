@@ -1,0 +1,194 @@
+"""reathm-launch: start the node set of one computer role (or all of them) as processes.
+
+ros2 launch is not available from the Jazzy wheels, so this is the project's launcher; on a
+full ROS install the same nodes also run with ``ros2 run <package> <executable> --ros-args
+--params-file ...``. DDS discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST) unless the environment already says otherwise, as it must on a multi-computer rig.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph
+from reathm_common.params import ParameterError
+
+__all__ = ["GraphProcesses", "resolve_executable", "graph_environment", "main"]
+
+
+def resolve_executable(package: str, executable: str) -> str:
+    """The path of a node executable: ``<prefix>/lib/<package>/<executable>`` on a colcon
+    install, else the console script beside this interpreter (the venv), else on PATH."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+        try:
+            candidate = Path(get_package_prefix(package)) / "lib" / package / executable
+            if candidate.is_file() and os.access(candidate, os.X_OK):
+                return str(candidate)
+        except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH (a venv)
+            pass
+    except ImportError:
+        pass
+    beside = Path(sys.executable).parent / executable
+    if beside.is_file():
+        return str(beside)
+    found = shutil.which(executable)
+    if found is None:
+        raise FileNotFoundError(f"executable '{executable}' of package '{package}' not found")
+    return found
+
+
+def graph_environment(domain_id: int | None) -> dict[str, str]:
+    """The environment of every node: loopback discovery unless told otherwise, and the
+    graph's own ROS_DOMAIN_ID."""
+    environment = dict(os.environ)
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        environment["ROS_DOMAIN_ID"] = str(domain_id)
+    environment.setdefault("PYTHONUNBUFFERED", "1")
+    return environment
+
+
+@dataclass
+class _Running:
+    spec_name: str
+    process: subprocess.Popen
+    log: IO[bytes] | None
+
+
+@dataclass
+class GraphProcesses:
+    """The processes of a started graph; stop() ends them in reverse start order."""
+
+    environment: dict[str, str]
+    log_dir: Path | None = None
+    running: list[_Running] = field(default_factory=list)
+
+    def start(self, name: str, command: Sequence[str]) -> subprocess.Popen:
+        log = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            log = open(self.log_dir / f"{name}.log", "wb")
+        process = subprocess.Popen(list(command), env=self.environment, stdout=log or None,
+                                   stderr=subprocess.STDOUT if log else None,
+                                   start_new_session=True)
+        self.running.append(_Running(name, process, log))
+        return process
+
+    def start_node(self, spec: NodeSpec, parameter_files: Sequence[Path]) -> subprocess.Popen:
+        command = [resolve_executable(spec.package, spec.executable)]
+        return self.start(spec.name, command + spec.ros_arguments(parameter_files))
+
+    def process(self, name: str) -> subprocess.Popen:
+        for entry in self.running:
+            if entry.spec_name == name:
+                return entry.process
+        raise KeyError(name)
+
+    def failed(self) -> list[tuple[str, int]]:
+        """Processes that have exited with a non-zero code."""
+        return [(entry.spec_name, entry.process.returncode) for entry in self.running
+                if entry.process.poll() not in (None, 0)]
+
+    def stop(self, timeout: float = 10.0, keep_last: int = 0) -> dict[str, int]:
+        """SIGTERM every process (newest first, the first ``keep_last`` started ones at the
+        very end), wait, SIGKILL what is left. Returns the exit codes. (rclpy shuts a node
+        down cleanly on SIGTERM as on SIGINT, and SIGTERM also reaches a process whose
+        SIGINT is ignored, as a background job's is.)"""
+        order = list(reversed(self.running[keep_last:])) + list(reversed(self.running[:keep_last]))
+        codes: dict[str, int] = {}
+        for entry in order:
+            if entry.process.poll() is None:
+                entry.process.send_signal(signal.SIGTERM)
+                try:
+                    entry.process.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    entry.process.kill()
+                    entry.process.wait()
+            codes[entry.spec_name] = entry.process.returncode
+            if entry.log is not None:
+                entry.log.close()
+        return codes
+
+
+def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
+              record: Path | None, log_dir: Path | None, duration: float | None) -> int:
+    """Start the recorder (if asked), then the role's nodes; wait for the graph's until_exit
+    node (or ``duration``, or Ctrl-C); stop everything. Returns a process exit code."""
+    processes = GraphProcesses(graph_environment(domain_id), log_dir)
+    nodes = layout.nodes_for(role)
+    recorder_first = 0
+    try:
+        if record is not None:
+            command = [resolve_executable("reathm_bringup", "reathm-record"), "--output", str(record),
+                       "--ros-args", "-r", "__node:=reathm_recorder"]
+            for path in layout.parameter_files:
+                command += ["--params-file", str(path)]
+            processes.start("reathm_recorder", command)
+            recorder_first = 1
+        for spec in nodes:
+            processes.start_node(spec, layout.parameter_files)
+        print(f"reathm-launch: started {len(nodes)} node(s) of graph '{layout.name}'"
+              f"{'' if role is None else f' role {role}'}", flush=True)
+        watched = layout.until_exit if layout.until_exit in {n.name for n in nodes} else None
+        deadline = None if duration is None else time.monotonic() + duration
+        while True:
+            failed = processes.failed()
+            if failed:
+                for name, code in failed:
+                    print(f"reathm-launch: node {name} exited with code {code}", file=sys.stderr)
+                return 1
+            if watched is not None and processes.process(watched).poll() == 0:
+                print(f"reathm-launch: {watched} finished the run", flush=True)
+                return 0
+            if deadline is not None and time.monotonic() > deadline:
+                return 0
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        codes = processes.stop(keep_last=recorder_first)
+        if record is not None and codes.get("reathm_recorder") not in (0, None):
+            print(f"reathm-launch: recorder exited with code {codes['reathm_recorder']}",
+                  file=sys.stderr)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="reathm-launch", description=__doc__.splitlines()[0])
+    parser.add_argument("graph", type=Path, help="graph layout file (config/graphs/*.yaml)")
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--role", help="start the nodes of this computer role")
+    which.add_argument("--all", action="store_true", help="start every node of the graph")
+    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (0-101)")
+    parser.add_argument("--record", type=Path, help="record every topic into this new bag folder")
+    parser.add_argument("--log-dir", type=Path, help="write each node's output to <dir>/<node>.log")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
+        print("reathm-launch: --domain-id must be within 0-101", file=sys.stderr)
+        return 2
+    try:
+        layout = load_graph(args.graph)
+        layout.nodes_for(args.role)
+    except ParameterError as error:
+        print(f"reathm-launch: configuration error: {error}", file=sys.stderr)
+        return 2
+    return run_graph(layout, None if args.all else args.role, domain_id=args.domain_id,
+                     record=args.record, log_dir=args.log_dir, duration=args.duration)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,270 @@
+"""reathm-report: the report of a ReaTHM run, from its bag alone.
+
+For a decay test: the decay analysis of C-2 eqs. 7-8 for the hybrid run (measured pose) and
+for the ideal unpartitioned twin (/reathm/sim/ideal_pose), natural period and linear damping
+of each and their relative differences; the end-to-end latency pose -> theta_c from the header
+stamps (each stage's age when the recorder received it); the min/max of the commanded and the
+simulated cable forces against the rig's [f_min, f_max]. Writes ``summary.json`` and PNG plots.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reathm_bringup.bagdata import RunRecord, Series, read_run
+from reathm_bringup.decay import DecayAnalysisError, analyse_decay, relative_difference
+from reathm_common.params import ParameterError, get_float_array
+from reathm_common.rig import rig_from_params
+
+__all__ = ["LATENCY_STAGES", "summarise_run", "write_report", "main"]
+
+#: Stages of the chain whose age (recorder receive time - header stamp) is reported.
+LATENCY_STAGES = {
+    "pose": "/reathm/platform/pose",
+    "numerical_load": "/reathm/load/numerical",
+    "load_reference": "/reathm/load/reference",
+    "cable_target": "/reathm/cables/target",
+}
+SIM_PHASE_DIAGNOSTIC = "basin_sim: basin simulator"
+
+
+def _percentiles_ms(ages: np.ndarray) -> dict[str, float]:
+    ages = ages[np.isfinite(ages)] * 1e3
+    if ages.size == 0:
+        return {"count": 0}
+    return {"count": int(ages.size), "median_ms": float(np.median(ages)),
+            "p99_ms": float(np.percentile(ages, 99)), "max_ms": float(np.max(ages))}
+
+
+def release_time(record: RunRecord) -> float | None:
+    """When the simulator released the platform (the ``release_time`` value it reports on
+    /diagnostics, in stamp seconds), or None for a run without a release."""
+    for entry in record.diagnostics:
+        if "release_time" in entry.values:
+            try:
+                return float(entry.values["release_time"])
+            except ValueError:
+                continue
+    return None
+
+
+def _decay(series: Series, start: float, stiffness: float) -> dict[str, Any]:
+    after = series.stamp >= start
+    times = series.stamp[after] - start
+    try:
+        return analyse_decay(times, series.values["x"][after], stiffness).as_dict()
+    except DecayAnalysisError as error:
+        return {"error": str(error)}
+
+
+def _winch_topics(record: RunRecord, kind: str) -> list[str]:
+    return sorted(topic for topic in record.topics
+                  if topic.startswith("/reathm/winch/") and topic.endswith("/" + kind))
+
+
+def summarise_run(record: RunRecord) -> dict[str, Any]:
+    """Every figure of the report, as a JSON-ready dict."""
+    params = record.parameters
+    summary: dict[str, Any] = {"message_counts": record.message_counts}
+    rig = rig_from_params(params)
+    f_min, f_max = float(np.min(rig.force_min)), float(np.max(rig.force_max))
+    summary["rig"] = {"name": rig.name, "cables": list(rig.cable_names),
+                      "force_min": f_min, "force_max": f_max}
+
+    # Decay: hybrid (measured pose) against the ideal twin, C-2 eqs. 7-8.
+    released = release_time(record)
+    summary["release_time"] = released
+    if released is not None and "/reathm/sim/ideal_pose" in record.topics:
+        stiffness = get_float_array(params, "numerical.mooring.stiffness", length=3)[0]
+        hybrid = _decay(record.series("/reathm/platform/pose"), released, stiffness)
+        ideal = _decay(record.series("/reathm/sim/ideal_pose"), released, stiffness)
+        decay: dict[str, Any] = {"stiffness": stiffness, "hybrid": hybrid, "ideal": ideal}
+        if "error" not in hybrid and "error" not in ideal:
+            decay["period_relative_difference"] = relative_difference(hybrid["period"], ideal["period"])
+            decay["damping_relative_difference"] = relative_difference(hybrid["damping"], ideal["damping"])
+        summary["decay"] = decay
+
+    # Latency from the stamps: the age of each stage when recorded; theta_c is the end.
+    latency = {stage: _percentiles_ms(record.series(topic).age)
+               for stage, topic in LATENCY_STAGES.items() if topic in record.topics}
+    commands = _winch_topics(record, "command")
+    if commands:  # normal commands only: a safe-pretension command answers no pose
+        latency["shaft_angle_command"] = _percentiles_ms(np.concatenate(
+            [record.series(topic).age[~record.series(topic).values["safe_mode"].astype(bool)]
+             for topic in commands]))
+    at_drive = [d.values for d in record.diagnostics
+                if "command_age_at_drive_median_ms" in d.values]
+    if at_drive:  # measured by the simulated drives on reception (basin_sim diagnostics)
+        latency["shaft_angle_command_at_drive"] = {
+            "median_ms": float(at_drive[-1]["command_age_at_drive_median_ms"]),
+            "p99_ms": float(at_drive[-1]["command_age_at_drive_p99_ms"]),
+            "count": int(at_drive[-1]["command_age_samples"])}
+    summary["latency"] = latency
+
+    # Forces against the rig's bounds.
+    forces: dict[str, Any] = {}
+    if "/reathm/cables/target" in record.topics:
+        commanded = record.series("/reathm/cables/target").values["forces"]
+        forces["commanded"] = {"min": float(commanded.min()), "max": float(commanded.max())}
+    if "/reathm/sim/cable_forces" in record.topics:
+        simulated = record.series("/reathm/sim/cable_forces").values["forces"]
+        if released is not None:
+            simulated = simulated[record.series("/reathm/sim/cable_forces").stamp >= released]
+        forces["simulated"] = {"min": float(simulated.min()), "max": float(simulated.max())}
+    states = _winch_topics(record, "state")
+    if states:
+        measured = np.concatenate([record.series(topic).values["force"] for topic in states])
+        forces["measured"] = {"min": float(measured.min()), "max": float(measured.max())}
+    for entry in forces.values():
+        entry["within_bounds"] = bool(f_min <= entry["min"] and entry["max"] <= f_max)
+    summary["forces"] = forces
+
+    if "/reathm/allocation/status" in record.topics:
+        status = record.series("/reathm/allocation/status").values
+        summary["allocation"] = {
+            "solves": int(status["iterations"].size),
+            "solve_time_median_ms": float(np.median(status["solve_time"]) * 1e3),
+            "solve_time_p99_ms": float(np.percentile(status["solve_time"], 99) * 1e3),
+            "iterations_median": float(np.median(status["iterations"])),
+            "not_converged": int(np.sum(~status["converged"].astype(bool))),
+            "slack_active": int(np.sum(status["slack_active"].astype(bool))),
+            "fallbacks": int(np.sum(status["fallback"].astype(bool)))}
+    safe = [topic for topic in commands if np.any(record.series(topic).values["safe_mode"]
+                                                  & (record.series(topic).stamp >= (released or 0.0)))]
+    summary["safe_mode_after_release"] = safe
+    summary["diagnostics_errors"] = sorted({f"{d.name}: {d.message}" for d in record.diagnostics
+                                            if d.level >= 2})
+    return summary
+
+
+def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    released = summary.get("release_time") or 0.0
+    if "decay" in summary:
+        figure, axis = plt.subplots(figsize=(10, 4))
+        for topic, label, style in (("/reathm/platform/pose", "hybrid (measured pose)", "-"),
+                                    ("/reathm/sim/ideal_pose", "ideal twin", "--")):
+            series = record.series(topic)
+            keep = series.stamp >= released
+            axis.plot(series.stamp[keep] - released, series.values["x"][keep], style, label=label)
+        for key, marker in (("hybrid", "o"), ("ideal", "x")):
+            result = summary["decay"][key]
+            if "extremum_times" in result:
+                axis.plot(result["extremum_times"], result["extremum_values"], marker, ms=4,
+                          label=f"{key} extrema, T = {result['period']:.3f} s")
+        axis.set(xlabel="time since release [s]", ylabel="surge x [m]", title="Surge decay (C-2 eqs. 7-8)")
+        axis.grid(True)
+        axis.legend()
+        figure.tight_layout()
+        figure.savefig(out / "decay.png", dpi=110)
+        plt.close(figure)
+        written.append("decay.png")
+    if "/reathm/cables/target" in record.topics:
+        figure, axis = plt.subplots(figsize=(10, 4))
+        target = record.series("/reathm/cables/target")
+        names = summary["rig"]["cables"]
+        for index, name in enumerate(names):
+            axis.plot(target.stamp - released, target.values["forces"][:, index], label=f"f_c {name}")
+        if "/reathm/sim/cable_forces" in record.topics:
+            simulated = record.series("/reathm/sim/cable_forces")
+            for index, name in enumerate(names):
+                axis.plot(simulated.stamp - released, simulated.values["forces"][:, index], ":",
+                          label=f"f {name} (simulated)")
+        for bound in (summary["rig"]["force_min"], summary["rig"]["force_max"]):
+            axis.axhline(bound, color="k", lw=0.8)
+        axis.set(xlabel="time since release [s]", ylabel="cable force [N]", title="Cable forces")
+        axis.grid(True)
+        axis.legend(ncol=4, fontsize=7)
+        figure.tight_layout()
+        figure.savefig(out / "cable_forces.png", dpi=110)
+        plt.close(figure)
+        written.append("cable_forces.png")
+    commands = _winch_topics(record, "command")
+    if commands:
+        figure, axis = plt.subplots(figsize=(7, 4))
+        for stage, topic in list(LATENCY_STAGES.items()) + [("shaft_angle_command", commands[0])]:
+            if topic in record.topics:
+                ages = record.series(topic).age * 1e3
+                axis.hist(ages[np.isfinite(ages)], bins=80, histtype="step", label=stage)
+        axis.set(xlabel="age since pose acquisition [ms]", ylabel="messages", yscale="log",
+                 title="Latency along the chain (from header stamps)")
+        axis.legend()
+        figure.tight_layout()
+        figure.savefig(out / "latency.png", dpi=110)
+        plt.close(figure)
+        written.append("latency.png")
+    return written
+
+
+def write_report(bag: Path, out: Path) -> dict[str, Any]:
+    """Read the bag, write summary.json and the plots into ``out``; return the summary."""
+    record = read_run(bag)
+    summary = summarise_run(record)
+    out.mkdir(parents=True, exist_ok=True)
+    summary["plots"] = _plots(record, summary, out)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    return summary
+
+
+def headline(summary: dict[str, Any]) -> list[str]:
+    """The few lines a person reads first, with the issue's acceptance checks."""
+    lines = []
+    decay = summary.get("decay", {})
+    if "period_relative_difference" in decay:
+        difference = decay["period_relative_difference"]
+        lines.append(f"natural period: hybrid {decay['hybrid']['period']:.3f} s, ideal twin "
+                     f"{decay['ideal']['period']:.3f} s, difference {difference * 100:+.2f} % "
+                     f"[{'ok' if abs(difference) <= 0.03 else 'OUTSIDE'} 3 %]")
+        lines.append(f"linear damping: hybrid {decay['hybrid']['damping']:.2f} N s/m, ideal twin "
+                     f"{decay['ideal']['damping']:.2f} N s/m, difference "
+                     f"{decay['damping_relative_difference'] * 100:+.1f} %")
+    elif decay:
+        lines.append(f"decay analysis failed: hybrid {decay['hybrid'].get('error', 'ok')}, "
+                     f"ideal {decay['ideal'].get('error', 'ok')}")
+    end = summary.get("latency", {}).get("shaft_angle_command")
+    if end and end.get("count"):
+        lines.append(f"latency pose -> theta_c (recorded): median {end['median_ms']:.2f} ms, "
+                     f"p99 {end['p99_ms']:.2f} ms ({end['count']} commands)")
+    drive = summary.get("latency", {}).get("shaft_angle_command_at_drive")
+    if drive:
+        lines.append(f"latency pose -> theta_c (at the drive): median {drive['median_ms']:.2f} ms, "
+                     f"p99 {drive['p99_ms']:.2f} ms")
+    rig = summary["rig"]
+    for kind, entry in summary.get("forces", {}).items():
+        lines.append(f"{kind} cable forces: {entry['min']:.2f} .. {entry['max']:.2f} N within "
+                     f"[{rig['force_min']:g}, {rig['force_max']:g}]: "
+                     f"{'ok' if entry['within_bounds'] else 'VIOLATED'}")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="reathm-report", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path, help="a bag written by reathm-record")
+    parser.add_argument("--out", type=Path, required=True, help="folder for summary.json and plots")
+    args = parser.parse_args(argv)
+    if not (args.bag / "metadata.yaml").is_file():
+        print(f"reathm-report: {args.bag} is not a rosbag2 folder (no metadata.yaml)", file=sys.stderr)
+        return 2
+    try:
+        summary = write_report(args.bag, args.out)
+    except (ParameterError, KeyError) as error:
+        print(f"reathm-report: {error}", file=sys.stderr)
+        return 2
+    for line in headline(summary):
+        print(line)
+    print(f"report written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

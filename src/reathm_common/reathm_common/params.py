@@ -1,0 +1,251 @@
+"""Typed, validated access to ROS 2 parameters held in a flat ``{dotted.name: value}`` dict.
+
+Every node and every in-process tool reads its configuration through these helpers, so that a
+malformed configuration fails at start-up with an error naming the offending key, whether the
+values came from ``--ros-args --params-file`` (the node side turns its parameters into such a
+dict) or from :func:`load_parameter_file` (co-simulation, tests, the report).
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = [
+    "ParameterError",
+    "load_parameter_file",
+    "load_parameter_files",
+    "flatten",
+    "get_float",
+    "get_positive_float",
+    "get_int",
+    "get_bool",
+    "get_str",
+    "get_choice",
+    "get_float_array",
+    "get_str_array",
+    "subtree",
+]
+
+_MISSING = object()
+
+
+class _RosParameterLoader(yaml.SafeLoader):
+    """YAML as rcl's parameter parser reads it: plain y/n/yes/no/on/off/true/false are booleans
+    (so ``[x, y, yaw]`` holds a boolean there too; quote such names: ``[x, "y", yaw]``)."""
+
+
+_ROS_BOOLEANS = {"y": True, "yes": True, "on": True, "true": True,
+                 "n": False, "no": False, "off": False, "false": False}
+
+
+def _construct_ros_bool(loader: yaml.SafeLoader, node: yaml.Node) -> bool:
+    return _ROS_BOOLEANS[loader.construct_scalar(node).lower()]
+
+
+_RosParameterLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:bool"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_RosParameterLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:bool",
+    re.compile(r"^(?:y|Y|yes|Yes|YES|n|N|no|No|NO|true|True|TRUE|false|False|FALSE"
+               r"|on|On|ON|off|Off|OFF)$"),
+    list("yYnNtTfFoO"))
+_RosParameterLoader.add_constructor("tag:yaml.org,2002:bool", _construct_ros_bool)
+
+
+class ParameterError(ValueError):
+    """A configuration value is missing, of the wrong type or out of range.
+
+    ``key`` is the full dotted parameter name, so the message can point at the YAML line.
+    """
+
+    def __init__(self, key: str, problem: str):
+        super().__init__(f"parameter '{key}': {problem}")
+        self.key = key
+        self.problem = problem
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Flatten nested YAML mappings into ROS 2 dotted parameter names."""
+    flat: dict[str, Any] = {}
+    for name, value in tree.items():
+        key = f"{prefix}{name}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, key + "."))
+        else:
+            flat[key] = value
+    return flat
+
+
+def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 parameter YAML file into a flat dict.
+
+    Takes the ``/**`` section and, when ``node_name`` is given, that node's own section
+    (which wins over ``/**``), exactly as ``--ros-args --params-file`` would.
+    """
+    path = Path(path)
+    try:
+        document = yaml.load(path.read_text(), Loader=_RosParameterLoader)  # noqa: S506
+    except FileNotFoundError:
+        raise ParameterError(str(path), "parameter file not found") from None
+    except yaml.YAMLError as error:
+        raise ParameterError(str(path), f"not valid YAML: {error}") from None
+    if not isinstance(document, Mapping):
+        raise ParameterError(str(path), "a parameter file must be a mapping of node names")
+    sections = ["/**"]
+    if node_name:
+        sections += [node_name, "/" + node_name.lstrip("/")]
+    flat: dict[str, Any] = {}
+    found = False
+    for section in sections:
+        body = document.get(section)
+        if body is None:
+            continue
+        if not isinstance(body, Mapping) or "ros__parameters" not in body:
+            raise ParameterError(f"{path}:{section}", "section has no 'ros__parameters'")
+        section_values = flatten(body["ros__parameters"] or {})
+        for key, value in section_values.items():
+            _check_ros_parameter_type(key, value)
+        flat.update(section_values)
+        found = True
+    if not found:
+        raise ParameterError(str(path), f"no section among {sections}")
+    return flat
+
+
+def _check_ros_parameter_type(key: str, value: Any) -> None:
+    """Reject what ``--params-file`` would reject, so in-process runs fail like the nodes do:
+    a ROS 2 array parameter holds one type only (``[4.07, 3.05, 0]`` must be ``0.0``)."""
+    if isinstance(value, list) and value:
+        kinds = {bool if isinstance(item, bool) else type(item) for item in value}
+        if len(kinds) > 1:
+            names = sorted(kind.__name__ for kind in kinds)
+            hint = ('quote names such as "y", "n", "on": unquoted they are booleans to ROS 2'
+                    if {bool, str} <= kinds else "write 0.0, not 0")
+            raise ParameterError(key, f"array mixes {names}; ROS 2 arrays hold one type ({hint})")
+        kind = kinds.pop()
+        if kind not in (bool, int, float, str):
+            raise ParameterError(key, f"arrays of {kind.__name__} are not ROS 2 parameters")
+
+
+def load_parameter_files(paths: Sequence[str | Path], node_name: str | None = None) -> dict[str, Any]:
+    """Load several parameter files; later files override earlier ones, as on the command line."""
+    merged: dict[str, Any] = {}
+    for path in paths:
+        merged.update(load_parameter_file(path, node_name))
+    return merged
+
+
+def subtree(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """The parameters below ``prefix.`` with the prefix kept (for passing a section on)."""
+    dotted = prefix.rstrip(".") + "."
+    return {key: value for key, value in params.items() if key.startswith(dotted)}
+
+
+def _lookup(params: Mapping[str, Any], key: str, default: Any) -> Any:
+    if key in params:
+        return params[key]
+    if default is _MISSING:
+        raise ParameterError(key, "missing")
+    return default
+
+
+def _as_float(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(key, f"expected a number, got {type(value).__name__} {value!r}")
+    result = float(value)
+    if not math.isfinite(result):
+        raise ParameterError(key, f"must be finite, got {value!r}")
+    return result
+
+
+def get_float(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
+              minimum: float | None = None, maximum: float | None = None) -> float:
+    """A finite number, optionally within [minimum, maximum]."""
+    value = _as_float(key, _lookup(params, key, default))
+    if minimum is not None and value < minimum:
+        raise ParameterError(key, f"must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ParameterError(key, f"must be <= {maximum}, got {value}")
+    return value
+
+
+def get_positive_float(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> float:
+    """A finite number > 0."""
+    value = get_float(params, key, default)
+    if value <= 0.0:
+        raise ParameterError(key, f"must be > 0, got {value}")
+    return value
+
+
+def get_int(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
+            minimum: int | None = None, maximum: int | None = None) -> int:
+    """An integer, optionally within [minimum, maximum]."""
+    value = _lookup(params, key, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(key, f"expected an integer, got {type(value).__name__} {value!r}")
+    if minimum is not None and value < minimum:
+        raise ParameterError(key, f"must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ParameterError(key, f"must be <= {maximum}, got {value}")
+    return value
+
+
+def get_bool(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> bool:
+    """A boolean (YAML true/false)."""
+    value = _lookup(params, key, default)
+    if not isinstance(value, bool):
+        raise ParameterError(key, f"expected true or false, got {value!r}")
+    return value
+
+
+def get_str(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> str:
+    """A non-empty string."""
+    value = _lookup(params, key, default)
+    if not isinstance(value, str) or not value:
+        raise ParameterError(key, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def get_choice(params: Mapping[str, Any], key: str, choices: Sequence[str],
+               default: Any = _MISSING) -> str:
+    """A string out of ``choices``."""
+    value = get_str(params, key, default)
+    if value not in choices:
+        raise ParameterError(key, f"must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def get_float_array(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
+                    length: int | None = None, min_length: int = 0) -> list[float]:
+    """A list of finite numbers, optionally of an exact length."""
+    value = _lookup(params, key, default)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ParameterError(key, f"expected a list of numbers, got {value!r}")
+    numbers = [_as_float(f"{key}[{index}]", item) for index, item in enumerate(value)]
+    if length is not None and len(numbers) != length:
+        raise ParameterError(key, f"expected {length} numbers, got {len(numbers)}")
+    if len(numbers) < min_length:
+        raise ParameterError(key, f"expected at least {min_length} numbers, got {len(numbers)}")
+    return numbers
+
+
+def get_str_array(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
+                  min_length: int = 0, unique: bool = True) -> list[str]:
+    """A list of non-empty strings (unique unless told otherwise)."""
+    value = _lookup(params, key, default)
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ParameterError(key, f"expected a list of strings, got {value!r}")
+    for index, item in enumerate(value):
+        if not isinstance(item, str) or not item:
+            raise ParameterError(f"{key}[{index}]", f"expected a non-empty string, got {item!r}")
+    if len(value) < min_length:
+        raise ParameterError(key, f"expected at least {min_length} names, got {len(value)}")
+    if unique and len(set(value)) != len(value):
+        raise ParameterError(key, f"names must be unique, got {list(value)}")
+    return list(value)

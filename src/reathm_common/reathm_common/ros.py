@@ -1,0 +1,213 @@
+"""The thin rclpy glue every ReaTHM node shares: parameters as a flat dict, stamps, QoS,
+diagnostics, and a main() wrapper that turns a configuration error into one clear line.
+
+Only node modules import this; the cores never do.
+"""
+from __future__ import annotations
+
+import array
+import math
+import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from reathm_common.params import ParameterError
+
+__all__ = [
+    "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
+    "node_parameters", "stamp_to_seconds", "seconds_to_stamp", "now_seconds",
+    "Diagnostics", "run_node", "quaternion_from_euler", "euler_from_quaternion",
+    "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
+]
+
+#: Every loop topic: reliable, shallow (a late sample is worth less than the next one).
+LOOP_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: The e-stop: the last value reaches late joiners (transient local, DESIGN.md).
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# diagnostic_msgs levels as plain ints (the message field is a byte).
+OK, WARN, ERROR, STALE = (int.from_bytes(level, "little") for level in (
+    DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, array.array):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    return value
+
+
+def node_parameters(node: Node) -> dict[str, Any]:
+    """All parameters of ``node`` (declared from the parameter files and ``-p``) as a flat
+    ``{dotted.name: python value}`` dict, the input of every core's ``*_from_params``."""
+    names = node.list_parameters([], 0).names
+    return {parameter.name: _plain(parameter.value)
+            for parameter in node.get_parameters(names) if parameter.name not in ("use_sim_time", "start_type_description_service")}
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    whole = int(seconds // 1)
+    nanoseconds = int(round((seconds - whole) * 1e9))
+    if nanoseconds >= 1_000_000_000:
+        whole, nanoseconds = whole + 1, nanoseconds - 1_000_000_000
+    return Time(sec=whole, nanosec=nanoseconds)
+
+
+def now_seconds(node: Node) -> float:
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus of this node on /diagnostics: at ``period`` seconds and at
+    once whenever the level or message changes, so a fault is never only in a log."""
+
+    def __init__(self, node: Node, name: str, period: float = 1.0):
+        self._node = node
+        self._name = name
+        self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._level = OK
+        self._message = "starting"
+        self._values: dict[str, str] = {}
+        node.create_timer(period, self._publish)
+
+    @property
+    def level(self) -> int:
+        return self._level
+
+    def report(self, level: int, message: str, values: Mapping[str, Any] | None = None) -> None:
+        changed = (level != self._level) or (message != self._message)
+        self._level, self._message = level, message
+        if values is not None:
+            self._values.update({key: str(value) for key, value in values.items()})
+        if changed:
+            logger = self._node.get_logger()  # one call site per severity (rclpy requires it)
+            if level == OK:
+                logger.info(message)
+            elif level == WARN:
+                logger.warning(message)
+            else:
+                logger.error(message)
+            self._publish()
+
+    def update_values(self, values: Mapping[str, Any]) -> None:
+        self._values.update({key: str(value) for key, value in values.items()})
+
+    def _publish(self) -> None:
+        status = DiagnosticStatus(
+            level=bytes([self._level]), name=f"{self._node.get_name()}: {self._name}",
+            message=self._message, hardware_id=self._node.get_fully_qualified_name(),
+            values=[KeyValue(key=key, value=value) for key, value in self._values.items()])
+        array_msg = DiagnosticArray(status=[status])
+        array_msg.header.stamp = self._node.get_clock().now().to_msg()
+        self._publisher.publish(array_msg)
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin until shutdown (SIGINT or SIGTERM) or until the node
+    sets ``finished`` (its ``exit_code``, default 0, is then the process's).
+
+    Spins rclpy's EventsExecutor: measured here (200 Hz ping-pong between two processes) it
+    halves the CPU per message and cuts the round-trip p99 from 3.6 ms to 0.6 ms against the
+    SingleThreadedExecutor; the graph tests run every node on it.
+
+    A configuration error ends the process at start-up with exit code 2 and one line naming
+    the offending key."""
+    try:
+        rclpy.init(args=args if args is not None else sys.argv)
+    except RCLError as error:  # rcl could not parse a --params-file or a -p argument
+        print(f"configuration error: {str(error).split(', at /')[0]}", file=sys.stderr, flush=True)
+        return 2
+    node = None
+    executor = EventsExecutor()
+    try:
+        node = make_node()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as error:
+        print(f"configuration error: {error}", file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        if rclpy.ok(context=node.context if node is not None else None):
+            raise
+        # A callback was still running when SIGTERM/SIGINT shut the context down.
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return int(getattr(node, "exit_code", 0))
+
+
+# --- wire formats: pose and wrench vectors <-> geometry_msgs -----------------------------------
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of R = R_z(yaw) R_y(pitch) R_x(roll) (thesis eq. 2.1, REP-103 roll-pitch-yaw)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def euler_from_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw), the zyx Euler angles of the thesis, of a unit quaternion."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def pose_from_message(message: PoseStamped) -> np.ndarray:
+    """eta = (x, y, z, roll, pitch, yaw) of a PoseStamped (NaN passes through for the cores to
+    reject)."""
+    position, orientation = message.pose.position, message.pose.orientation
+    roll, pitch, yaw = euler_from_quaternion(orientation.x, orientation.y, orientation.z, orientation.w)
+    return np.array([position.x, position.y, position.z, roll, pitch, yaw])
+
+
+def pose_message(pose: np.ndarray, stamp_seconds: float, frame_id: str = "basin") -> PoseStamped:
+    message = PoseStamped()
+    message.header.stamp = seconds_to_stamp(stamp_seconds)
+    message.header.frame_id = frame_id
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = (float(v) for v in pose[:3])
+    q = quaternion_from_euler(float(pose[3]), float(pose[4]), float(pose[5]))
+    (message.pose.orientation.x, message.pose.orientation.y,
+     message.pose.orientation.z, message.pose.orientation.w) = q
+    return message
+
+
+def wrench_from_message(message: WrenchStamped) -> np.ndarray:
+    """w = (Fx, Fy, Fz, Mx, My, Mz) of a WrenchStamped."""
+    force, torque = message.wrench.force, message.wrench.torque
+    return np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
+
+
+def wrench_message(wrench: np.ndarray, header) -> WrenchStamped:
+    """A WrenchStamped carrying ``header`` on (the stamp of the pose behind it)."""
+    message = WrenchStamped(header=header)
+    (message.wrench.force.x, message.wrench.force.y, message.wrench.force.z,
+     message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z) = (float(v) for v in wrench)
+    return message

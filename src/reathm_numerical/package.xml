@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>reathm_numerical</name>
+  <version>0.1.0</version>
+  <description>Numerical substructure (mooring models, excitation) and delay compensation by polynomial prediction for ReaTHM testing.</description>
+  <maintainer email="reathm-cdpr@ntnu.no">ReaTHM-CDPR developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>reathm_common</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

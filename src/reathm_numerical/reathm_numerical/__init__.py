@@ -1,0 +1,1 @@
+"""Numerical substructure (mooring models, excitation) and delay compensation by polynomial prediction for ReaTHM testing."""

@@ -1,0 +1,85 @@
+"""Build the numerical substructure and the load-reference predictor from flat parameters.
+
+Keys (ROS 2 dotted parameter names, e.g. from ``config/experiments/*.yaml``)::
+
+    numerical:
+      mooring:
+        model: linear                  # only C-2 eq. (1) for now
+        stiffness: [16.0, 30.0, 12.0]  # k_x N/m, k_y N/m, k_psi N m/rad (C-2 Fig. 9)
+      excitation:                      # C-2 eq. (13); optional, off by default
+        enabled: false
+        frequency: 0.2                 # w0, Hz
+        amplitude: [1.0, 1.0, 0.5]     # N, N, N m
+        phase: [0.0, 0.0, 0.0]         # rad (default zeros)
+    load_reference:                    # J-3 III-4 applied to w_I
+      window: 23                       # N (default 23)
+      order: 3                         # p (default 3)
+      sample_period: 0.005             # T, s
+      horizon: 0.03                    # tau_pred, s
+      gap_factor: 1.5                  # optional; reset on gaps above gap_factor * T
+      weight_offset: 0.015             # optional, s
+      weight_scale: 0.02               # optional, s^2
+
+Every problem raises :class:`reathm_common.params.ParameterError` naming the dotted key.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from reathm_common.params import (
+    ParameterError,
+    get_bool,
+    get_choice,
+    get_float,
+    get_float_array,
+    get_int,
+    get_positive_float,
+)
+
+from reathm_numerical.delay_compensation import LoadReferencePredictor
+from reathm_numerical.excitation import HarmonicExcitation
+from reathm_numerical.mooring import LinearMooring
+from reathm_numerical.prediction import J3_WEIGHT_OFFSET, J3_WEIGHT_SCALE
+from reathm_numerical.substructure import NumericalSubstructure
+
+__all__ = ["substructure_from_params", "load_reference_from_params", "MOORING_MODELS"]
+
+#: Mooring models that ``numerical.mooring.model`` may name.
+MOORING_MODELS = ("linear",)
+
+
+def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure:
+    """The :class:`NumericalSubstructure` of the ``numerical.*`` keys (module docstring)."""
+    get_choice(params, "numerical.mooring.model", MOORING_MODELS, "linear")
+    key = "numerical.mooring.stiffness"
+    stiffness = get_float_array(params, key, length=3)
+    for index, value in enumerate(stiffness):
+        if value < 0.0:
+            raise ParameterError(f"{key}[{index}]", f"must be >= 0, got {value}")
+    mooring = LinearMooring(tuple(stiffness))
+    excitation = None
+    if get_bool(params, "numerical.excitation.enabled", False):
+        excitation = HarmonicExcitation(
+            frequency=get_positive_float(params, "numerical.excitation.frequency"),
+            amplitude=tuple(get_float_array(params, "numerical.excitation.amplitude", length=3)),
+            phase=tuple(get_float_array(params, "numerical.excitation.phase", [0.0, 0.0, 0.0],
+                                        length=3)),
+        )
+    return NumericalSubstructure(mooring=mooring, excitation=excitation)
+
+
+def load_reference_from_params(params: Mapping[str, Any]) -> LoadReferencePredictor:
+    """The :class:`LoadReferencePredictor` of the ``load_reference.*`` keys."""
+    order = get_int(params, "load_reference.order", 3, minimum=0)
+    window = get_int(params, "load_reference.window", 23, minimum=order + 1)
+    sample_period = get_positive_float(params, "load_reference.sample_period")
+    horizon = get_float(params, "load_reference.horizon", minimum=0.0)
+    gap_factor = get_float(params, "load_reference.gap_factor", 1.5)
+    if gap_factor <= 1.0:
+        raise ParameterError("load_reference.gap_factor", f"must be > 1, got {gap_factor}")
+    weight_offset = get_float(params, "load_reference.weight_offset", J3_WEIGHT_OFFSET)
+    weight_scale = get_positive_float(params, "load_reference.weight_scale", J3_WEIGHT_SCALE)
+    return LoadReferencePredictor(window=window, order=order, sample_period=sample_period,
+                                  horizon=horizon, gap_factor=gap_factor,
+                                  weight_offset=weight_offset, weight_scale=weight_scale)

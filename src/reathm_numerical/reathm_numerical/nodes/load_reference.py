@@ -1,0 +1,54 @@
+"""load_reference: delay compensation w_I -> w_ref by polynomial forward prediction
+(J-3 III-4 eqs. 14-16 applied to the load, thesis 2.2.3 "Delay and Delay Compensation").
+
+Subscribes /reathm/load/numerical, publishes /reathm/load/reference with the same stamp.
+"""
+from __future__ import annotations
+
+import sys
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+
+from reathm_common.ros import (
+    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, run_node, stamp_to_seconds,
+    wrench_from_message, wrench_message,
+)
+from reathm_numerical.config import load_reference_from_params
+
+
+class LoadReferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("load_reference", allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        self._predictor = load_reference_from_params(node_parameters(self))
+        self._diagnostics = Diagnostics(self, "delay compensation")
+        self._publisher = self.create_publisher(WrenchStamped, "/reathm/load/reference", LOOP_QOS)
+        self.create_subscription(WrenchStamped, "/reathm/load/numerical", self._on_load, LOOP_QOS)
+        self._rejected = 0
+        self._diagnostics.report(OK, "waiting for w_I", {"horizon_s": self._predictor.horizon})
+
+    def _on_load(self, message: WrenchStamped) -> None:
+        try:
+            reference = self._predictor.push(stamp_to_seconds(message.header.stamp),
+                                             wrench_from_message(message))
+        except ValueError as error:
+            self._rejected += 1
+            self._diagnostics.report(ERROR, f"w_I rejected: {error}", {"rejected": self._rejected})
+            return
+        self._publisher.publish(wrench_message(reference, message.header))
+        if self._predictor.warmed_up:
+            self._diagnostics.report(OK, "predicting w_ref",
+                                     {"horizon_s": self._predictor.horizon,
+                                      "resets": self._predictor.reset_count,
+                                      "rejected": self._rejected})
+        else:
+            self._diagnostics.report(OK, "warming up (w_ref = w_I until the window is full)")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(LoadReferenceNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

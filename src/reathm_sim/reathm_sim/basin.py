@@ -1,0 +1,377 @@
+"""The simulated basin: everything physical in a ReaTHM test of a moored platform.
+
+One :class:`BasinSimulation` holds
+
+- the hybrid platform: the 3-DOF vessel of eq. 2.6 (:mod:`reathm_sim.platform`) loaded only by
+  its n cables; cable i pulls with its true force f_i along u_i at the anchor E_i, so the load
+  is the wrench of eq. 2.4, w = sum_i f_i [u_i; r_i^a x u_i] (forces in {a}, moments about
+  O^b), of which the 3-DOF model takes Fx, Fy and Mz;
+- n winch plants (:mod:`reathm_sim.winch_plant`, J-3 eqs. 1-5) at the rig geometry, with true
+  parameters = nominal rig values with the configured errors; cable lengths, directions and
+  lever arms come from :func:`reathm_allocation.kinematics.cable_vectors`;
+- a load cell per cable (eq. 2.8), shaft/drum encoders, and the motion capture
+  (rate, noise, delay; :mod:`reathm_sim.sensors`);
+- the ideal unpartitioned twin: the same platform model loaded by ``ideal_load(time, pose6)``
+  (e.g. :meth:`reathm_numerical.substructure.NumericalSubstructure.load`), exactly and
+  without delay. The difference between the two poses is the error the hybrid loop makes.
+
+Time is simulation seconds from 0 on a fixed grid t = k * step (step <= 1 ms). Integration:
+RK4 for both platforms; inside a step the winch forces are re-evaluated at every RK4 stage
+from the stage pose and velocity (so the delay-induced and damping forces act within the
+step), while the cable acceleration needed for the drum-inertia term of J-3 eq. (4) is the
+finite difference of the cable length rate over the previous step (an explicit one-step lag;
+the drum inertia's equivalent mass I_w / r^2 is a few per cent of the platform's at most).
+
+Start: both platforms are held at ``initial_pose`` at rest and each drive holds the shaft angle
+that gives ``initial_pretension`` there. :meth:`release` frees both at the same instant.
+
+Typical use (the simulator node maps sim time to the ROS clock)::
+
+    sim = BasinSimulation(config, rig, substructure.load)
+    sim.command(cable_index, time, shaft_angle)      # theta_c received at `time`
+    sim.advance_to(time)
+    sim.pop_pose_samples()                           # [(acquisition_time, pose6)], delayed
+    sim.winch_readings()                             # encoders, load cells, true forces
+    sim.release()
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from reathm_allocation.kinematics import MINIMUM_CABLE_LENGTH, KinematicsError, cable_vectors
+from reathm_common.rig import Rig
+from reathm_sim.platform import PlatformModel, PlatformParameters
+from reathm_sim.sensors import (
+    Encoder,
+    LoadCell,
+    LoadCellParameters,
+    MotionCapture,
+    MotionCaptureParameters,
+    PoseSample,
+)
+from reathm_sim.winch_plant import WinchPlant, WinchPlantErrors
+
+__all__ = ["BasinConfig", "BasinSimulation", "WinchReading", "IdealLoad", "MAX_STEP"]
+
+#: ideal_load(time [s], pose6) -> wrench6 [Fx, Fy, Fz, Mx, My, Mz] in {a}, moments about O^b.
+IdealLoad = Callable[[float, np.ndarray], np.ndarray]
+
+#: The largest internal integration step allowed, s.
+MAX_STEP = 0.001
+
+_PLANAR = (0, 1, 5)
+
+
+@dataclass(frozen=True)
+class BasinConfig:
+    """Everything the simulator needs besides the rig (see :mod:`reathm_sim.config`).
+
+    Attributes:
+        platform: inertia and damping of the platform (eq. 2.6).
+        step: internal integration step, s (0 < step <= 1 ms).
+        publish_rate: rate at which the node publishes winch states, Hz (node use only).
+        seed: seed of every random stream (load cells, motion capture).
+        initial_pose: (x [m], y [m], yaw [rad]) at which both platforms are held until release.
+        initial_pretension: cable tension the drives hold at start, N; None = rig safe_pretension.
+        winch: the true winch plants relative to the rig's nominal values.
+        load_cell: eq. 2.8 coefficients, the same for every cable (independent noise).
+        mocap: motion-capture rate, delay and noise.
+        encoder_counts: counts per revolution of the shaft and drum encoders (0 = ideal).
+    """
+
+    platform: PlatformParameters
+    step: float = MAX_STEP
+    publish_rate: float = 200.0
+    seed: int = 0
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_pretension: float | None = None
+    winch: WinchPlantErrors = field(default_factory=WinchPlantErrors)
+    load_cell: LoadCellParameters = field(default_factory=LoadCellParameters)
+    mocap: MotionCaptureParameters = field(default_factory=MotionCaptureParameters)
+    encoder_counts: int = 0
+
+    def __post_init__(self) -> None:
+        step = float(self.step)
+        if not math.isfinite(step) or step <= 0.0 or step > MAX_STEP + 1e-15:
+            raise ValueError(f"step must be in (0, {MAX_STEP}] s, got {self.step}")
+        if not math.isfinite(self.publish_rate) or self.publish_rate <= 0.0:
+            raise ValueError(f"publish_rate must be > 0 Hz, got {self.publish_rate}")
+        pose = np.asarray(self.initial_pose, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"initial_pose must be 3 finite numbers (x, y, yaw), "
+                             f"got {self.initial_pose!r}")
+        if self.initial_pretension is not None and (
+                not math.isfinite(self.initial_pretension) or self.initial_pretension <= 0.0):
+            raise ValueError(f"initial_pretension must be > 0 N, got {self.initial_pretension}")
+
+
+@dataclass(frozen=True)
+class WinchReading:
+    """What the drive and the load cell of one winch report (thesis WinchState)."""
+
+    name: str
+    shaft_angle: float      # theta_s, rad (encoder)
+    drum_angle: float       # theta_w, rad (encoder)
+    drum_velocity: float    # theta_w_dot, rad/s
+    measured_force: float   # f_m, N (load cell, eq. 2.8)
+    true_force: float       # f, N (simulation truth, for logging and tests)
+    slack: bool             # the cable is slack (true force clipped at 0)
+
+
+def _pose6(state: np.ndarray) -> np.ndarray:
+    yaw = (float(state[2]) + math.pi) % (2.0 * math.pi) - math.pi
+    return np.array([state[0], state[1], 0.0, 0.0, 0.0, yaw])
+
+
+class BasinSimulation:
+    """Hybrid platform + winches + sensors, and the ideal unpartitioned twin.
+
+    Args:
+        config: the simulator configuration.
+        rig: the rig (exit points, anchors, nominal winch parameters, cable names).
+        ideal_load: the numerical substructure's load, applied to the twin; None = no load.
+    """
+
+    def __init__(self, config: BasinConfig, rig: Rig, ideal_load: IdealLoad | None = None):
+        self.config = config
+        self.rig = rig
+        self._ideal_load = ideal_load
+        self._step = float(config.step)
+        self._model = PlatformModel(config.platform)
+        self._exit_points = rig.exit_points
+        self._anchors = rig.anchors
+        self._exit_x, self._exit_y = self._exit_points[:, 0].copy(), self._exit_points[:, 1].copy()
+        self._anchor_x, self._anchor_y = self._anchors[:, 0].copy(), self._anchors[:, 1].copy()
+        self._span_z_sq = (self._exit_points[:, 2] - self._anchors[:, 2]) ** 2
+        self._steps_taken = 0
+        self._released = False
+        self._release_time: float | None = None
+        x0, y0, yaw0 = (float(value) for value in config.initial_pose)
+        self._state = np.array([x0, y0, yaw0, 0.0, 0.0, 0.0])
+        self._twin_state = self._state.copy()
+
+        streams = np.random.SeedSequence(config.seed).spawn(rig.cable_count + 1)
+        self._mocap = MotionCapture(config.mocap, np.random.default_rng(streams[0]))
+        self._load_cells = tuple(LoadCell(config.load_cell, np.random.default_rng(stream))
+                                 for stream in streams[1:])
+        self._encoder = Encoder(config.encoder_counts)
+
+        pretension = rig.safe_pretension if config.initial_pretension is None \
+            else config.initial_pretension
+        _, lengths, _ = cable_vectors(_pose6(self._state), self._exit_points, self._anchors)
+        plants = []
+        for winch, length in zip(rig.winches, lengths):
+            parameters = config.winch.apply(winch.drum_radius, winch.drum_radius_growth,
+                                            winch.spring_stiffness, winch.spring_offset)
+            plant = WinchPlant(parameters, cable_length=float(length), drum_angle=0.0, time=0.0)
+            plant.hold(plant.static_shaft_angle(pretension))
+            plants.append(plant)
+        self._plants = tuple(plants)
+        self._length_rates = np.zeros(rig.cable_count)
+        self._length_accelerations = np.zeros(rig.cable_count)
+        self._mocap.sample_interval(0.0, _pose6(self._state), 0.0, _pose6(self._state))
+
+    # ------------------------------------------------------------------ inputs
+    def _cable_index(self, cable: int | str) -> int:
+        if isinstance(cable, str):
+            names = self.rig.cable_names
+            if cable not in names:
+                raise ValueError(f"unknown cable '{cable}' (rig has {list(names)})")
+            return names.index(cable)
+        if isinstance(cable, bool) or not isinstance(cable, (int, np.integer)) \
+                or not 0 <= cable < self.rig.cable_count:
+            raise ValueError(f"cable index must be in [0, {self.rig.cable_count}), got {cable!r}")
+        return int(cable)
+
+    def command(self, cable: int | str, time: float, shaft_angle: float) -> None:
+        """theta_c for ``cable`` (index or name), received by its drive at ``time`` (s).
+
+        The shaft follows it after the servo delay (J-3 eq. 1). Raises ValueError for an
+        unknown cable, a non-finite value or a time before that cable's previous command.
+        """
+        self._plants[self._cable_index(cable)].command(time, shaft_angle)
+
+    def release(self) -> None:
+        """Free both platforms (hybrid and twin) at the current time. Idempotent."""
+        if not self._released:
+            self._released = True
+            self._release_time = self.time
+
+    # ------------------------------------------------------------------ dynamics
+    def _cable_kinematics(self, state: np.ndarray):
+        """Cable geometry (eq. 2.4) and length rates at a planar state (x, y, psi, u, v, r).
+
+        The platform only moves in the plane (z = roll = pitch = 0), so p_e = p + R_z(psi) r^b
+        and this is :func:`reathm_allocation.kinematics.cable_vectors` at that pose, written
+        out for the 1 ms hot path (a test checks the two agree). Returns the planar components
+        (unit_x, unit_y, lengths, lever_x, lever_y, rates), each of shape (n,).
+        """
+        x, y, psi, u, v, r = state.tolist()
+        c, s = math.cos(psi), math.sin(psi)
+        lever_x = c * self._anchor_x - s * self._anchor_y
+        lever_y = s * self._anchor_x + c * self._anchor_y
+        span_x = self._exit_x - x - lever_x
+        span_y = self._exit_y - y - lever_y
+        lengths = np.sqrt(span_x * span_x + span_y * span_y + self._span_z_sq)
+        if lengths.min() < MINIMUM_CABLE_LENGTH:
+            raise KinematicsError(f"a cable has zero length at pose {(x, y, psi)}")
+        unit_x = span_x / lengths
+        unit_y = span_y / lengths
+        # p_e_dot = p_dot + omega x r^a with omega = (0, 0, r); l_dot = -u_i . p_e_dot
+        rates = -(unit_x * (c * u - s * v - r * lever_y) + unit_y * (s * u + c * v + r * lever_x))
+        return unit_x, unit_y, lengths, lever_x, lever_y, rates
+
+    def _hybrid_load(self, time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        unit_x, unit_y, lengths, lever_x, lever_y, rates = self._cable_kinematics(
+            np.concatenate((eta, nu)))
+        forces = np.array([plant.force_value(time, length, rate, accel)
+                           for plant, length, rate, accel in
+                           zip(self._plants, lengths.tolist(), rates.tolist(),
+                               self._length_accelerations.tolist())])
+        force_x = forces * unit_x
+        force_y = forces * unit_y
+        return np.array([force_x.sum(), force_y.sum(),
+                         (lever_x * force_y - lever_y * force_x).sum()])
+
+    def _twin_load(self, time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        if self._ideal_load is None:
+            return np.zeros(3)
+        wrench = np.asarray(self._ideal_load(time, _pose6(np.concatenate((eta, nu)))), dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ValueError(f"ideal_load must return a finite 6-vector, got {wrench!r}")
+        return wrench[list(_PLANAR)]
+
+    def _advance_one_step(self) -> None:
+        time = self.time
+        new_time = (self._steps_taken + 1) * self._step
+        old_pose = _pose6(self._state)
+        if self._released:
+            self._state = self._model.rk4_step(time, self._state, self._step, self._hybrid_load)
+            self._twin_state = self._model.rk4_step(time, self._twin_state, self._step,
+                                                    self._twin_load)
+        _, _, lengths, _, _, rates = self._cable_kinematics(self._state)
+        self._length_accelerations = (rates - self._length_rates) / self._step
+        self._length_rates = rates
+        for plant, length, rate, accel in zip(self._plants, lengths, rates,
+                                              self._length_accelerations):
+            plant.step(new_time, float(length), float(rate), float(accel))
+        self._steps_taken += 1
+        self._mocap.sample_interval(time, old_pose, new_time, _pose6(self._state))
+
+    def advance_to(self, time: float) -> float:
+        """Integrate in fixed steps up to the last grid point <= ``time`` and return sim.time.
+
+        A ``time`` in the past does nothing.
+        """
+        time = float(time)
+        if not math.isfinite(time):
+            raise ValueError(f"time must be finite, got {time}")
+        target = math.floor(time / self._step + 1e-6)
+        while self._steps_taken < target:
+            self._advance_one_step()
+        return self.time
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def time(self) -> float:
+        """Simulation time, s (a multiple of the step)."""
+        return self._steps_taken * self._step
+
+    @property
+    def step(self) -> float:
+        return self._step
+
+    @property
+    def released(self) -> bool:
+        return self._released
+
+    @property
+    def release_time(self) -> float | None:
+        return self._release_time
+
+    @property
+    def pose(self) -> np.ndarray:
+        """True pose of the hybrid platform, (x, y, z, roll, pitch, yaw), yaw in [-pi, pi)."""
+        return _pose6(self._state)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Body-frame velocity nu of the hybrid platform, (u, v, w, p, q, r) (w = p = q = 0)."""
+        return np.array([self._state[3], self._state[4], 0.0, 0.0, 0.0, self._state[5]])
+
+    @property
+    def twin_pose(self) -> np.ndarray:
+        """Pose of the ideal unpartitioned twin, as :attr:`pose`."""
+        return _pose6(self._twin_state)
+
+    @property
+    def twin_velocity(self) -> np.ndarray:
+        """Body-frame velocity of the twin, as :attr:`velocity`."""
+        s = self._twin_state
+        return np.array([s[3], s[4], 0.0, 0.0, 0.0, s[5]])
+
+    @property
+    def platform_model(self) -> PlatformModel:
+        return self._model
+
+    @property
+    def plants(self) -> tuple[WinchPlant, ...]:
+        """The true winch plants, in rig order (read their state; command via :meth:`command`)."""
+        return self._plants
+
+    @property
+    def load_cells(self) -> tuple[LoadCell, ...]:
+        return self._load_cells
+
+    @property
+    def cable_forces(self) -> np.ndarray:
+        """True cable tensions f, N, in rig order."""
+        return np.array([plant.force for plant in self._plants])
+
+    def cable_wrench(self) -> np.ndarray:
+        """True cable wrench on the hybrid platform, eq. 2.4 w = W(eta) f, shape (6,)."""
+        unit_vectors, _, lever_arms = cable_vectors(self.pose, self._exit_points, self._anchors)
+        forces = self.cable_forces
+        return np.concatenate((unit_vectors.T @ forces,
+                               np.cross(lever_arms, unit_vectors).T @ forces))
+
+    def winch_readings(self) -> list[WinchReading]:
+        """Per cable, in rig order: encoder angles, drum velocity, load-cell and true force.
+
+        Each call draws new load-cell noise.
+        """
+        readings = []
+        for name, plant, cell in zip(self.rig.cable_names, self._plants, self._load_cells):
+            readings.append(WinchReading(
+                name=name,
+                shaft_angle=self._encoder.read(plant.shaft_angle),
+                drum_angle=self._encoder.read(plant.drum_angle),
+                drum_velocity=plant.drum_velocity,
+                measured_force=cell.measure(plant.force, self.time),
+                true_force=plant.force,
+                slack=plant.slack,
+            ))
+        return readings
+
+    def tare_load_cells(self, reference_forces: Sequence[float] | None = None,
+                        samples: int = 100) -> np.ndarray:
+        """Tare every load cell at the current true tension (C-2 3.3 re-synchronisation).
+
+        ``reference_forces`` are the tensions the operator believes act (default: the true
+        ones). Returns the offsets, N.
+        """
+        forces = self.cable_forces
+        references = forces if reference_forces is None else np.asarray(reference_forces, float)
+        if references.shape != forces.shape:
+            raise ValueError(f"reference_forces must have {forces.size} values")
+        return np.array([cell.tare(float(force), float(reference), self.time, samples)
+                         for cell, force, reference in zip(self._load_cells, forces, references)])
+
+    def pop_pose_samples(self) -> list[PoseSample]:
+        """Motion-capture samples delivered (acquisition_time + delay <= time) since the last
+        call, oldest first; each carries its acquisition time."""
+        return self._mocap.pop_delivered(self.time)

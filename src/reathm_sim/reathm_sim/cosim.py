@@ -1,0 +1,500 @@
+"""In-process co-simulation of the J-3 tests on the simulated 1-DOF rig: ``reathm-cosim``.
+
+    reathm-cosim config/scenarios/test_09_controller_comparison.yaml --out test_09.json
+
+composes, with no DDS in between, the very objects the real-time graph runs: the winch force
+controller core (:class:`reathm_winch_driver.controllers.WinchForceController`) and the rig
+(:class:`reathm_sim.one_dof_rig.OneDofRig`, full J-3 actuator model). Every control cycle
+(T_d = ``winch_controller.control_period``, 5 ms) at t_k:
+
+1. the encoders and the load cell of actuator 1 are sampled (theta_w, theta_s, f_m);
+2. the controller observes them and computes theta_c for f_c(t_k);
+3. theta_c reaches the drive at the end of the cycle, t_k + T_d (control cycle delay tau_cc,
+   J-3 III-1) plus any artificial delay tau_add of the scenario, then the servo delay tau_cs;
+4. actuator 2 gets theta_c2(t_k) of the prescribed trajectory (configuration 2);
+5. the rig is integrated to t_k + T_d.
+
+The result is written as JSON: per run and phase the bias-adjusted mean absolute force
+tracking error MAE* of J-3 eq. (6), with f' the measured force low-passed at 10 Hz
+(second-order Butterworth, phase-free), per trajectory (or target) cycle and per period of a
+sweep; the prediction horizon against the plant's delay; the spring estimates against the
+true (drifting) spring; the Remark 1 delay check; and ``checks`` comparing these with the
+claims of J-3 section V.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time as wall_clock
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from reathm_common.params import ParameterError, get_float, get_str, load_parameter_file, load_parameter_files
+from reathm_common.rig import Rig, rig_from_params
+from scipy.signal import butter, filtfilt
+
+from reathm_sim.one_dof_rig import OneDofRig, OneDofRigParameters, one_dof_rig_parameters_from_params
+from reathm_sim.scenarios import RunPlan, Scenario, scenario_from_params
+from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig, controller_config_from_params
+from reathm_winch_driver.controllers import WinchForceController
+
+__all__ = ["RunLog", "load_scenario_parameters", "simulate_run", "analyse_run", "run_scenario",
+           "mae_star", "lowpass", "main"]
+
+#: Post-processing low-pass of J-3 eq. (6), Hz.
+MAE_FILTER_CUTOFF = 10.0
+
+
+def mae_star(errors: np.ndarray) -> float:
+    """Bias-adjusted mean absolute error, J-3 eq. (6): mean |e_k - b_0|, b_0 = mean e_k."""
+    errors = np.asarray(errors, dtype=float)
+    if errors.size == 0:
+        return math.nan
+    return float(np.mean(np.abs(errors - errors.mean())))
+
+
+def lowpass(signal: np.ndarray, sample_period: float, cutoff: float = MAE_FILTER_CUTOFF) -> np.ndarray:
+    """Phase-free second-order Butterworth low-pass (filtfilt), as in J-3 post-processing."""
+    numerator, denominator = butter(2, cutoff, fs=1.0 / sample_period)
+    return filtfilt(numerator, denominator, np.asarray(signal, dtype=float))
+
+
+@dataclass
+class RunLog:
+    """Every control cycle of one run."""
+
+    plan: RunPlan
+    sample_period: float
+    time: np.ndarray
+    target_force: np.ndarray
+    measured_force: np.ndarray
+    true_force: np.ndarray
+    drum_angle: np.ndarray
+    drum_velocity: np.ndarray
+    position: np.ndarray
+    shaft_angle_command: np.ndarray
+    prediction_horizon: np.ndarray
+    spring_stiffness: np.ndarray
+    spring_offset: np.ndarray
+    true_spring_stiffness: np.ndarray
+    true_spring_offset: np.ndarray
+    model_coefficients: np.ndarray         # (N, 4)
+    phase_index: np.ndarray                # int, index into plan.phase_controllers
+    safe_mode: np.ndarray                  # bool
+    added_delay: np.ndarray
+    final_estimates: dict[str, Any]
+    wall_time: float
+
+
+def load_scenario_parameters(path: str | Path) -> dict[str, Any]:
+    """The scenario's parameters: ``cosim.rig_file`` (relative to the scenario) first, then the
+    scenario file itself, which overrides it (as repeated ``--params-file`` would)."""
+    path = Path(path)
+    scenario = load_parameter_file(path)
+    rig_file = get_str(scenario, "cosim.rig_file")
+    rig_path = (path.parent / rig_file) if not Path(rig_file).is_absolute() else Path(rig_file)
+    if not rig_path.exists():
+        raise ParameterError("cosim.rig_file", f"file not found: {rig_path}")
+    return load_parameter_files([rig_path, path])
+
+
+def _controller_config(params: Mapping[str, Any], winch: str, plan: RunPlan) -> WinchControllerConfig:
+    config = controller_config_from_params(params, winch)
+    if plan.spring_estimator_mode is not None:
+        config = replace(config, spring_estimator=replace(config.spring_estimator,
+                                                          mode=plan.spring_estimator_mode))
+    if plan.model_estimator_mode is not None:
+        config = replace(config, model_estimator=replace(config.model_estimator,
+                                                         mode=plan.model_estimator_mode))
+    return replace(config, controller=plan.phase_controllers[0])
+
+
+def simulate_run(params: Mapping[str, Any], scenario: Scenario, plan: RunPlan,
+                 rig: Rig | None = None, rig_parameters: OneDofRigParameters | None = None,
+                 winch: str | None = None) -> RunLog:
+    """Simulate one run of the scenario (deterministic for a given ``cosim.seed``)."""
+    rig = rig or rig_from_params(params)
+    rig_parameters = rig_parameters or one_dof_rig_parameters_from_params(params)
+    winch = winch or get_str(params, "cosim.winch", rig.cable_names[0])
+    config = _controller_config(params, winch, plan)
+    period = config.control_period
+    rng = np.random.default_rng(scenario.seed)
+    second = next((name for name in rig.cable_names if name != winch), winch)
+    rig_model = OneDofRig(rig_parameters, rig, rng, winch_names=(winch, second))
+    controller = WinchForceController(config)
+    moving = rig_parameters.configuration == 2
+
+    boundaries = np.cumsum(plan.phase_durations)
+    count = int(round(boundaries[-1] / period))
+    log = {name: np.empty(count) for name in (
+        "time", "target_force", "measured_force", "true_force", "drum_angle", "drum_velocity",
+        "position", "shaft_angle_command", "prediction_horizon", "spring_stiffness",
+        "spring_offset", "true_spring_stiffness", "true_spring_offset", "added_delay")}
+    coefficients = np.empty((count, 4))
+    phase_index = np.empty(count, dtype=np.int16)
+    safe_mode = np.empty(count, dtype=bool)
+    phase = -1
+    rest_angle = rig_model.actuator_2_rest_angle
+    started = wall_clock.perf_counter()
+    for k in range(count):
+        time = k * period
+        while phase + 1 < len(boundaries) and (phase < 0 or time >= boundaries[phase] - 1e-9):
+            phase += 1
+            controller.select(plan.phase_controllers[phase])
+            adaptive = plan.phase_adaptive[phase]
+            if adaptive is not None:
+                controller.set_adaptive_horizon(adaptive)
+        sample = rig_model.sample()
+        controller.observe(time, sample.drum_angle, sample.shaft_angle, sample.measured_force)
+        target = scenario.target_force(time)
+        output = controller.command(time, target)
+        added = scenario.added_delay(time)
+        if math.isfinite(output.shaft_angle_command):
+            rig_model.command(time + period + added, output.shaft_angle_command)
+        if moving:
+            rig_model.command_actuator_2(time, rest_angle + scenario.trajectory.offset_from_rest(time))
+        log["time"][k] = time
+        log["target_force"][k] = target
+        log["measured_force"][k] = sample.measured_force
+        log["true_force"][k] = sample.true_force
+        log["drum_angle"][k] = sample.drum_angle
+        log["drum_velocity"][k] = sample.drum_velocity
+        log["position"][k] = sample.position
+        log["shaft_angle_command"][k] = output.shaft_angle_command
+        log["prediction_horizon"][k] = output.prediction_horizon
+        log["spring_stiffness"][k] = output.spring_stiffness
+        log["spring_offset"][k] = output.spring_offset
+        log["true_spring_stiffness"][k] = rig_model.true_spring_stiffness(time)
+        log["true_spring_offset"][k] = rig_model.true_spring_offset(time)
+        log["added_delay"][k] = added
+        coefficients[k] = output.model_coefficients
+        phase_index[k] = phase
+        safe_mode[k] = output.safe_mode
+        rig_model.advance(period)
+    wall_time = wall_clock.perf_counter() - started
+    estimates = controller.estimates()
+    final = {
+        "spring_status": estimates.spring_status,
+        "estimated_spring_stiffness": estimates.estimated_spring_stiffness,
+        "estimated_spring_offset": estimates.estimated_spring_offset,
+        "model_status": estimates.model_status,
+        "estimated_model_coefficients": list(estimates.estimated_model_coefficients),
+        "estimated_viscous_damping": estimates.estimated_viscous_damping,
+        "delay_status": estimates.delay_status,
+        "drum_to_shaft_delay_eq18": estimates.drum_to_shaft_delay,
+        "command_to_shaft_delay_eq18": estimates.command_to_shaft_delay,
+        "force_error_delay_eq19": estimates.force_error_delay,
+        "raw_prediction_horizon": estimates.raw_prediction_horizon,
+    }
+    return RunLog(plan=plan, sample_period=period, model_coefficients=coefficients,
+                  phase_index=phase_index, safe_mode=safe_mode, final_estimates=final,
+                  wall_time=wall_time, **log)
+
+
+# ---------------------------------------------------------------------- analysis
+def _windows(scenario: Scenario, rig_parameters: OneDofRigParameters, time: np.ndarray
+             ) -> tuple[np.ndarray, str]:
+    """A cycle index per sample: trajectory cycles when the end effector moves, else target
+    force cycles, else 10 s blocks."""
+    if rig_parameters.configuration == 2 and scenario.trajectory.amplitude > 0.0:
+        sweep = scenario.trajectory.sweep
+        return np.array([sweep.cycle_index(t) for t in time]), "trajectory"
+    if scenario.target_force.amplitude > 0.0:
+        sweep = scenario.target_force.sweep
+        return np.array([sweep.cycle_index(t) if t >= sweep.start_time else -1 for t in time]), \
+            "target_force"
+    return np.floor(time / 10.0).astype(int), "10 s blocks"
+
+
+def _harmonic_amplitude(signal: np.ndarray, phase: np.ndarray) -> float:
+    """Amplitude of the component of ``signal`` at the phase's frequency (least squares)."""
+    design = np.column_stack([np.ones_like(phase), np.sin(phase), np.cos(phase)])
+    beta, *_ = np.linalg.lstsq(design, signal, rcond=None)
+    return float(math.hypot(beta[1], beta[2]))
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None
+
+
+def analyse_run(log: RunLog, scenario: Scenario, rig_parameters: OneDofRigParameters,
+                settle_time: float = 10.0, spring_estimator_mode: str | None = None
+                ) -> dict[str, Any]:
+    """Metrics of one run (see the module docstring)."""
+    period = log.sample_period
+    filtered = lowpass(log.measured_force, period)
+    filtered_true = lowpass(log.true_force, period)
+    error = filtered - log.target_force
+    error_true = filtered_true - log.target_force
+    time = log.time
+    valid = (time >= scenario.warmup) & ~log.safe_mode
+    cycles, cycle_kind = _windows(scenario, rig_parameters, time)
+    plan = log.plan
+    boundaries = np.concatenate(([0.0], np.cumsum(plan.phase_durations)))
+    phases = []
+    for index, controller in enumerate(plan.phase_controllers):
+        in_phase = valid & (log.phase_index == index)
+        settled = in_phase & (time >= boundaries[index] + settle_time)
+        per_cycle = []
+        for cycle in np.unique(cycles[in_phase]):
+            if cycle < 0:
+                continue
+            mask = in_phase & (cycles == cycle)
+            if mask.sum() < 10:
+                continue
+            per_cycle.append({"start": float(time[mask][0]), "end": float(time[mask][-1]),
+                              "mae_star": mae_star(error[mask]),
+                              "mae_star_true_force": mae_star(error_true[mask]),
+                              "mae": float(np.mean(np.abs(error[mask])))})
+        phases.append({
+            "controller": controller,
+            "start": float(boundaries[index]), "end": float(boundaries[index + 1]),
+            "settle_time": settle_time,
+            "mae_star": mae_star(error[settled]),
+            "mae_star_true_force": mae_star(error_true[settled]),
+            "mae": float(np.mean(np.abs(error[settled]))) if settled.any() else None,
+            "max_abs_error": float(np.max(np.abs(error[settled]))) if settled.any() else None,
+            "max_abs_error_bias_adjusted": (float(np.max(np.abs(error[settled] - error[settled].mean())))
+                                            if settled.any() else None),
+            "per_cycle": per_cycle,
+        })
+    result: dict[str, Any] = {
+        "name": plan.name,
+        "spring_estimator_mode": spring_estimator_mode or plan.spring_estimator_mode,
+        "model_estimator_mode": plan.model_estimator_mode,
+        "cycle_kind": cycle_kind,
+        "phases": phases,
+        "final_estimates": log.final_estimates,
+        "wall_time": log.wall_time,
+        "simulated_time": float(time[-1] + period),
+        "safe_mode_cycles": int(log.safe_mode.sum()),
+    }
+    sweep = scenario.trajectory.sweep
+    if rig_parameters.configuration == 2 and len(sweep.periods) > 1:
+        steps = np.array([sweep.step_index(t) for t in time])
+        result["per_period"] = [
+            {"period": float(sweep.periods[step]),
+             "mae_star": mae_star(error[valid & (steps == step)]),
+             "mae_star_true_force": mae_star(error_true[valid & (steps == step)])}
+            for step in range(len(sweep.periods)) if (valid & (steps == step)).sum() > 10]
+    # Horizon and spring estimates, once a second.
+    stride = max(1, int(round(1.0 / period)))
+    result["timeline"] = {
+        "time": time[::stride].tolist(),
+        "prediction_horizon": log.prediction_horizon[::stride].tolist(),
+        "spring_stiffness": log.spring_stiffness[::stride].tolist(),
+        "true_spring_stiffness": log.true_spring_stiffness[::stride].tolist(),
+        "spring_offset": log.spring_offset[::stride].tolist(),
+        "true_spring_offset": log.true_spring_offset[::stride].tolist(),
+        "model_coefficients": log.model_coefficients[::stride].tolist(),
+        "filtered_error": error[::stride].tolist(),
+    }
+    # Remark 1: error amplitude against the added delay (J-3 Test 5).
+    delays = np.unique(log.added_delay)
+    if rig_parameters.configuration == 2 and scenario.trajectory.amplitude > 0 and len(delays) > 1:
+        trajectory_phase = np.array([scenario.trajectory.sweep.phase(t) for t in time])
+        levels = []
+        for delay in delays:
+            mask = valid & (log.added_delay == delay)
+            start = time[mask][0] + settle_time if mask.any() else 0.0
+            mask &= time >= start
+            if mask.sum() < 100:
+                continue
+            levels.append({"added_delay": float(delay),
+                           "force_error_amplitude": _harmonic_amplitude(error[mask], trajectory_phase[mask]),
+                           "drum_speed_amplitude": _harmonic_amplitude(log.drum_velocity[mask],
+                                                                       trajectory_phase[mask]),
+                           "spring_stiffness": float(np.mean(log.true_spring_stiffness[mask]))})
+        for level in levels:
+            change = level["added_delay"] - levels[0]["added_delay"]
+            level["predicted_increase"] = (change * level["drum_speed_amplitude"]
+                                           * level["spring_stiffness"])
+            level["observed_increase"] = level["force_error_amplitude"] - levels[0]["force_error_amplitude"]
+        result["remark_1"] = levels
+    return result
+
+
+def _true_delays(params: Mapping[str, Any], rig: Rig, rig_parameters: OneDofRigParameters,
+                 winch: str, period: float, added: float) -> dict[str, float]:
+    """The plant's delay from drum sampling to the shaft angle seen at the next samples, and
+    the viscous damping lumped into it (J-3 III-2: c_w,r / k_theta_r = c_w / k_theta)."""
+    nominal = rig.winch(winch)
+    true = rig_parameters.actuator_1.apply(nominal.drum_radius, nominal.drum_radius_growth,
+                                           nominal.spring_stiffness, nominal.spring_offset)
+    pure = math.ceil((period + true.servo_delay + added) / period - 1e-9) * period
+    viscous = true.viscous_damping / true.clockspring_stiffness
+    return {"control_cycle_delay": period, "servo_delay": true.servo_delay, "added_delay": added,
+            "pure_delay": pure, "viscous_equivalent_delay": viscous,
+            "effective_delay": pure + viscous}
+
+
+def _checks(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """The claims of J-3 section V, evaluated on this result."""
+    checks: list[dict[str, Any]] = []
+    runs = result["runs"]
+
+    def phase_mae(run: dict[str, Any]) -> dict[str, float]:
+        return {phase["controller"]: phase["mae_star"] for phase in run["phases"]}
+
+    for run in runs:
+        maes = phase_mae(run)
+        if all(name in maes for name in CONTROLLER_NAMES) and len(run["phases"]) >= 3:
+            ff, pr, mc = (maes[name] for name in CONTROLLER_NAMES)
+            checks.append({"claim": f"{run['name']}: MAE* falls (7) -> (17) -> (21)",
+                           "values": [ff, pr, mc], "passed": bool(ff > pr > mc)})
+            checks.append({"claim": f"{run['name']}: MAE*(7) / MAE*(21) >= 3",
+                           "value": ff / mc, "threshold": 3.0, "passed": bool(ff / mc >= 3.0)})
+    single = {run["phases"][0]["controller"]: run for run in runs if len(run["phases"]) == 1}
+    if all(name in single for name in CONTROLLER_NAMES) and "per_period" in single["feedforward"]:
+        per = {name: [entry["mae_star"] for entry in single[name]["per_period"]] for name in CONTROLLER_NAMES}
+        ordered = [a > b > c for a, b, c in zip(*(per[name] for name in CONTROLLER_NAMES))]
+        totals = {name: single[name]["phases"][0]["mae_star"] for name in CONTROLLER_NAMES}
+        checks.append({"claim": "sweep: MAE* falls (7) -> (17) -> (21) over the whole sweep",
+                       "values": [totals[name] for name in CONTROLLER_NAMES],
+                       "passed": bool(totals["feedforward"] > totals["predictive"] > totals["model_correcting"])})
+        checks.append({"claim": "sweep: share of periods where MAE* falls (7) -> (17) -> (21)",
+                       "value": float(np.mean(ordered)), "passed": bool(np.mean(ordered) >= 0.9)})
+    for run in runs:
+        for phase in run["phases"]:
+            if "max_error_limit" in result and phase["controller"] == "model_correcting":
+                limit = result["max_error_limit"]
+                checks.append({"claim": f"{run['name']}: filtered |f' - f_c| of (21) within {limit} N",
+                               "value": phase["max_abs_error"], "threshold": limit,
+                               "passed": bool(phase["max_abs_error"] is not None
+                                              and phase["max_abs_error"] <= limit)})
+    if "delays" in result:
+        effective = result["delays"]["effective_delay"]
+        for run in runs:
+            horizon = run["timeline"]["prediction_horizon"][-1]
+            if any(phase["controller"] != "feedforward" for phase in run["phases"]) and result.get("adaptive_horizon"):
+                checks.append({"claim": f"{run['name']}: adaptive tau_pred within 1.5 ms of the effective delay",
+                               "value": horizon, "reference": effective,
+                               "passed": bool(abs(horizon - effective) <= 0.0015)})
+    for run in runs:
+        recovery = run.get("drift_recovery")
+        if recovery is None:
+            continue
+        if run["spring_estimator_mode"] == "adapt":
+            checks.append({"claim": f"{run['name']}: online spring estimate recovers the force error "
+                                    "within 60 s after the drift",
+                           "value": recovery["recovery_time"], "threshold": 60.0,
+                           "passed": bool(recovery["recovery_time"] is not None
+                                          and recovery["recovery_time"] <= 60.0)})
+        else:
+            checks.append({"claim": f"{run['name']}: with {run['spring_estimator_mode']} spring values "
+                                    "the drift leaves the error raised (control run)",
+                           "value": recovery["recovery_time"],
+                           "passed": bool(recovery["recovery_time"] is None)})
+    for run in runs:
+        for level in run.get("remark_1", [])[1:]:
+            predicted, observed = level["predicted_increase"], level["observed_increase"]
+            checks.append({"claim": f"{run['name']}: Remark 1, +{level['added_delay'] * 1e3:.0f} ms raises "
+                                    "the error amplitude by tau * speed * k_theta_r",
+                           "value": observed, "reference": predicted,
+                           "passed": bool(abs(observed - predicted) <= 0.25 * abs(predicted))})
+    return checks
+
+
+def _drift_recovery(run: dict[str, Any], rig_parameters: OneDofRigParameters) -> dict[str, Any] | None:
+    """Time after the end of the spring drift until every later cycle's MAE (not bias adjusted:
+    a wrong theta_0 is a bias) is back within 1.5 x its pre-drift median + 0.005 N."""
+    drift = rig_parameters.drift
+    if drift.stiffness_change == 0.0 and drift.offset_change == 0.0:
+        return None
+    cycles = [cycle for phase in run["phases"] for cycle in phase["per_cycle"]]
+    before = [cycle["mae"] for cycle in cycles if cycle["end"] < drift.start]
+    if not before:
+        return None
+    baseline = float(np.median(before))
+    limit = 1.5 * baseline + 0.005
+    after = [cycle for cycle in cycles if cycle["start"] >= drift.end]
+    recovered = None
+    for index, cycle in enumerate(after):
+        if all(later["mae"] <= limit for later in after[index:]):
+            recovered = cycle["start"] - drift.end
+            break
+    peak = max((cycle["mae"] for cycle in cycles if cycle["start"] >= drift.start), default=math.nan)
+    return {"drift_start": drift.start, "drift_end": drift.end, "baseline_mae": baseline,
+            "limit": limit, "peak_mae": peak, "recovery_time": recovered}
+
+
+def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = None) -> dict[str, Any]:
+    """Simulate and analyse every run of the scenario in ``params``; the JSON-ready result."""
+    scenario = scenario_from_params(params)
+    rig = rig_from_params(params)
+    rig_parameters = one_dof_rig_parameters_from_params(params)
+    winch = get_str(params, "cosim.winch", rig.cable_names[0])
+    settle_time = get_float(params, "cosim.settle_time", 10.0, minimum=0.0)
+    plans = [plan for plan in scenario.runs if run_names is None or plan.name in run_names]
+    if not plans:
+        raise ParameterError("cosim.runs", f"none of {list(run_names or [])} is a run of the scenario")
+    runs = []
+    config = controller_config_from_params(params, winch)
+    for plan in plans:
+        log = simulate_run(params, scenario, plan, rig, rig_parameters, winch)
+        analysed = analyse_run(log, scenario, rig_parameters, settle_time,
+                               plan.spring_estimator_mode or config.spring_estimator.mode)
+        recovery = _drift_recovery(analysed, rig_parameters)
+        if recovery is not None:
+            analysed["drift_recovery"] = recovery
+        runs.append(analysed)
+    result: dict[str, Any] = {
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "configuration": rig_parameters.configuration,
+        "control_period": config.control_period,
+        "seed": scenario.seed,
+        "delays": _true_delays(params, rig, rig_parameters, winch, config.control_period,
+                               scenario.added_delay_values[-1]),
+        "adaptive_horizon": bool(config.prediction.adaptive or any(
+            flag for plan in plans for flag in plan.phase_adaptive if flag)),
+        "runs": runs,
+    }
+    if "cosim.max_error_limit" in params:
+        result["max_error_limit"] = get_float(params, "cosim.max_error_limit", minimum=0.0)
+    result["checks"] = _checks(result)
+    return result
+
+
+def _json_ready(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(item) for item in value]
+    if isinstance(value, (np.floating, np.integer)):
+        return _json_ready(value.item())
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``reathm-cosim SCENARIO.yaml --out RESULT.json [--runs a,b]``."""
+    parser = argparse.ArgumentParser(prog="reathm-cosim", description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", help="scenario parameter file (config/scenarios/*.yaml)")
+    parser.add_argument("--out", required=True, help="where to write the JSON result")
+    parser.add_argument("--runs", help="comma-separated run names (default: every run)")
+    arguments = parser.parse_args(argv)
+    try:
+        params = load_scenario_parameters(arguments.scenario)
+        result = run_scenario(params, arguments.runs.split(",") if arguments.runs else None)
+    except (ParameterError, ValueError) as error:
+        print(f"reathm-cosim: {error}", file=sys.stderr)
+        return 2
+    Path(arguments.out).write_text(json.dumps(_json_ready(result), indent=1) + "\n")
+    summary = {"scenario": result["scenario"],
+               "runs": {run["name"]: {phase["controller"]: phase["mae_star"] for phase in run["phases"]}
+                        for run in result["runs"]},
+               "checks_passed": sum(check["passed"] for check in result["checks"]),
+               "checks": len(result["checks"])}
+    print(json.dumps(_json_ready(summary)))
+    return 0 if all(check["passed"] for check in result["checks"]) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

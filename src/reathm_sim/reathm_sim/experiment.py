@@ -1,0 +1,88 @@
+"""The experiment sequence the simulator runs: hold the platform until the loop is closed,
+release it, run for the planned duration, finish.
+
+The loop counts as closed when every winch has been receiving normal (not safe-mode)
+commands, none older than ``command_timeout``, for ``settle_time`` without a break. This is
+an event the simulator observes, not a guessed start-up delay.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from reathm_common.params import ParameterError, get_float
+
+__all__ = ["Phase", "ExperimentPlan", "ExperimentSequencer", "experiment_plan_from_params"]
+
+
+class Phase(enum.Enum):
+    HOLDING = "holding"        # platform held at the initial offset, waiting for the loop
+    RUNNING = "running"        # released
+    FINISHED = "finished"      # ran for the planned duration after release
+    FAILED = "failed"          # the loop never closed within start_timeout
+
+
+@dataclass(frozen=True)
+class ExperimentPlan:
+    duration: float            # s, run time after release
+    settle_time: float = 2.0   # s, closed loop before release
+    start_timeout: float = 60.0   # s, to close the loop after start
+    command_timeout: float = 0.1  # s, a winch whose last command is older is not in the loop
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "settle_time", "start_timeout", "command_timeout"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name} must be a positive number of seconds, got {value}")
+
+
+def experiment_plan_from_params(params: Mapping[str, Any]) -> ExperimentPlan:
+    """``experiment.duration`` (required), ``.settle_time``, ``.start_timeout``,
+    ``.command_timeout`` (seconds)."""
+    values = {"duration": get_float(params, "experiment.duration"),
+              "settle_time": get_float(params, "experiment.settle_time", 2.0),
+              "start_timeout": get_float(params, "experiment.start_timeout", 60.0),
+              "command_timeout": get_float(params, "experiment.command_timeout", 0.1)}
+    for name, value in values.items():
+        if value <= 0.0:
+            raise ParameterError(f"experiment.{name}", f"must be > 0 s, got {value}")
+    return ExperimentPlan(**values)
+
+
+class ExperimentSequencer:
+    """Decides, from the commands the winches receive, when to release and when to stop."""
+
+    def __init__(self, plan: ExperimentPlan, cable_count: int):
+        self.plan = plan
+        self._last_normal_command = [-math.inf] * cable_count
+        self._closed_since: float | None = None
+        self.phase = Phase.HOLDING
+        self.release_time: float | None = None
+
+    def on_command(self, cable_index: int, time: float, safe_mode: bool) -> None:
+        if safe_mode:
+            self._last_normal_command[cable_index] = -math.inf
+        else:
+            self._last_normal_command[cable_index] = time
+
+    def loop_closed(self, time: float) -> bool:
+        return all(time - last <= self.plan.command_timeout for last in self._last_normal_command)
+
+    def update(self, time: float) -> Phase:
+        """Advance the sequence to ``time``; a change to RUNNING means: release now."""
+        if self.phase is Phase.HOLDING:
+            if self.loop_closed(time):
+                if self._closed_since is None:
+                    self._closed_since = time
+                if time - self._closed_since >= self.plan.settle_time:
+                    self.phase, self.release_time = Phase.RUNNING, time
+            else:
+                self._closed_since = None
+                if time >= self.plan.start_timeout:
+                    self.phase = Phase.FAILED
+        elif self.phase is Phase.RUNNING and time - self.release_time >= self.plan.duration:
+            self.phase = Phase.FINISHED
+        return self.phase

@@ -1,0 +1,1 @@
+"""rclpy nodes of reathm_sim: thin wrappers mapping messages onto the cores."""

@@ -1,0 +1,151 @@
+"""basin_sim: everything physical in the loop, in real time (reathm_sim.basin.BasinSimulation).
+
+Publishes at the configured rate (200 Hz): /reathm/platform/pose (motion capture: delayed,
+noisy, stamped with its acquisition time), /reathm/winch/<name>/state (encoders, load cell),
+/reathm/sim/ideal_pose (the ideal unpartitioned twin) and /reathm/sim/cable_forces (the true
+tensions, for logging). Subscribes /reathm/winch/<name>/command: each theta_c reaches its
+drive when it is received. Sim time 0 is the node's start; stamps are ROS time.
+Holds the barge at the initial offset until the loop is closed, releases it, runs for
+experiment.duration and exits. Service ~/tare zeroes the load cells (reathm_msgs/srv/Tare).
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+
+from reathm_common.rig import rig_from_params
+from reathm_common.ros import (
+    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, now_seconds, pose_message,
+    run_node, seconds_to_stamp, stamp_to_seconds,
+)
+from reathm_msgs.msg import CableForces, WinchCommand, WinchState
+from reathm_msgs.srv import Tare
+from reathm_numerical.config import substructure_from_params
+from reathm_sim.basin import BasinSimulation
+from reathm_sim.config import basin_config_from_params
+from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_from_params
+
+
+class BasinSimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("basin_sim", allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        params = node_parameters(self)
+        self._rig = rig_from_params(params)
+        config = basin_config_from_params(params)
+        plan = experiment_plan_from_params(params)
+        substructure = substructure_from_params(params)
+        self._epoch = now_seconds(self)
+        # The twin sees the numerical load at ROS time, like the numerical_substructure node.
+        self._sim = BasinSimulation(config, self._rig,
+                                    lambda time, pose: substructure.load(self._epoch + time, pose))
+        self._sequencer = ExperimentSequencer(plan, self._rig.cable_count)
+        self.finished = False
+        self.exit_code = 0
+        self._rejected_commands = 0
+        self._diagnostics = Diagnostics(self, "basin simulator")
+        self._pose_publisher = self.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+        self._ideal_publisher = self.create_publisher(PoseStamped, "/reathm/sim/ideal_pose", LOOP_QOS)
+        self._forces_publisher = self.create_publisher(CableForces, "/reathm/sim/cable_forces", LOOP_QOS)
+        self._state_publishers = []
+        for index, name in enumerate(self._rig.cable_names):
+            self._state_publishers.append(
+                self.create_publisher(WinchState, f"/reathm/winch/{name}/state", LOOP_QOS))
+            self.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
+                                     lambda message, i=index: self._on_command(i, message), LOOP_QOS)
+        self.create_service(Tare, "~/tare", self._on_tare)
+        self.create_timer(1.0 / config.publish_rate, self._on_tick)
+        self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
+        self._command_age_count = 0
+        self.create_timer(1.0, self._report_command_ages)
+        self._diagnostics.report(OK, "holding the platform until the loop is closed",
+                                 {"phase": Phase.HOLDING.value})
+
+    def _sim_time(self) -> float:
+        return now_seconds(self) - self._epoch
+
+    def _on_command(self, index: int, message: WinchCommand) -> None:
+        now = now_seconds(self)
+        time = now - self._epoch
+        if not message.safe_mode:  # the age at the drive: pose acquisition -> theta_c here
+            self._command_ages[self._command_age_count % self._command_ages.size] = (
+                now - stamp_to_seconds(message.header.stamp))
+            self._command_age_count += 1
+        try:
+            self._sim.command(index, max(time, self._sim.time), message.shaft_angle)
+        except ValueError as error:
+            self._rejected_commands += 1
+            self._diagnostics.report(ERROR, f"drive {self._rig.cable_names[index]} rejected a "
+                                     f"command: {error}", {"rejected_commands": self._rejected_commands})
+            return
+        self._sequencer.on_command(index, time, message.safe_mode)
+
+    def _report_command_ages(self) -> None:
+        count = min(self._command_age_count, self._command_ages.size)
+        if count:
+            ages = self._command_ages[:count] * 1e3
+            self._diagnostics.update_values({
+                "command_age_at_drive_median_ms": f"{np.median(ages):.3f}",
+                "command_age_at_drive_p99_ms": f"{np.percentile(ages, 99):.3f}",
+                "command_age_samples": count})
+
+    def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
+        unknown = [name for name in request.cable_names if name not in self._rig.cable_names]
+        if unknown:
+            response.success, response.message = False, f"unknown cables {unknown}"
+            return response
+        offsets = self._sim.tare_load_cells()
+        response.success, response.message = True, "load cells tared"
+        response.bias = [float(value) for value in offsets]
+        return response
+
+    def _on_tick(self) -> None:
+        if self.finished:
+            return
+        sim_time = self._sim.advance_to(self._sim_time())
+        stamp = seconds_to_stamp(self._epoch + sim_time)
+        for sample in self._sim.pop_pose_samples():
+            self._pose_publisher.publish(pose_message(sample.pose, self._epoch + sample.acquisition_time))
+        self._ideal_publisher.publish(pose_message(self._sim.twin_pose, self._epoch + sim_time))
+        readings = self._sim.winch_readings()
+        for publisher, reading in zip(self._state_publishers, readings):
+            message = WinchState(shaft_angle=reading.shaft_angle, drum_angle=reading.drum_angle,
+                                 drum_velocity=reading.drum_velocity, force=reading.measured_force,
+                                 fault=False, drive_state="SIMULATED")
+            message.header.stamp = stamp
+            message.header.frame_id = reading.name
+            publisher.publish(message)
+        forces = CableForces(cable_names=list(self._rig.cable_names),
+                             forces=[reading.true_force for reading in readings])
+        forces.header.stamp = stamp
+        forces.header.frame_id = self._rig.name
+        self._forces_publisher.publish(forces)
+        self._advance_sequence(sim_time)
+
+    def _advance_sequence(self, sim_time: float) -> None:
+        before = self._sequencer.phase
+        phase = self._sequencer.update(sim_time)
+        if phase is before:
+            return
+        if phase is Phase.RUNNING:
+            self._sim.release()
+            self._diagnostics.report(OK, "platform released", {
+                "phase": phase.value, "release_time": f"{self._epoch + self._sim.release_time:.6f}"})
+        elif phase is Phase.FINISHED:
+            self._diagnostics.report(OK, "experiment finished", {"phase": phase.value})
+            self.finished = True
+        elif phase is Phase.FAILED:
+            self._diagnostics.report(ERROR, "the loop never closed: every winch must receive "
+                                     "normal commands", {"phase": phase.value})
+            self.finished, self.exit_code = True, 1
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(BasinSimNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

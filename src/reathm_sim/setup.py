@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = "reathm_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ReaTHM-CDPR developers",
+    maintainer_email="reathm-cdpr@ntnu.no",
+    description="Simulator of everything physical in a ReaTHM test: moored platform, cables, J-3 winch plants, load cells, motion capture, and the ideal unpartitioned twin.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "basin_sim = reathm_sim.nodes.basin_sim:main",
+        ],
+    },
+)

@@ -1,0 +1,428 @@
+"""Configuration of the CANopen bridge of one bus, read from the node's flat parameter dict.
+
+Keys (all below ``can.``; defaults in brackets)::
+
+    can.interface [socketcan]  can.channel [can0]  can.bitrate [1000000]   (used by open_bus)
+    can.sync_period [0.005]            s, SYNC and RPDO period = the loop rate
+    can.heartbeat_period [0.1]         s, written to each node's 0x1017 (whole ms)
+    can.heartbeat_timeout [0.35]       s, the bridge's heartbeat consumer timeout
+    can.master_node_id [127]           node id of the bridge's own heartbeat
+    can.master_heartbeat_period [0.1]  s, the bridge's heartbeat producer (0: off)
+    can.drive_heartbeat_timeout [0.35] s, written to the drives' 0x1016 (0: off)
+    can.transition_timeout [0.5]       s, per CiA 402 / NMT bring-up step
+    can.feedback_timeout [0.1]         s, a TPDO older than this is stale -> fault
+    can.command_timeout [0.1]          s, a command older than this is stale -> safe pretension
+    can.sdo_timeout [0.3]              s, per SDO request
+    can.safe_ramp_speed [5.0]          rad/s, shaft slew rate towards safe pretension
+    can.eds_dir ['']                   base directory of relative EDS paths
+    can.winches                        list of winch names on this bus
+    can.<winch>.node_id                CANopen node id of the winch's CiA 402 drive
+                                       [rig.<winch>.can_node_id]
+    can.<winch>.eds                    EDS of the drive (path, or package://<pkg>/<path>)
+    can.<winch>.position_scale         rad per count of 0x607A / 0x6064 (non-zero)
+    can.<winch>.position_offset [0.0]  rad, shaft angle at count 0
+    can.<winch>.drum_angle.{node_id [drive], eds [drive's], index, subindex [0],
+                            scale, offset [0.0]}         rad = raw * scale + offset
+    can.<winch>.force.{node_id, eds, index, subindex, scale, offset}   N = raw * scale + offset
+    can.<winch>.safe_pretension    [rig.safe_pretension]          N
+    can.<winch>.spring_stiffness   [rig.<winch>.spring_stiffness] N/rad, k_theta_r (J-3 eq. 5)
+    can.<winch>.spring_offset      [rig.<winch>.spring_offset, 0] rad, theta_0 (J-3 eq. 7)
+
+Every EDS is loaded and every configured object is checked against it here, so that a wrong
+path or an unknown object fails at construction with the key, the node and the object named.
+"""
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import canopen
+from canopen import objectdictionary
+from canopen.objectdictionary import ODArray, ODRecord, ODVariable, ObjectDictionary
+
+from reathm_common.params import (
+    ParameterError,
+    get_float,
+    get_int,
+    get_positive_float,
+    get_str,
+    get_str_array,
+)
+
+from . import cia402
+
+__all__ = [
+    "ObjectSource",
+    "WinchConfig",
+    "NodeConfig",
+    "BridgeConfig",
+    "bridge_config_from_params",
+    "resolve_eds_path",
+    "load_object_dictionary",
+    "plan_transmit_pdos",
+    "transmit_objects",
+    "find_variable",
+    "MAX_PDO_BITS",
+]
+
+MAX_PDO_BITS = 64
+
+# Objects a drive's EDS must have for cyclic synchronous position mode over PDOs.
+_REQUIRED_DRIVE_OBJECTS = {
+    0x1000: "device type",
+    0x1017: "producer heartbeat time",
+    0x1400: "RPDO 1 communication parameter",
+    0x1600: "RPDO 1 mapping parameter",
+    0x1800: "TPDO 1 communication parameter",
+    0x1A00: "TPDO 1 mapping parameter",
+    cia402.CONTROLWORD: "controlword",
+    cia402.STATUSWORD: "statusword",
+    cia402.MODES_OF_OPERATION: "modes of operation",
+    cia402.POSITION_ACTUAL: "position actual value",
+    cia402.TARGET_POSITION: "target position",
+}
+
+
+@dataclass(frozen=True)
+class ObjectSource:
+    """A scalar signal held by an object of a CANopen node: ``value = raw * scale + offset``."""
+
+    key: str            # dotted parameter prefix, e.g. "can.winch_1.force"
+    node_id: int
+    index: int
+    subindex: int
+    scale: float
+    offset: float
+    bit_length: int
+
+    @property
+    def label(self) -> str:
+        return f"0x{self.index:04X}:{self.subindex:02X} of node {self.node_id}"
+
+    def to_si(self, raw: float) -> float:
+        return raw * self.scale + self.offset
+
+
+@dataclass(frozen=True)
+class WinchConfig:
+    """One winch drive of the bus and the signals that describe its state."""
+
+    name: str
+    node_id: int
+    eds_path: Path
+    position_scale: float     # rad per count of 0x607A / 0x6064
+    position_offset: float    # rad
+    drum_angle: ObjectSource  # theta_w, rad
+    force: ObjectSource       # f, N
+    safe_pretension: float    # N
+    spring_stiffness: float   # k_theta_r, N/rad
+    spring_offset: float      # theta_0, rad
+
+    def safe_shaft_angle(self, drum_angle: float) -> float:
+        """Shaft angle that holds the safe pretension at the given drum angle.
+
+        J-3 eq. (7), theta_c = theta_w + f_c / k_theta_r + theta_0, with f_c the safe pretension:
+        the clockspring deflection that gives that force by the static term of J-3 eq. (5).
+        """
+        return drum_angle + self.safe_pretension / self.spring_stiffness + self.spring_offset
+
+    def counts_from_shaft_angle(self, shaft_angle: float) -> int:
+        return int(round((shaft_angle - self.position_offset) / self.position_scale))
+
+    def shaft_angle_from_counts(self, counts: int) -> float:
+        return counts * self.position_scale + self.position_offset
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """One CANopen node the bridge talks to: a winch drive or a sensor node."""
+
+    node_id: int
+    eds_path: Path
+    eds_key: str                 # the parameter the EDS path came from
+    drive_of: str | None         # winch name when the node is that winch's drive
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    interface: str
+    channel: str
+    bitrate: int
+    sync_period: float
+    heartbeat_period: float
+    heartbeat_timeout: float
+    master_node_id: int
+    master_heartbeat_period: float
+    drive_heartbeat_timeout: float
+    transition_timeout: float
+    feedback_timeout: float
+    command_timeout: float
+    sdo_timeout: float
+    safe_ramp_speed: float
+    winches: tuple[WinchConfig, ...]
+    nodes: tuple[NodeConfig, ...]
+    #: Parsed EDS of each node id (loaded once, here).
+    object_dictionaries: Mapping[int, ObjectDictionary] = field(
+        default_factory=dict, compare=False, repr=False)
+
+    @property
+    def winch_names(self) -> tuple[str, ...]:
+        return tuple(winch.name for winch in self.winches)
+
+    def winch(self, name: str) -> WinchConfig:
+        for winch in self.winches:
+            if winch.name == name:
+                return winch
+        raise KeyError(f"no winch '{name}' on this bus (has {list(self.winch_names)})")
+
+    def node(self, node_id: int) -> NodeConfig:
+        for node in self.nodes:
+            if node.node_id == node_id:
+                return node
+        raise KeyError(f"no node {node_id} on this bus")
+
+
+def resolve_eds_path(value: str, key: str, eds_dir: str = "") -> Path:
+    """Turn an EDS parameter into a path: absolute, ``package://<python package>/<file>``, or
+    relative to ``can.eds_dir`` (else to the working directory)."""
+    if value.startswith("package://"):
+        package, _, relative = value[len("package://"):].partition("/")
+        try:
+            spec = importlib.util.find_spec(package)
+        except (ImportError, ValueError):
+            spec = None
+        if spec is None or not spec.submodule_search_locations:
+            raise ParameterError(key, f"python package '{package}' of {value!r} not found")
+        return Path(list(spec.submodule_search_locations)[0]) / relative
+    path = Path(value).expanduser()
+    if not path.is_absolute() and eds_dir:
+        path = Path(eds_dir).expanduser() / path
+    return path
+
+
+def load_object_dictionary(path: Path, node_id: int, key: str) -> ObjectDictionary:
+    """Parse an EDS for one node id, with an error naming the key and the path."""
+    if not path.is_file():
+        raise ParameterError(key, f"EDS file not found: {path}")
+    try:
+        dictionary = canopen.import_od(str(path), node_id)
+    except Exception as error:  # configparser, ValueError, KeyError: all mean a bad file
+        raise ParameterError(key, f"cannot read EDS {path}: {type(error).__name__}: {error}") \
+            from None
+    if 0x1000 not in dictionary:
+        raise ParameterError(key, f"EDS {path} has no device type object 0x1000: not an EDS?")
+    return dictionary
+
+
+def find_variable(dictionary: ObjectDictionary, index: int, subindex: int) -> ODVariable | None:
+    """The variable at index:subindex of an object dictionary, or None."""
+    if index not in dictionary:
+        return None
+    entry = dictionary[index]
+    if isinstance(entry, (ODRecord, ODArray)):
+        return entry[subindex] if subindex in entry else None
+    return entry if subindex == 0 else None
+
+
+def _object_source(params: Mapping[str, Any], prefix: str, winch: str, drive_node_id: int,
+                   drive_eds_key: str, eds_dir: str,
+                   dictionaries: dict[int, ObjectDictionary],
+                   node_eds: dict[int, tuple[Path, str]]) -> ObjectSource:
+    node_id = get_int(params, f"{prefix}.node_id", drive_node_id, minimum=1, maximum=127)
+    if node_id == drive_node_id:
+        eds_key = drive_eds_key
+    else:
+        eds_key = f"{prefix}.eds"
+        path = resolve_eds_path(get_str(params, eds_key), eds_key, eds_dir)
+        if node_id in node_eds:
+            known_path, known_key = node_eds[node_id]
+            if known_path != path:
+                raise ParameterError(eds_key, f"node {node_id} already has EDS {known_path} "
+                                              f"(from '{known_key}'), got {path}")
+        else:
+            node_eds[node_id] = (path, eds_key)
+            dictionaries[node_id] = load_object_dictionary(path, node_id, eds_key)
+    dictionary = dictionaries[node_id]
+    path = node_eds[node_id][0]
+    index = get_int(params, f"{prefix}.index", minimum=0x1000, maximum=0xFFFF)
+    subindex = get_int(params, f"{prefix}.subindex", 0, minimum=0, maximum=0xFF)
+    variable = find_variable(dictionary, index, subindex)
+    where = f"object 0x{index:04X}:{subindex:02X} of node {node_id} ({winch})"
+    if variable is None:
+        key = f"{prefix}.index" if index not in dictionary else f"{prefix}.subindex"
+        raise ParameterError(key, f"{where} is not in the EDS {path}")
+    if variable.data_type not in objectdictionary.NUMBER_TYPES:
+        raise ParameterError(f"{prefix}.index", f"{where} is not a number (data type "
+                                                f"0x{variable.data_type:X}) in the EDS {path}")
+    if not variable.readable or not variable.pdo_mappable:
+        raise ParameterError(f"{prefix}.index", f"{where} must be readable and PDO-mappable, "
+                                                f"the EDS {path} says access '{variable.access_type}'"
+                                                f", PDOMapping={int(variable.pdo_mappable)}")
+    scale = get_float(params, f"{prefix}.scale")
+    if scale == 0.0:
+        raise ParameterError(f"{prefix}.scale", "must not be 0")
+    return ObjectSource(key=prefix, node_id=node_id, index=index, subindex=subindex, scale=scale,
+                        offset=get_float(params, f"{prefix}.offset", 0.0),
+                        bit_length=len(variable))
+
+
+def _first_present(params: Mapping[str, Any], keys: list[str]) -> str:
+    for key in keys:
+        if key in params:
+            return key
+    return keys[-1]
+
+
+def plan_transmit_pdos(objects: list[tuple[int, int, int]], available: int,
+                       node_id: int, key: str) -> list[list[tuple[int, int, int]]]:
+    """Pack (index, subindex, bit length) objects, in order, into at most ``available`` TPDOs
+    of at most 64 bits each."""
+    plan: list[list[tuple[int, int, int]]] = []
+    for entry in objects:
+        if not plan or sum(bits for _, _, bits in plan[-1]) + entry[2] > MAX_PDO_BITS:
+            plan.append([])
+        plan[-1].append(entry)
+    if len(plan) > available:
+        names = ", ".join(f"0x{index:04X}:{sub:02X}" for index, sub, _ in objects)
+        raise ParameterError(key, f"node {node_id} would need {len(plan)} TPDOs for {names} "
+                                  f"but its EDS has {available}")
+    return plan
+
+
+def _count_pdos(dictionary: ObjectDictionary, communication_base: int) -> int:
+    count = 0
+    while communication_base + count in dictionary and count < 512:
+        count += 1
+    return count
+
+
+def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
+    """Build and validate the bridge configuration (see the module docstring for the keys)."""
+    sync_period = get_float(params, "can.sync_period", 0.005, minimum=0.0005, maximum=1.0)
+    heartbeat_period = get_float(params, "can.heartbeat_period", 0.1, minimum=0.001, maximum=65.0)
+    if abs(heartbeat_period * 1000.0 - round(heartbeat_period * 1000.0)) > 1e-6:
+        raise ParameterError("can.heartbeat_period", "must be a whole number of milliseconds "
+                                                     f"(0x1017 is in ms), got {heartbeat_period}")
+    heartbeat_timeout = get_positive_float(params, "can.heartbeat_timeout", 0.35)
+    if heartbeat_timeout <= heartbeat_period:
+        raise ParameterError("can.heartbeat_timeout",
+                             f"must exceed can.heartbeat_period ({heartbeat_period}), "
+                             f"got {heartbeat_timeout}")
+    master_heartbeat_period = get_float(params, "can.master_heartbeat_period", 0.1,
+                                        minimum=0.0, maximum=65.0)
+    drive_heartbeat_timeout = get_float(params, "can.drive_heartbeat_timeout", 0.35,
+                                        minimum=0.0, maximum=65.0)
+    if drive_heartbeat_timeout > 0.0 and drive_heartbeat_timeout <= master_heartbeat_period:
+        raise ParameterError("can.drive_heartbeat_timeout",
+                             f"must exceed can.master_heartbeat_period ({master_heartbeat_period})"
+                             f", got {drive_heartbeat_timeout}")
+    if drive_heartbeat_timeout > 0.0 and master_heartbeat_period == 0.0:
+        raise ParameterError("can.drive_heartbeat_timeout",
+                             "needs can.master_heartbeat_period > 0 (the drives would consume a "
+                             "heartbeat that is never sent)")
+    feedback_timeout = get_positive_float(params, "can.feedback_timeout", 0.1)
+    if feedback_timeout <= sync_period:
+        raise ParameterError("can.feedback_timeout",
+                             f"must exceed can.sync_period ({sync_period}), got {feedback_timeout}")
+    command_timeout = get_positive_float(params, "can.command_timeout", 0.1)
+    eds_dir = params.get("can.eds_dir", "") or ""
+    if not isinstance(eds_dir, str):
+        raise ParameterError("can.eds_dir", f"expected a directory path, got {eds_dir!r}")
+    master_node_id = get_int(params, "can.master_node_id", 127, minimum=1, maximum=127)
+
+    names = get_str_array(params, "can.winches", min_length=1)
+    dictionaries: dict[int, ObjectDictionary] = {}
+    node_eds: dict[int, tuple[Path, str]] = {}
+    drive_nodes: dict[int, str] = {}
+    winches: list[WinchConfig] = []
+    for name in names:
+        prefix = f"can.{name}"
+        node_id = get_int(params, _first_present(params, [f"{prefix}.node_id",
+                                                          f"rig.{name}.can_node_id"]),
+                          minimum=1, maximum=127)
+        if node_id in drive_nodes:
+            raise ParameterError(f"{prefix}.node_id",
+                                 f"node {node_id} is already the drive of {drive_nodes[node_id]}")
+        if node_id in node_eds:
+            raise ParameterError(f"{prefix}.node_id",
+                                 f"node {node_id} is already a sensor node ('{node_eds[node_id][1]}')")
+        drive_nodes[node_id] = name
+        eds_key = f"{prefix}.eds"
+        eds_path = resolve_eds_path(get_str(params, eds_key), eds_key, eds_dir)
+        dictionary = load_object_dictionary(eds_path, node_id, eds_key)
+        for index, what in _REQUIRED_DRIVE_OBJECTS.items():
+            if index not in dictionary:
+                raise ParameterError(eds_key, f"EDS {eds_path} of {name} (node {node_id}) has no "
+                                              f"0x{index:04X} {what}, needed for cyclic synchronous "
+                                              "position mode")
+        dictionaries[node_id] = dictionary
+        node_eds[node_id] = (eds_path, eds_key)
+        position_scale = get_float(params, f"{prefix}.position_scale")
+        if position_scale == 0.0:
+            raise ParameterError(f"{prefix}.position_scale", "must not be 0")
+        drum = _object_source(params, f"{prefix}.drum_angle", name, node_id, eds_key, eds_dir,
+                              dictionaries, node_eds)
+        force = _object_source(params, f"{prefix}.force", name, node_id, eds_key, eds_dir,
+                               dictionaries, node_eds)
+        pretension_key = _first_present(params, [f"{prefix}.safe_pretension", "rig.safe_pretension"])
+        stiffness_key = _first_present(params, [f"{prefix}.spring_stiffness",
+                                                f"rig.{name}.spring_stiffness"])
+        offset_key = _first_present(params, [f"{prefix}.spring_offset", f"rig.{name}.spring_offset"])
+        winches.append(WinchConfig(
+            name=name, node_id=node_id, eds_path=eds_path, position_scale=position_scale,
+            position_offset=get_float(params, f"{prefix}.position_offset", 0.0),
+            drum_angle=drum, force=force,
+            safe_pretension=get_positive_float(params, pretension_key),
+            spring_stiffness=get_positive_float(params, stiffness_key),
+            spring_offset=get_float(params, offset_key, 0.0)))
+    for node_id, (_, key) in node_eds.items():
+        if node_id == master_node_id:
+            raise ParameterError("can.master_node_id",
+                                 f"node {master_node_id} is used by '{key}'")
+    nodes = tuple(NodeConfig(node_id=node_id, eds_path=path, eds_key=key,
+                             drive_of=drive_nodes.get(node_id))
+                  for node_id, (path, key) in sorted(node_eds.items()))
+    # Every node's TPDOs must hold what the bridge will map there.
+    for node in nodes:
+        objects = transmit_objects(node.node_id, node.drive_of, winches,
+                                   dictionaries[node.node_id])
+        plan_transmit_pdos(objects, _count_pdos(dictionaries[node.node_id], 0x1800),
+                           node.node_id, node.eds_key)
+    return BridgeConfig(
+        interface=get_str(params, "can.interface", "socketcan"),
+        channel=str(get_str(params, "can.channel", "can0")),
+        bitrate=get_int(params, "can.bitrate", 1_000_000, minimum=10_000, maximum=1_000_000),
+        sync_period=sync_period,
+        heartbeat_period=heartbeat_period,
+        heartbeat_timeout=heartbeat_timeout,
+        master_node_id=master_node_id,
+        master_heartbeat_period=master_heartbeat_period,
+        drive_heartbeat_timeout=drive_heartbeat_timeout,
+        transition_timeout=get_positive_float(params, "can.transition_timeout", 0.5),
+        feedback_timeout=feedback_timeout,
+        command_timeout=command_timeout,
+        sdo_timeout=get_positive_float(params, "can.sdo_timeout", 0.3),
+        safe_ramp_speed=get_positive_float(params, "can.safe_ramp_speed", 5.0),
+        winches=tuple(winches),
+        nodes=nodes,
+        object_dictionaries=dict(dictionaries),
+    )
+
+
+def transmit_objects(node_id: int, drive_of: str | None, winches: list[WinchConfig] | tuple,
+                     dictionary: ObjectDictionary) -> list[tuple[int, int, int]]:
+    """What the bridge maps into the TPDOs of one node, in order: statusword and position
+    actual first on a drive, then every configured signal held by the node (once each)."""
+    objects: list[tuple[int, int, int]] = []
+    if drive_of is not None:
+        for index in (cia402.STATUSWORD, cia402.POSITION_ACTUAL):
+            objects.append((index, 0, len(dictionary[index])))
+    for winch in winches:
+        for source in (winch.drum_angle, winch.force):
+            entry = (source.index, source.subindex, source.bit_length)
+            if source.node_id == node_id and entry not in objects:
+                objects.append(entry)
+    return objects

@@ -1,0 +1,31 @@
+"""Diagnostic events of the bridge, in the shape of diagnostic_msgs/DiagnosticStatus."""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+__all__ = ["DiagnosticLevel", "DiagnosticEvent"]
+
+
+class DiagnosticLevel(enum.IntEnum):
+    """The levels of diagnostic_msgs/DiagnosticStatus."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+@dataclass(frozen=True)
+class DiagnosticEvent:
+    """Something the bridge reports: a fault, a lost heartbeat, an EMCY, a recovery.
+
+    ``winch`` is None for what concerns the bus or every winch; ``stamp`` is wall-clock time
+    (time.time()), ``code`` the EMCY or SDO abort code when there is one.
+    """
+
+    level: DiagnosticLevel
+    winch: str | None
+    message: str
+    stamp: float
+    code: int | None = None

@@ -1,0 +1,398 @@
+"""Configuration of one winch force controller (J-3 sections III-IV), read from ROS 2 parameters.
+
+Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
+
+* ``rig.*`` (:func:`reathm_common.rig.rig_from_params`): the nominal clockspring stiffness
+  k_theta_r and offset theta_0 of the winch (the offline values of J-3 IV-D c, mode 3), the
+  drum radius r_0, the force bounds [f_min, f_max] and the safe pretension;
+* ``winch_controller.*``: the controller and estimator settings below. Every key may be given
+  per winch as ``winch_controller.<winch>.<key>``, which wins over ``winch_controller.<key>``::
+
+    winch_controller:
+      controller: model_correcting        # feedforward (7) | predictive (17) | model_correcting (21)
+      control_period: 0.005               # s, T_d
+      velocity_saturation: 0.1            # rad/s, mu of sat(theta_w_dot / mu) in x_m (21)
+      max_drum_speed: 20.0                # rad/s, bounds the predicted drum displacement
+      prediction:                         # J-3 III-4 and IV-A2
+        window: 23                        # N
+        order: 3                          # p
+        weight_offset: 0.015              # s, w_k = exp(-(offset + (t_N - t_k))^2 / scale)
+        weight_scale: 0.02                # s^2
+        horizon: 0.0225                   # s, tau_pred (initial value when adaptive)
+        adaptive: false                   # eq. (20)
+        adaptation_gain: 2.0e-3           # 1/N, k_tau
+        velocity_truncation: 0.05         # rad/s, theta_trunc of sgn*
+        horizon_max: 0.05                 # s, tau_max
+        horizon_filter_time_constant: 2.0 # s, the LPF of step 3
+        horizon_rate_limit: 0.005         # s/s
+        adaptation_removes_model: true    # subtract x_m beta_m from f~ in (20) under (17)
+      spring_estimator:                   # J-3 IV-C1
+        mode: adapt                       # adapt | freeze | offline  (IV-D c)
+        buffer_size: 1000                 # K
+        sample_interval: 0.04             # s, t_0
+        update_interval: 0.2              # s between least-squares solves
+        min_samples: 200
+        min_deflection_spread: 0.05       # rad, std of theta_s - theta_w needed to estimate
+        stiffness_bounds: [4.0, 16.0]     # N/rad (default: nominal x [0.5, 2])
+        offset_bounds: [-1.0, 1.0]        # rad  (default: nominal +- 1 rad)
+        stiffness_rate_limit: 0.05        # N/rad/s
+        offset_rate_limit: 0.005          # rad/s
+      model_estimator:                    # J-3 IV-C2
+        mode: adapt
+        buffer_size: 1000
+        sample_interval: 0.02
+        update_interval: 0.2
+        min_samples: 200
+        min_moving_fraction: 0.3          # share of samples with |theta_w_dot| > mu
+        coefficient_bound: 1.0            # N, |beta| limit of each beta_m entry
+        coefficient_rate_limit: 0.05      # N/s
+        offline_coefficients: [0.0, 0.0, 0.0, 0.0]
+      delay_estimator:                    # J-3 eqs. (18), (19)
+        buffer_size: 1000
+        sample_interval: 0.01
+        update_interval: 0.5
+        min_samples: 200
+        min_speed: 0.2                    # rad/s, rms drum speed needed to estimate
+      safety:
+        state_timeout: 0.05               # s, winch state older than this is stale
+        target_timeout: 0.5               # s, f_c older than this is stale
+        recovery_time: 0.05               # s, inputs must stay good this long to leave safe mode
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from reathm_common.params import (
+    ParameterError,
+    get_bool,
+    get_choice,
+    get_float,
+    get_float_array,
+    get_int,
+    get_positive_float,
+)
+from reathm_common.rig import rig_from_params
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "ESTIMATOR_MODES",
+    "PredictionConfig",
+    "SpringEstimatorConfig",
+    "ModelEstimatorConfig",
+    "DelayEstimatorConfig",
+    "SafetyConfig",
+    "WinchControllerConfig",
+    "controller_config_from_params",
+]
+
+#: Controllers by parameter name: J-3 eq. (7), eq. (17), eq. (21).
+CONTROLLER_NAMES = ("feedforward", "predictive", "model_correcting")
+#: The three modes of J-3 IV-D c: 1) adapt, 2) freeze while monitoring, 3) offline values.
+ESTIMATOR_MODES = ("adapt", "freeze", "offline")
+
+
+def _check(condition: bool, key: str, problem: str) -> None:
+    if not condition:
+        raise ParameterError(key, problem)
+
+
+@dataclass(frozen=True)
+class PredictionConfig:
+    """Polynomial drum-angle prediction (J-3 eqs. (15)-(16)) and its horizon (eq. (20))."""
+
+    window: int = 23                          # N
+    order: int = 3                            # p
+    weight_offset: float = 0.015              # s
+    weight_scale: float = 0.02                # s^2
+    horizon: float = 0.0225                   # s, tau_pred (fixed, or initial when adaptive)
+    adaptive: bool = False                    # eq. (20)
+    adaptation_gain: float = 2.0e-3           # k_tau, 1/N
+    velocity_truncation: float = 0.05         # theta_trunc, rad/s
+    horizon_max: float = 0.05                 # tau_max, s
+    horizon_filter_time_constant: float = 2.0  # s
+    horizon_rate_limit: float = 0.005         # s/s
+    adaptation_removes_model: bool = True
+
+    def __post_init__(self) -> None:
+        key = "winch_controller.prediction."
+        _check(self.order >= 1, key + "order", f"must be >= 1, got {self.order}")
+        _check(self.window > self.order, key + "window",
+               f"must exceed prediction.order ({self.order}), got {self.window}")
+        _check(0.0 < self.horizon_max, key + "horizon_max", "must be > 0")
+        _check(0.0 <= self.horizon <= self.horizon_max, key + "horizon",
+               f"must lie in [0, horizon_max={self.horizon_max}], got {self.horizon}")
+        for name in ("weight_scale", "adaptation_gain", "horizon_filter_time_constant",
+                     "horizon_rate_limit"):
+            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+        _check(self.weight_offset >= 0.0, key + "weight_offset", "must be >= 0")
+        _check(self.velocity_truncation >= 0.0, key + "velocity_truncation", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class SpringEstimatorConfig:
+    """Windowed least squares of k_theta_r and theta_0 (J-3 IV-C1, IV-D a-c)."""
+
+    mode: str = "adapt"
+    buffer_size: int = 1000                   # K
+    sample_interval: float = 0.04             # t_0, s
+    update_interval: float = 0.2              # s
+    min_samples: int = 200
+    min_deflection_spread: float = 0.05       # rad
+    stiffness_bounds: tuple[float, float] = (0.0, math.inf)   # N/rad
+    offset_bounds: tuple[float, float] = (-math.inf, math.inf)  # rad
+    stiffness_rate_limit: float = 0.05        # N/rad/s
+    offset_rate_limit: float = 0.005          # rad/s
+
+    def __post_init__(self) -> None:
+        key = "winch_controller.spring_estimator."
+        _check(self.mode in ESTIMATOR_MODES, key + "mode", f"must be one of {list(ESTIMATOR_MODES)}")
+        _check(self.buffer_size >= 3, key + "buffer_size", "must be >= 3")
+        _check(2 <= self.min_samples <= self.buffer_size, key + "min_samples",
+               f"must lie in [2, buffer_size={self.buffer_size}], got {self.min_samples}")
+        for name in ("sample_interval", "update_interval", "stiffness_rate_limit",
+                     "offset_rate_limit"):
+            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+        _check(self.min_deflection_spread >= 0.0, key + "min_deflection_spread", "must be >= 0")
+        _check(0.0 <= self.stiffness_bounds[0] < self.stiffness_bounds[1], key + "stiffness_bounds",
+               f"need 0 <= lower < upper, got {self.stiffness_bounds}")
+        _check(self.offset_bounds[0] < self.offset_bounds[1], key + "offset_bounds",
+               f"need lower < upper, got {self.offset_bounds}")
+
+
+@dataclass(frozen=True)
+class ModelEstimatorConfig:
+    """Windowed least squares of beta_m = [beta_0, beta_sin, beta_cos, beta_sgn] (J-3 IV-C2)."""
+
+    mode: str = "adapt"
+    buffer_size: int = 1000
+    sample_interval: float = 0.02
+    update_interval: float = 0.2
+    min_samples: int = 200
+    min_moving_fraction: float = 0.3
+    coefficient_bound: float = 1.0            # N
+    coefficient_rate_limit: float = 0.05      # N/s
+    offline_coefficients: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        key = "winch_controller.model_estimator."
+        _check(self.mode in ESTIMATOR_MODES, key + "mode", f"must be one of {list(ESTIMATOR_MODES)}")
+        _check(self.buffer_size >= 6, key + "buffer_size", "must be >= 6")
+        _check(6 <= self.min_samples <= self.buffer_size, key + "min_samples",
+               f"must lie in [6, buffer_size={self.buffer_size}], got {self.min_samples}")
+        for name in ("sample_interval", "update_interval", "coefficient_bound",
+                     "coefficient_rate_limit"):
+            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+        _check(0.0 <= self.min_moving_fraction <= 1.0, key + "min_moving_fraction",
+               "must lie in [0, 1]")
+        _check(len(self.offline_coefficients) == 4, key + "offline_coefficients",
+               "expected 4 numbers [beta_0, beta_sin, beta_cos, beta_sgn]")
+        _check(all(abs(value) <= self.coefficient_bound for value in self.offline_coefficients),
+               key + "offline_coefficients", f"must lie within +-coefficient_bound={self.coefficient_bound}")
+
+
+@dataclass(frozen=True)
+class DelayEstimatorConfig:
+    """Windowed delay estimates of J-3 eq. (18) and eq. (19)."""
+
+    buffer_size: int = 1000
+    sample_interval: float = 0.01
+    update_interval: float = 0.5
+    min_samples: int = 200
+    min_speed: float = 0.2                    # rad/s, rms drum speed in the window
+
+    def __post_init__(self) -> None:
+        key = "winch_controller.delay_estimator."
+        _check(self.buffer_size >= 4, key + "buffer_size", "must be >= 4")
+        _check(4 <= self.min_samples <= self.buffer_size, key + "min_samples",
+               f"must lie in [4, buffer_size={self.buffer_size}], got {self.min_samples}")
+        for name in ("sample_interval", "update_interval", "min_speed"):
+            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Bounds and freshness rules of the safety supervisor (DESIGN.md "Safety")."""
+
+    force_min: float                          # N, f_min
+    force_max: float                          # N, f_max
+    safe_pretension: float                    # N, held on e-stop, stale or non-finite input
+    state_timeout: float = 0.05               # s
+    target_timeout: float = 0.5               # s
+    recovery_time: float = 0.05               # s
+
+    def __post_init__(self) -> None:
+        key = "winch_controller.safety."
+        _check(math.isfinite(self.force_min) and self.force_min > 0.0, "rig.force_min", "must be > 0")
+        _check(math.isfinite(self.force_max) and self.force_max > self.force_min, "rig.force_max",
+               f"must exceed force_min={self.force_min}")
+        _check(self.force_min < self.safe_pretension < self.force_max, "rig.safe_pretension",
+               f"must lie strictly inside [{self.force_min}, {self.force_max}]")
+        for name in ("state_timeout", "target_timeout"):
+            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+        _check(self.recovery_time >= 0.0, key + "recovery_time", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class WinchControllerConfig:
+    """Everything one :class:`~reathm_winch_driver.controllers.WinchForceController` needs."""
+
+    winch_name: str
+    spring_stiffness: float                   # k_theta_r, N/rad, offline value (rig)
+    spring_offset: float                      # theta_0, rad, offline value (rig)
+    safety: SafetyConfig
+    drum_radius: float = 0.06                 # r_0, m (informational, J-3 eq. (2))
+    controller: str = "model_correcting"
+    control_period: float = 0.005             # T_d, s
+    velocity_saturation: float = 0.1          # mu, rad/s
+    max_drum_speed: float = 20.0              # rad/s
+    prediction: PredictionConfig = field(default_factory=PredictionConfig)
+    spring_estimator: SpringEstimatorConfig = field(default_factory=SpringEstimatorConfig)
+    model_estimator: ModelEstimatorConfig = field(default_factory=ModelEstimatorConfig)
+    delay_estimator: DelayEstimatorConfig = field(default_factory=DelayEstimatorConfig)
+
+    def __post_init__(self) -> None:
+        key = "winch_controller."
+        _check(math.isfinite(self.spring_stiffness) and self.spring_stiffness > 0.0,
+               f"rig.{self.winch_name}.spring_stiffness", "must be > 0")
+        _check(math.isfinite(self.spring_offset), f"rig.{self.winch_name}.spring_offset", "must be finite")
+        _check(self.controller in CONTROLLER_NAMES, key + "controller",
+               f"must be one of {list(CONTROLLER_NAMES)}, got {self.controller!r}")
+        for name in ("control_period", "velocity_saturation", "max_drum_speed", "drum_radius"):
+            value = getattr(self, name)
+            _check(math.isfinite(value) and value > 0.0, key + name, f"must be > 0, got {value}")
+        lower, upper = self.spring_estimator.stiffness_bounds
+        _check(lower <= self.spring_stiffness <= upper, key + "spring_estimator.stiffness_bounds",
+               f"must contain the nominal stiffness {self.spring_stiffness}, got {(lower, upper)}")
+        lower, upper = self.spring_estimator.offset_bounds
+        _check(lower <= self.spring_offset <= upper, key + "spring_estimator.offset_bounds",
+               f"must contain the nominal offset {self.spring_offset}, got {(lower, upper)}")
+
+
+class _WinchKeys:
+    """Looks a ``winch_controller`` key up per winch first, then for all winches."""
+
+    def __init__(self, params: Mapping[str, Any], winch_name: str):
+        self.params = params
+        self.winch_name = winch_name
+
+    def key(self, name: str) -> str:
+        specific = f"winch_controller.{self.winch_name}.{name}"
+        return specific if specific in self.params else f"winch_controller.{name}"
+
+    def has(self, name: str) -> bool:
+        return self.key(name) in self.params
+
+    def float(self, name: str, default: float, *, minimum: float | None = None,
+              maximum: float | None = None) -> float:
+        return get_float(self.params, self.key(name), default, minimum=minimum, maximum=maximum)
+
+    def positive(self, name: str, default: float) -> float:
+        return get_positive_float(self.params, self.key(name), default)
+
+    def int(self, name: str, default: int, *, minimum: int | None = None) -> int:
+        return get_int(self.params, self.key(name), default, minimum=minimum)
+
+    def bool(self, name: str, default: bool) -> bool:
+        return get_bool(self.params, self.key(name), default)
+
+    def choice(self, name: str, choices: tuple[str, ...], default: str) -> str:
+        return get_choice(self.params, self.key(name), choices, default)
+
+    def pair(self, name: str, default: tuple[float, float]) -> tuple[float, float]:
+        if not self.has(name):
+            return default
+        values = get_float_array(self.params, self.key(name), length=2)
+        if values[0] >= values[1]:
+            raise ParameterError(self.key(name), f"need [lower, upper] with lower < upper, got {values}")
+        return (values[0], values[1])
+
+
+def controller_config_from_params(params: Mapping[str, Any], winch_name: str) -> WinchControllerConfig:
+    """Build and validate the controller configuration of ``winch_name``.
+
+    Raises :class:`~reathm_common.params.ParameterError` naming the offending dotted key.
+    """
+    rig = rig_from_params(params)
+    try:
+        winch = rig.winch(winch_name)
+    except KeyError as error:
+        raise ParameterError("rig.cable_names", str(error.args[0])) from None
+    index = rig.cable_names.index(winch_name)
+    keys = _WinchKeys(params, winch_name)
+
+    safety = SafetyConfig(
+        force_min=float(rig.force_min[index]),
+        force_max=float(rig.force_max[index]),
+        safe_pretension=float(rig.safe_pretension),
+        state_timeout=keys.positive("safety.state_timeout", 0.05),
+        target_timeout=keys.positive("safety.target_timeout", 0.5),
+        recovery_time=keys.float("safety.recovery_time", 0.05, minimum=0.0),
+    )
+    control_period = keys.positive("control_period", 0.005)
+    prediction = PredictionConfig(
+        window=keys.int("prediction.window", 23, minimum=2),
+        order=keys.int("prediction.order", 3, minimum=1),
+        weight_offset=keys.float("prediction.weight_offset", 0.015, minimum=0.0),
+        weight_scale=keys.positive("prediction.weight_scale", 0.02),
+        horizon=keys.float("prediction.horizon", 0.0225, minimum=0.0),
+        adaptive=keys.bool("prediction.adaptive", False),
+        adaptation_gain=keys.positive("prediction.adaptation_gain", 2.0e-3),
+        velocity_truncation=keys.float("prediction.velocity_truncation", 0.05, minimum=0.0),
+        horizon_max=keys.positive("prediction.horizon_max", 0.05),
+        horizon_filter_time_constant=keys.positive("prediction.horizon_filter_time_constant", 2.0),
+        horizon_rate_limit=keys.positive("prediction.horizon_rate_limit", 0.005),
+        adaptation_removes_model=keys.bool("prediction.adaptation_removes_model", True),
+    )
+    stiffness = winch.spring_stiffness
+    offset = winch.spring_offset
+    spring = SpringEstimatorConfig(
+        mode=keys.choice("spring_estimator.mode", ESTIMATOR_MODES, "adapt"),
+        buffer_size=keys.int("spring_estimator.buffer_size", 1000, minimum=3),
+        sample_interval=keys.positive("spring_estimator.sample_interval", 0.04),
+        update_interval=keys.positive("spring_estimator.update_interval", 0.2),
+        min_samples=keys.int("spring_estimator.min_samples", 200, minimum=2),
+        min_deflection_spread=keys.float("spring_estimator.min_deflection_spread", 0.05, minimum=0.0),
+        stiffness_bounds=keys.pair("spring_estimator.stiffness_bounds", (0.5 * stiffness, 2.0 * stiffness)),
+        offset_bounds=keys.pair("spring_estimator.offset_bounds", (offset - 1.0, offset + 1.0)),
+        stiffness_rate_limit=keys.positive("spring_estimator.stiffness_rate_limit", 0.05),
+        offset_rate_limit=keys.positive("spring_estimator.offset_rate_limit", 0.005),
+    )
+    bound = keys.positive("model_estimator.coefficient_bound", 1.0)
+    offline = (tuple(get_float_array(params, keys.key("model_estimator.offline_coefficients"), length=4))
+               if keys.has("model_estimator.offline_coefficients") else (0.0, 0.0, 0.0, 0.0))
+    model = ModelEstimatorConfig(
+        mode=keys.choice("model_estimator.mode", ESTIMATOR_MODES, "adapt"),
+        buffer_size=keys.int("model_estimator.buffer_size", 1000, minimum=6),
+        sample_interval=keys.positive("model_estimator.sample_interval", 0.02),
+        update_interval=keys.positive("model_estimator.update_interval", 0.2),
+        min_samples=keys.int("model_estimator.min_samples", 200, minimum=6),
+        min_moving_fraction=keys.float("model_estimator.min_moving_fraction", 0.3, minimum=0.0, maximum=1.0),
+        coefficient_bound=bound,
+        coefficient_rate_limit=keys.positive("model_estimator.coefficient_rate_limit", 0.05),
+        offline_coefficients=offline,  # type: ignore[arg-type]
+    )
+    delay = DelayEstimatorConfig(
+        buffer_size=keys.int("delay_estimator.buffer_size", 1000, minimum=4),
+        sample_interval=keys.positive("delay_estimator.sample_interval", 0.01),
+        update_interval=keys.positive("delay_estimator.update_interval", 0.5),
+        min_samples=keys.int("delay_estimator.min_samples", 200, minimum=4),
+        min_speed=keys.positive("delay_estimator.min_speed", 0.2),
+    )
+    return WinchControllerConfig(
+        winch_name=winch_name,
+        spring_stiffness=stiffness,
+        spring_offset=offset,
+        safety=safety,
+        drum_radius=winch.drum_radius,
+        controller=keys.choice("controller", CONTROLLER_NAMES, "model_correcting"),
+        control_period=control_period,
+        velocity_saturation=keys.positive("velocity_saturation", 0.1),
+        max_drum_speed=keys.positive("max_drum_speed", 20.0),
+        prediction=prediction,
+        spring_estimator=spring,
+        model_estimator=model,
+        delay_estimator=delay,
+    )

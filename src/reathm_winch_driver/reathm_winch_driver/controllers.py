@@ -1,0 +1,380 @@
+"""The J-3 winch force controllers, switchable at run time (J-3 sections III-IV).
+
+For one winch with a position-controlled servomotor, a clockspring and a drum, the commanded
+motor shaft angle is
+
+* ``feedforward``, the simple feedforward controller, J-3 eq. (7):
+      theta_c = theta_w + f_c / k_theta_r + theta_0
+* ``predictive``, the predictive feedforward controller, J-3 eq. (17):
+      theta_c = theta_w_hat(t + tau_pred) + f_c / k_theta_r + theta_0
+  with the drum angle predicted by the weighted polynomial fit of J-3 eqs. (15)-(16)
+  (:class:`reathm_numerical.prediction.PolynomialPredictor`, H precomputed);
+* ``model_correcting``, the model-correcting predictive feedforward controller, J-3 eq. (21):
+      theta_c = theta_w_hat(t + tau_pred) + f_c / k_theta_r + theta_0 - x_m beta_m / k_theta_r,
+      x_m = [1, sin theta_w, cos theta_w, sat(theta_w_dot / mu)],
+  with x_m evaluated at the predicted drum angle and speed (the correction acts tau_pred later).
+
+k_theta_r and theta_0 come from the spring estimator (IV-C1), beta_m from the model estimator
+(IV-C2), tau_pred is fixed or adapted by eq. (20) (IV-A2); all are rate limited and saturated.
+The :class:`~reathm_winch_driver.supervisor.SafetySupervisor` bounds every command and
+replaces it by the safe pretension on stale, non-finite or e-stopped input.
+
+Usage, one object per winch::
+
+    controller = WinchForceController(config)
+    controller.observe(time, drum_angle, shaft_angle, measured_force)   # every winch state
+    output = controller.command(time, target_force, target_time)        # every control cycle
+    controller.select("predictive")
+
+The prediction horizon is counted from the acquisition time of the newest drum-angle sample,
+so tau_pred covers every delay from drum sampling to the resulting shaft angle (tau_ws).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from reathm_numerical.prediction import PolynomialPredictor
+
+from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig
+from reathm_winch_driver.estimators import (
+    AdaptiveHorizon,
+    DelayEstimator,
+    ModelEstimator,
+    SpringEstimator,
+)
+from reathm_winch_driver.supervisor import SafetySupervisor
+
+__all__ = ["CONTROLLER_NAMES", "WinchControllerOutput", "ControllerEstimates", "WinchForceController"]
+
+REASON_WARMING_UP = "prediction warming up"
+REASON_PREDICTION_CLAMPED = "prediction clamped by max_drum_speed"
+REASON_COMMAND_LIMITED = "command limited to [f_min, f_max]"
+
+
+@dataclass(frozen=True, slots=True)
+class WinchControllerOutput:
+    """One control cycle: the command theta_c and every field of WinchControllerState."""
+
+    time: float                      # s, time of this command
+    shaft_angle_command: float       # rad, theta_c (NaN only before the first good winch state)
+    controller: str                  # feedforward | predictive | model_correcting
+    target_force: float              # N, f_c in use (clamped to [f_min, f_max]); NaN if none yet
+    measured_force: float            # N, latest measured force
+    force_error: float               # N, measured - target
+    spring_stiffness: float          # N/rad, k_theta_r in use
+    spring_offset: float             # rad, theta_0 in use
+    prediction_horizon: float        # s, tau_pred in use
+    model_coefficients: tuple[float, float, float, float]  # N, beta_m in use
+    safe_mode: bool                  # holding the safe pretension
+    reasons: tuple[str, ...]         # why safe mode / what was limited (empty when all is well)
+    drum_angle: float                # rad, latest measured theta_w
+    position_feedforward: float      # rad, theta_w or theta_w_hat(t + tau_pred) used
+    drum_velocity: float             # rad/s, estimated theta_w_dot at the newest sample
+    commanded_force: float           # N, k_theta_r (theta_c - position_feedforward - theta_0)
+
+    @property
+    def reason(self) -> str:
+        """The reasons joined for a single string field."""
+        return "; ".join(self.reasons)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerEstimates:
+    """What the estimators currently see (monitored even when frozen or offline)."""
+
+    spring_mode: str
+    spring_status: str
+    estimated_spring_stiffness: float          # N/rad, latest least-squares k_theta_r
+    estimated_spring_offset: float             # rad, latest least-squares theta_0
+    model_mode: str
+    model_status: str
+    estimated_model_coefficients: tuple[float, ...]
+    estimated_viscous_damping: float           # N s/rad, c_w,r
+    delay_status: str
+    drum_to_shaft_delay: float                 # s, tau_ws by eq. (18)
+    command_to_shaft_delay: float              # s, tau_cs by eq. (18)
+    force_error_delay: float                   # s, tau_ws (residual under prediction) by eq. (19)
+    raw_prediction_horizon: float              # s, tau_pred,0 of eq. (20)
+
+
+class _UniformHistory:
+    """The last N samples of a signal on the uniform grid the predictor's H assumes.
+
+    Stored twice in a 2N array so that the window, oldest first, is always a contiguous view
+    (no copy per cycle). A late sample fills the missed grid points by linear interpolation; a
+    sample within half a period of the previous one replaces it; a gap longer than the window
+    restarts the history.
+    """
+
+    def __init__(self, window: int, period: float):
+        self._size = window
+        self._period = period
+        self._buffer = np.zeros(2 * window)
+        self._position = window - 1
+        self.count = 0
+        self.last_time = math.nan
+        self.last_value = math.nan
+
+    @property
+    def full(self) -> bool:
+        return self.count >= self._size
+
+    @property
+    def window(self) -> np.ndarray:
+        start = self._position + 1
+        return self._buffer[start:start + self._size]
+
+    def clear(self) -> None:
+        self.count = 0
+        self.last_time = math.nan
+
+    def _write(self, value: float) -> None:
+        self._position = (self._position + 1) % self._size
+        self._buffer[self._position] = value
+        self._buffer[self._position + self._size] = value
+        self.count = min(self.count + 1, self._size)
+
+    def push(self, time: float, value: float) -> None:
+        if self.count == 0:
+            self._write(value)
+        else:
+            steps = round((time - self.last_time) / self._period)
+            if steps <= 0:
+                self._buffer[self._position] = value
+                self._buffer[self._position + self._size] = value
+            elif steps > self._size:
+                self.count = 0
+                self._write(value)
+            else:
+                previous = self.last_value
+                for step in range(1, steps):
+                    self._write(previous + (value - previous) * step / steps)
+                self._write(value)
+        self.last_time = time
+        self.last_value = value
+
+
+class WinchForceController:
+    """J-3 force controllers (7), (17) and (21) with their estimators and safety supervisor."""
+
+    def __init__(self, config: WinchControllerConfig, predictor: PolynomialPredictor | None = None):
+        self.config = config
+        prediction = config.prediction
+        if predictor is None:
+            predictor = PolynomialPredictor(window=prediction.window, order=prediction.order,
+                                            sample_period=config.control_period,
+                                            horizon=prediction.horizon,
+                                            weight_offset=prediction.weight_offset,
+                                            weight_scale=prediction.weight_scale)
+        if abs(predictor.sample_period - config.control_period) > 1e-12:
+            raise ValueError(f"predictor sample_period {predictor.sample_period} s differs from "
+                             f"control_period {config.control_period} s")
+        self._predictor = predictor
+        self._fit_matrix = np.ascontiguousarray(predictor.fit_matrix)   # H, (p+1, N)
+        self._drum_beta = np.zeros(predictor.order + 1)
+        self._command_beta = np.zeros(predictor.order + 1)
+        self._drum_history = _UniformHistory(predictor.window, config.control_period)
+        self._command_history = _UniformHistory(predictor.window, config.control_period)
+        self.supervisor = SafetySupervisor(config.safety)
+        self.spring = SpringEstimator(config.spring_estimator, config.spring_stiffness,
+                                      config.spring_offset)
+        self.model = ModelEstimator(config.model_estimator, config.velocity_saturation)
+        self.delays = DelayEstimator(config.delay_estimator)
+        self.horizon = AdaptiveHorizon(prediction)
+        self._controller = config.controller
+        self._state_time = math.nan
+        self._drum_angle = math.nan
+        self._drum_velocity = 0.0
+        self._shaft_angle = math.nan
+        self._force = math.nan
+        self._target = math.nan
+        self._last_command = math.nan
+        self._command_rate = math.nan
+        self._safe_mode = True
+
+    # ---------------------------------------------------------------- switches
+    @property
+    def controller(self) -> str:
+        """The active controller name."""
+        return self._controller
+
+    def select(self, controller: str) -> None:
+        """Switch the control law at run time: feedforward (7), predictive (17), model_correcting (21)."""
+        if controller not in CONTROLLER_NAMES:
+            raise ValueError(f"controller must be one of {list(CONTROLLER_NAMES)}, got {controller!r}")
+        self._controller = controller
+
+    def set_estop(self, engaged: bool) -> None:
+        """Engage or release the e-stop (/reathm/estop)."""
+        self.supervisor.set_estop(engaged)
+
+    def set_spring_estimator_mode(self, mode: str) -> None:
+        """adapt | freeze | offline for k_theta_r and theta_0 (J-3 IV-D c)."""
+        self.spring.set_mode(mode)
+
+    def set_model_estimator_mode(self, mode: str) -> None:
+        """adapt | freeze | offline for beta_m (J-3 IV-D c)."""
+        self.model.set_mode(mode)
+
+    def set_adaptive_horizon(self, enabled: bool) -> None:
+        """Run (True) or hold (False) the adaptive prediction horizon of eq. (20)."""
+        self.horizon.enabled = bool(enabled)
+
+    def set_prediction_horizon(self, horizon: float) -> None:
+        """Set tau_pred (s, within [0, horizon_max]); the adaptation, if running, continues from it."""
+        self.horizon.reset(horizon)
+
+    @property
+    def predictor(self) -> PolynomialPredictor:
+        return self._predictor
+
+    # ---------------------------------------------------------------- helpers
+    def _poly(self, beta: np.ndarray, horizon: float) -> tuple[float, float]:
+        """x_t(tau) beta and x_t_dot(tau) beta (eq. (16) and J-3 footnote 2), Horner's rule."""
+        value = 0.0
+        slope = 0.0
+        for index in range(beta.shape[0] - 1, -1, -1):
+            coefficient = float(beta[index])
+            slope = slope * horizon + value
+            value = value * horizon + coefficient
+        return value, slope
+
+    def _uncompensated_model_force(self, drum_angle: float, drum_velocity: float) -> float:
+        """x_m beta_m when it is not already in the command (for eqs. (19) and (20))."""
+        if self._controller == "model_correcting" or not self.config.prediction.adaptation_removes_model:
+            return 0.0
+        return self.model.model_force(drum_angle, drum_velocity)
+
+    # ---------------------------------------------------------------- inputs
+    def observe(self, time: float, drum_angle: float, shaft_angle: float, measured_force: float) -> None:
+        """Feed one winch state sample (acquisition time, theta_w, theta_s, measured f).
+
+        Non-finite or backward-in-time samples are rejected (and reported by the next command).
+        """
+        if not self.supervisor.note_state(time, drum_angle, shaft_angle, measured_force):
+            return
+        elapsed = time - self._state_time if math.isfinite(self._state_time) else 0.0
+        history = self._drum_history
+        previous_angle = history.last_value
+        history.push(time, drum_angle)
+        if history.full:
+            np.dot(self._fit_matrix, history.window, out=self._drum_beta)
+            velocity = float(self._drum_beta[1])
+        elif elapsed > 0.0 and math.isfinite(previous_angle):
+            velocity = (drum_angle - previous_angle) / elapsed
+        else:
+            velocity = 0.0
+        self._state_time = time
+        self._drum_angle = drum_angle
+        self._drum_velocity = velocity
+        self._shaft_angle = shaft_angle
+        self._force = measured_force
+
+        spring = self.spring
+        spring.observe(time, drum_angle, shaft_angle, measured_force)
+        stiffness = spring.stiffness
+        self.model.observe(time, drum_angle, velocity, shaft_angle, measured_force,
+                           stiffness, spring.offset)
+        force_error = measured_force - self._target           # NaN until a target is known
+        corrected_error = force_error - self._uncompensated_model_force(drum_angle, velocity)
+        self.delays.observe(time, drum_angle, velocity, shaft_angle, self._last_command,
+                            self._command_rate, corrected_error, stiffness)
+        if (self._controller != "feedforward" and not self._safe_mode and history.full
+                and math.isfinite(corrected_error)):
+            self.horizon.update(elapsed, corrected_error, velocity)
+
+    # ---------------------------------------------------------------- the control law
+    def command(self, time: float, target_force: float, target_time: float | None = None
+                ) -> WinchControllerOutput:
+        """Compute theta_c for the target force f_c (stamped ``target_time``, default ``time``)."""
+        supervisor = self.supervisor
+        if supervisor.note_target(time if target_time is None else target_time, target_force):
+            self._target = target_force
+        status = supervisor.evaluate(time)
+        stiffness = self.spring.stiffness
+        offset = self.spring.offset
+        horizon = self.horizon.value
+        drum_angle = self._drum_angle
+        if status.safe_mode:
+            reasons = status.reasons
+            command = supervisor.safe_command(drum_angle, offset, stiffness)
+            position_feedforward = supervisor.last_good_drum_angle
+            target = supervisor.clamp_target(self._target) if math.isfinite(self._target) else math.nan
+        else:
+            notes: list[str] = []
+            target = supervisor.clamp_target(self._target)
+            if target != self._target:
+                notes.append(f"target force {self._target:.4g} N clamped to {target:.4g} N")
+            if self._controller == "feedforward":
+                position_feedforward = drum_angle
+                predicted_velocity = self._drum_velocity
+            elif self._drum_history.full:
+                position_feedforward, predicted_velocity = self._poly(self._drum_beta, horizon)
+                reach = self.config.max_drum_speed * horizon
+                if abs(position_feedforward - drum_angle) > reach:
+                    position_feedforward = min(max(position_feedforward, drum_angle - reach),
+                                               drum_angle + reach)
+                    notes.append(REASON_PREDICTION_CLAMPED)
+            else:
+                position_feedforward = drum_angle
+                predicted_velocity = self._drum_velocity
+                notes.append(REASON_WARMING_UP)
+            command = position_feedforward + target / stiffness + offset
+            if self._controller == "model_correcting":
+                command -= self.model.model_force(position_feedforward, predicted_velocity) / stiffness
+            limited = supervisor.limit_command(command, position_feedforward, offset, stiffness)
+            if limited != command:
+                notes.append(REASON_COMMAND_LIMITED)
+            command = limited
+            reasons = tuple(notes)
+        self._safe_mode = status.safe_mode
+
+        if math.isfinite(command):
+            history = self._command_history
+            history.push(time, command)
+            if history.full:
+                np.dot(self._fit_matrix, history.window, out=self._command_beta)
+                self._command_rate = float(self._command_beta[1])
+            self._last_command = command
+        commanded_force = (stiffness * (command - position_feedforward - offset)
+                           if math.isfinite(command) else math.nan)
+        return WinchControllerOutput(
+            time=time,
+            shaft_angle_command=command,
+            controller=self._controller,
+            target_force=target,
+            measured_force=self._force,
+            force_error=self._force - target,
+            spring_stiffness=stiffness,
+            spring_offset=offset,
+            prediction_horizon=horizon,
+            model_coefficients=self.model.coefficients,
+            safe_mode=status.safe_mode,
+            reasons=reasons,
+            drum_angle=drum_angle,
+            position_feedforward=position_feedforward,
+            drum_velocity=self._drum_velocity,
+            commanded_force=commanded_force,
+        )
+
+    # ---------------------------------------------------------------- monitoring
+    def estimates(self) -> ControllerEstimates:
+        """Snapshot of the estimators (for diagnostics and the co-simulation report)."""
+        spring, model, delays = self.spring, self.model, self.delays
+        return ControllerEstimates(
+            spring_mode=spring.mode,
+            spring_status=spring.status,
+            estimated_spring_stiffness=spring.estimated_stiffness,
+            estimated_spring_offset=spring.estimated_offset,
+            model_mode=model.mode,
+            model_status=model.status,
+            estimated_model_coefficients=model.estimated_coefficients,
+            estimated_viscous_damping=model.estimated_viscous_damping,
+            delay_status=delays.status,
+            drum_to_shaft_delay=delays.drum_to_shaft_delay,
+            command_to_shaft_delay=delays.command_to_shaft_delay,
+            force_error_delay=delays.force_error_delay,
+            raw_prediction_horizon=self.horizon.raw,
+        )

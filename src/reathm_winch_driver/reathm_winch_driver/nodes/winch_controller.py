@@ -1,0 +1,136 @@
+"""winch_controller: one process per winch, the J-3 force controller (eqs. 7, 17, 21) with its
+estimators and safety supervisor (reathm_winch_driver.controllers.WinchForceController).
+
+Parameter ``winch_name`` picks the winch. Subscribes /reathm/cables/target (its entry of f_c),
+/reathm/winch/<name>/state and /reathm/estop; publishes /reathm/winch/<name>/command (theta_c,
+stamped with the stamp of the f_c behind it) and /reathm/winch/<name>/controller every cycle.
+A cycle runs on every winch state sample (the drive's 5 ms cycle); a watchdog runs it when
+the state stops, so a lost drive still ends in a reported safe pretension. The controller and
+the estimator modes switch at run time through the parameters ``winch_controller.controller``,
+``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import Bool
+
+from reathm_common.params import get_str
+from reathm_common.ros import (
+    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds,
+    run_node, seconds_to_stamp, stamp_to_seconds,
+)
+from reathm_msgs.msg import CableForces, WinchCommand, WinchControllerState, WinchState
+from reathm_winch_driver.config import controller_config_from_params
+from reathm_winch_driver.controllers import WinchForceController
+
+_WATCHDOG_PERIOD = 0.02  # s
+
+
+class WinchControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("winch_controller", allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        params = node_parameters(self)
+        self._winch = get_str(params, "winch_name")
+        config = controller_config_from_params(params, self._winch)
+        self._controller = WinchForceController(config)
+        self._control_period = config.control_period
+        self._cable_index: int | None = None
+        self._target_force = math.nan
+        self._target_stamp = Time()
+        self._last_cycle = -math.inf
+        self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
+        prefix = f"/reathm/winch/{self._winch}"
+        self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command", LOOP_QOS)
+        self._state_publisher = self.create_publisher(WinchControllerState, f"{prefix}/controller", LOOP_QOS)
+        self.create_subscription(WinchState, f"{prefix}/state", self._on_state, LOOP_QOS)
+        self.create_subscription(CableForces, "/reathm/cables/target", self._on_target, LOOP_QOS)
+        self.create_subscription(Bool, "/reathm/estop", self._on_estop, LATCHED_QOS)
+        self.create_timer(_WATCHDOG_PERIOD, self._on_watchdog)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._diagnostics.report(WARN, "safe pretension until winch state and f_c arrive",
+                                 {"controller": self._controller.controller})
+
+    def _on_target(self, message: CableForces) -> None:
+        if self._cable_index is None:
+            if self._winch not in message.cable_names:
+                self._diagnostics.report(ERROR, f"f_c names no cable '{self._winch}' "
+                                         f"(has {list(message.cable_names)})")
+                return
+            self._cable_index = list(message.cable_names).index(self._winch)
+        self._target_force = float(message.forces[self._cable_index])
+        self._target_stamp = message.header.stamp
+
+    def _on_state(self, message: WinchState) -> None:
+        self._controller.observe(stamp_to_seconds(message.header.stamp), message.drum_angle,
+                                 message.shaft_angle, message.force)
+        self._cycle()
+
+    def _on_estop(self, message: Bool) -> None:
+        self._controller.set_estop(bool(message.data))
+        self._diagnostics.report(ERROR if message.data else OK,
+                                 "e-stop engaged: holding safe pretension" if message.data
+                                 else "e-stop released")
+        self._cycle()
+
+    def _on_watchdog(self) -> None:
+        if now_seconds(self) - self._last_cycle > 3.0 * self._control_period:
+            self._cycle()
+
+    def _cycle(self) -> None:
+        now = now_seconds(self)
+        self._last_cycle = now
+        output = self._controller.command(now, self._target_force,
+                                          stamp_to_seconds(self._target_stamp))
+        reason = output.reason
+        # A normal command carries the stamp of the f_c behind it (the pose acquisition time);
+        # a safe-pretension command answers no f_c and carries the time it was computed.
+        stamp = seconds_to_stamp(now) if output.safe_mode else self._target_stamp
+        if math.isfinite(output.shaft_angle_command):
+            command = WinchCommand(shaft_angle=output.shaft_angle_command,
+                                   target_force=output.target_force, safe_mode=output.safe_mode)
+            command.header.stamp = stamp
+            command.header.frame_id = self._winch
+            self._command_publisher.publish(command)
+        state = WinchControllerState(
+            controller=output.controller, target_force=output.target_force,
+            measured_force=output.measured_force, force_error=output.force_error,
+            shaft_angle_command=output.shaft_angle_command,
+            spring_stiffness=output.spring_stiffness, spring_offset=output.spring_offset,
+            prediction_horizon=output.prediction_horizon,
+            model_coefficients=list(output.model_coefficients), safe_mode=output.safe_mode,
+            reason=reason)
+        state.header.stamp = stamp
+        state.header.frame_id = self._winch
+        self._state_publisher.publish(state)
+        if output.safe_mode:
+            self._diagnostics.report(WARN, f"safe pretension: {reason}",
+                                     {"controller": output.controller})
+        else:
+            self._diagnostics.report(OK, f"force control ({output.controller})",
+                                     {"controller": output.controller})
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        switches = {"winch_controller.controller": self._controller.select,
+                    "winch_controller.spring_estimator.mode": self._controller.set_spring_estimator_mode,
+                    "winch_controller.model_estimator.mode": self._controller.set_model_estimator_mode}
+        for parameter in parameters:
+            if parameter.name in switches:
+                try:
+                    switches[parameter.name](parameter.value)
+                except ValueError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(WinchControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

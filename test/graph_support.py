@@ -1,0 +1,76 @@
+"""Helpers of the DDS tests: start real node processes on a test's own domain (loopback only)
+and wait for events on the wire (no sleeps as synchronisation)."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from reathm_bringup.launch import graph_environment, resolve_executable
+
+
+def start_node(package: str, executable: str, parameter_files: list[Path], domain_id: int,
+               log: Path, name: str | None = None, extra: dict[str, str] | None = None
+               ) -> subprocess.Popen:
+    command = [resolve_executable(package, executable), "--ros-args"]
+    if name:
+        command += ["-r", f"__node:={name}"]
+    for path in parameter_files:
+        command += ["--params-file", str(path)]
+    for key, value in (extra or {}).items():
+        command += ["-p", f"{key}:={value}"]
+    return subprocess.Popen(command, env=graph_environment(domain_id), stdout=log.open("wb"),
+                            stderr=subprocess.STDOUT)
+
+
+def stop(*processes: subprocess.Popen) -> None:
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+    for process in processes:
+        try:
+            process.wait(10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+class DdsProbe:
+    """An rclpy context of the test process on the test's own domain."""
+
+    def __init__(self, domain_id: int):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("test_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str,
+                   during: Callable[[], None] | None = None) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            if during is not None:
+                during()
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def log_tail(path: Path, lines: int = 30) -> str:
+    text = path.read_text(errors="replace").splitlines() if path.exists() else []
+    return "\n".join(text[-lines:])
+
+
+PYTHON = sys.executable

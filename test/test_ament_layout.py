@@ -1,0 +1,71 @@
+"""Every package is a proper ament package, so colcon build + ros2 run work on a full ROS
+install: package.xml valid (catkin_pkg), resource marker, setup.cfg script dirs under
+lib/<package>, and console_scripts pointing at importable main functions."""
+import ast
+import configparser
+import importlib
+
+import pytest
+from catkin_pkg.package import parse_package
+
+PYTHON_PACKAGES = ["reathm_common", "reathm_allocation", "reathm_numerical",
+                   "reathm_winch_driver", "reathm_sim", "reathm_bringup"]
+REQUIRED_EXECUTABLES = {
+    "reathm_numerical": {"numerical_substructure", "load_reference"},
+    "reathm_allocation": {"force_allocation"},
+    "reathm_winch_driver": {"winch_controller"},
+    "reathm_sim": {"basin_sim"},
+    "reathm_bringup": {"reathm-launch", "reathm-record", "reathm-report", "reathm-demo"},
+}
+
+
+def _console_scripts(setup_py):
+    tree = ast.parse(setup_py.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "entry_points":
+            entry_points = ast.literal_eval(node.value)
+            return dict(item.split(" = ") for item in entry_points.get("console_scripts", []))
+    return {}
+
+
+@pytest.mark.parametrize("name", PYTHON_PACKAGES)
+def test_python_package_is_an_ament_python_package(repo, name):
+    root = repo / "src" / name
+    package = parse_package(str(root / "package.xml"))
+    package.validate()
+    assert package.name == name
+    assert [e.content for e in package.exports if e.tagname == "build_type"] == ["ament_python"]
+    assert (root / "resource" / name).is_file()
+    config = configparser.ConfigParser()
+    config.read(root / "setup.cfg")
+    assert config["develop"]["script_dir"] == f"$base/lib/{name}"
+    assert config["install"]["install_scripts"] == f"$base/lib/{name}"
+    setup_text = (root / "setup.py").read_text()
+    assert '"share/ament_index/resource_index/packages"' in setup_text
+    assert '"resource/" + package_name' in setup_text
+    scripts = _console_scripts(root / "setup.py")
+    assert REQUIRED_EXECUTABLES.get(name, set()) <= set(scripts)
+    for executable, target in scripts.items():
+        module, function = target.split(":")
+        assert callable(getattr(importlib.import_module(module), function)), executable
+
+
+def test_interface_package_is_an_ament_cmake_rosidl_package(repo):
+    root = repo / "src" / "reathm_msgs"
+    package = parse_package(str(root / "package.xml"))
+    package.validate()
+    assert [e.content for e in package.exports if e.tagname == "build_type"] == ["ament_cmake"]
+    assert "rosidl_interface_packages" in [group.name for group in package.member_of_groups]
+    cmake = (root / "CMakeLists.txt").read_text()
+    for path in sorted((root / "msg").glob("*.msg")) + sorted((root / "srv").glob("*.srv")):
+        assert f'"{path.parent.name}/{path.name}"' in cmake
+
+
+def test_interfaces_are_built_and_importable():
+    from reathm_msgs.msg import (AllocationStatus, CableForces, WinchCommand,
+                                 WinchControllerState, WinchState)
+    from reathm_msgs.srv import Tare
+    assert CableForces().forces.__class__.__name__ in ("array", "list")
+    for message in (AllocationStatus(), WinchCommand(), WinchState(), WinchControllerState()):
+        assert hasattr(message, "header")
+    assert hasattr(Tare.Response(), "bias")

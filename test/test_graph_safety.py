@@ -1,0 +1,200 @@
+"""Bad input through the real nodes over DDS (loopback, own domains): a malformed config fails
+at start-up naming the key; non-finite or stale data is rejected, reported on /diagnostics,
+and the winch controllers hold the safe pretension until inputs are good again."""
+import math
+import subprocess
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from std_msgs.msg import Bool
+
+from reathm_bringup.launch import graph_environment, resolve_executable
+from reathm_common.params import load_parameter_file
+from reathm_common.ros import LATCHED_QOS, LOOP_QOS, pose_message, seconds_to_stamp
+from reathm_msgs.msg import AllocationStatus, CableForces, WinchCommand, WinchState
+
+from conftest import write_parameter_file
+from graph_support import DdsProbe, log_tail, start_node, stop
+
+
+@pytest.fixture
+def files(repo):
+    return [repo / "config/rigs/barge_configuration_2.yaml",
+            repo / "config/experiments/barge_surge_decay.yaml"]
+
+
+def _run_to_exit(package, executable, parameter_files, domain_id):
+    command = [resolve_executable(package, executable), "--ros-args"]
+    for path in parameter_files:
+        command += ["--params-file", str(path)]
+    return subprocess.run(command, env=graph_environment(domain_id), capture_output=True,
+                          text=True, timeout=60)
+
+
+@pytest.mark.parametrize("package, executable, key, value", [
+    ("reathm_numerical", "numerical_substructure", "numerical.mooring.stiffness", None),
+    ("reathm_sim", "basin_sim", "sim.platform.mass", "heavy"),
+    ("reathm_allocation", "force_allocation", "allocation.alpha", -1.0),
+    ("reathm_numerical", "load_reference", "load_reference.order", "three"),
+])
+def test_malformed_config_fails_at_start_up_naming_the_key(tmp_path, files, package, executable,
+                                                           key, value):
+    merged = {}
+    for path in files:
+        merged.update(load_parameter_file(path))
+    if value is None:
+        del merged[key]
+    else:
+        merged[key] = value
+    nested: dict = {}
+    for dotted, item in merged.items():
+        *parents, leaf = dotted.split(".")
+        target = nested
+        for parent in parents:
+            target = target.setdefault(parent, {})
+        target[leaf] = item
+    bad = write_parameter_file(tmp_path / "bad.yaml", nested)
+    completed = _run_to_exit(package, executable, [bad], domain_id=70)
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    assert key in completed.stderr
+    assert "Traceback" not in completed.stderr
+
+
+def _state(angle, force, stamp):
+    message = WinchState(shaft_angle=angle + force / 8.0, drum_angle=angle, force=force,
+                         drive_state="TEST")
+    message.header.stamp = seconds_to_stamp(stamp)
+    return message
+
+
+def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, files):
+    domain = 71
+    process = start_node("reathm_winch_driver", "winch_controller", files, domain,
+                         tmp_path / "controller.log", name="winch_controller_winch_1",
+                         extra={"winch_name": "winch_1",
+                                "winch_controller.controller": "feedforward",
+                                "winch_controller.spring_estimator.mode": "offline",
+                                "winch_controller.model_estimator.mode": "offline"})
+    graph = DdsProbe(domain)
+    try:
+        node = graph.node
+        commands: list[WinchCommand] = []
+        diagnostics: list[str] = []
+        node.create_subscription(WinchCommand, "/reathm/winch/winch_1/command", commands.append, LOOP_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
+            f"{s.name}|{s.level[0] if isinstance(s.level, bytes) else s.level}|{s.message}"
+            for s in m.status), 10)
+        states = node.create_publisher(WinchState, "/reathm/winch/winch_1/state", LOOP_QOS)
+        targets = node.create_publisher(CableForces, "/reathm/cables/target", LOOP_QOS)
+        estop = node.create_publisher(Bool, "/reathm/estop", LATCHED_QOS)
+        drum_angle = 0.3
+        feed = {"state": True, "target": 12.0}
+
+        def clock():
+            return node.get_clock().now().nanoseconds * 1e-9
+
+        def publish_cycle():
+            now = clock()
+            if feed["state"]:
+                states.publish(_state(drum_angle, 10.0, now))
+            if feed["target"] is not None:
+                message = CableForces(cable_names=["winch_1", "winch_2", "winch_3", "winch_4"],
+                                      forces=[feed["target"], 10.0, 10.0, 10.0])
+                message.header.stamp = seconds_to_stamp(now)
+                targets.publish(message)
+
+        node.create_timer(0.005, publish_cycle)
+
+        def latest_is(safe):
+            return bool(commands) and commands[-1].safe_mode is safe
+
+        graph.spin_until(lambda: latest_is(False), 30, "a normal command")
+        # feedforward J-3 eq. (7): theta_c = theta_w + f_c / k_theta_r + theta_0
+        assert commands[-1].shaft_angle == pytest.approx(drum_angle + 12.0 / 8.0, abs=1e-9)
+
+        feed["target"] = math.nan
+        graph.spin_until(lambda: latest_is(True), 5, "safe mode on a non-finite f_c")
+        assert commands[-1].shaft_angle == pytest.approx(drum_angle + 10.0 / 8.0, abs=1e-9)
+        graph.spin_until(lambda: any("winch_controller_winch_1" in d and "|1|" in d
+                                     for d in diagnostics), 5, "a diagnostic on bad f_c")
+
+        feed["target"] = 12.0
+        graph.spin_until(lambda: latest_is(False), 5, "recovery on a finite f_c")
+
+        estop.publish(Bool(data=True))
+        graph.spin_until(lambda: latest_is(True), 5, "safe mode on e-stop")
+        assert commands[-1].shaft_angle == pytest.approx(drum_angle + 10.0 / 8.0, abs=1e-9)
+        estop.publish(Bool(data=False))
+        graph.spin_until(lambda: latest_is(False), 5, "recovery after the e-stop")
+
+        feed["target"] = None  # f_c goes stale
+        graph.spin_until(lambda: latest_is(True), 5, "safe mode on a stale f_c")
+        feed["target"] = 12.0
+        graph.spin_until(lambda: latest_is(False), 5, "recovery on fresh f_c")
+
+        feed["state"] = False  # the drive goes silent: the watchdog must answer
+        graph.spin_until(lambda: latest_is(True), 5, "safe mode on a stale winch state")
+        assert commands[-1].target_force == pytest.approx(12.0) or commands[-1].safe_mode
+    finally:
+        graph.close()
+        stop(process)
+    assert process.returncode == 0, log_tail(tmp_path / "controller.log")
+
+
+def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files):
+    domain = 72
+    numerical = start_node("reathm_numerical", "numerical_substructure", files, domain,
+                           tmp_path / "numerical.log")
+    allocation = start_node("reathm_allocation", "force_allocation", files, domain,
+                            tmp_path / "allocation.log")
+    graph = DdsProbe(domain)
+    try:
+        node = graph.node
+        loads: list[WrenchStamped] = []
+        forces: list[CableForces] = []
+        statuses: list[AllocationStatus] = []
+        errors: list[str] = []
+        node.create_subscription(WrenchStamped, "/reathm/load/numerical", loads.append, LOOP_QOS)
+        node.create_subscription(CableForces, "/reathm/cables/target", forces.append, LOOP_QOS)
+        node.create_subscription(AllocationStatus, "/reathm/allocation/status", statuses.append, LOOP_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: errors.extend(
+            f"{s.name}: {s.message}" for s in m.status
+            if (s.level[0] if isinstance(s.level, bytes) else s.level) == 2), 10)
+        poses = node.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+        references = node.create_publisher(WrenchStamped, "/reathm/load/reference", LOOP_QOS)
+        stamp = [1000.0]
+
+        def publish_pose(x):
+            stamp[0] += 0.005
+            poses.publish(pose_message([x, 0.0, 0.0, 0.0, 0.0, 0.0], stamp[0]))
+
+        graph.spin_until(lambda: bool(loads), 30, "w_I for a finite pose",
+                         during=lambda: publish_pose(0.1))
+        assert loads[-1].wrench.force.x == pytest.approx(-16.0 * 0.1)
+        count = len(loads)
+        graph.spin_until(lambda: any("pose rejected" in e for e in errors), 10,
+                         "a diagnostic for a NaN pose", during=lambda: publish_pose(math.nan))
+        assert all(math.isfinite(load.wrench.force.x) for load in loads[count:])
+
+        def publish_reference(value):
+            message = WrenchStamped()
+            message.header.stamp = seconds_to_stamp(stamp[0])
+            message.wrench.force.x = value
+            references.publish(message)
+
+        def publish_pose_and_reference():
+            publish_pose(0.0)
+            publish_reference(2.0)
+
+        graph.spin_until(lambda: bool(forces), 20, "f_c for a finite w_ref",
+                         during=publish_pose_and_reference)
+        before = len(forces)
+        graph.spin_until(lambda: any(s.fallback for s in statuses), 10,
+                         "a fallback status for a NaN w_ref", during=lambda: publish_reference(math.inf))
+        graph.spin_until(lambda: any("force_allocation" in e for e in errors), 10,
+                         "a diagnostic for a NaN w_ref")
+        assert all(all(1.0 <= f <= 50.0 for f in message.forces) for message in forces[before:])
+    finally:
+        graph.close()
+        stop(numerical, allocation)

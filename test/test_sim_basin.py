@@ -1,0 +1,159 @@
+"""BasinSimulation: hybrid barge on four J-3 winches, sensors, and the ideal twin."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from reathm_allocation.kinematics import structure_matrix
+from reathm_common.params import load_parameter_file
+from reathm_common.rig import rig_from_params
+from reathm_numerical.mooring import LinearMooring
+from reathm_numerical.substructure import NumericalSubstructure
+from reathm_sim.basin import BasinConfig, BasinSimulation
+from reathm_sim.platform import PlatformParameters
+from reathm_sim.sensors import LoadCellParameters, MotionCaptureParameters
+from reathm_sim.winch_plant import WinchPlantErrors
+
+RIG_FILE = Path(__file__).resolve().parents[1] / "config" / "rigs" / "barge_configuration_2.yaml"
+RIG = rig_from_params(load_parameter_file(RIG_FILE))
+BARGE = PlatformParameters(mass=15.35, yaw_inertia=5.38, added_mass=(0.77, 1.5, 0.5),
+                           damping=(1.6, 4.5, 1.7))
+CYCLE = 0.005
+
+
+def config(**changes):
+    values = dict(platform=BARGE, initial_pose=(0.0, 0.0, 0.0), initial_pretension=10.0,
+                  winch=WinchPlantErrors(servo_delay=0.015), seed=2)
+    values.update(changes)
+    return BasinConfig(**values)
+
+
+def feedforward(sim, time, forces):
+    """J-3 eq. (7): theta_c = theta_w + f_c / k_theta_r + theta_0, nominal rig values."""
+    for index, (reading, winch) in enumerate(zip(sim.winch_readings(), RIG.winches)):
+        sim.command(index, time, reading.drum_angle + forces[index] / winch.spring_stiffness
+                    + winch.spring_offset)
+
+
+def test_initial_condition_is_held_until_release():
+    sim = BasinSimulation(config(initial_pose=(0.2, -0.1, 0.05)), RIG, NumericalSubstructure(LinearMooring((16, 30, 12))).load)
+    np.testing.assert_allclose(sim.cable_forces, 10.0, rtol=1e-12)
+    sim.advance_to(0.5)
+    assert sim.time == pytest.approx(0.5) and not sim.released
+    np.testing.assert_allclose(sim.pose, [0.2, -0.1, 0, 0, 0, 0.05])
+    np.testing.assert_allclose(sim.twin_pose, sim.pose)
+    np.testing.assert_allclose(sim.cable_forces, 10.0, rtol=1e-12)
+    sim.release()
+    sim.release()                                          # idempotent
+    assert sim.release_time == pytest.approx(0.5)
+    sim.advance_to(0.6)
+    assert sim.twin_pose[0] < 0.2 and sim.pose[0] != 0.2   # both move once released
+
+
+def test_equal_pretension_feedforward_keeps_the_barge_near_equilibrium():
+    sim = BasinSimulation(config(), RIG)
+    sim.release()
+    forces = np.full(4, 10.0)
+    for k in range(1600):                                  # 8 s
+        feedforward(sim, k * CYCLE, forces)
+        sim.advance_to((k + 1) * CYCLE)
+    # Table 2.3 is not exactly symmetric (3.05 vs 3.18 m): equal tensions leave a small yaw
+    # moment, balanced where the constant-tension cable wrench has no yaw moment.
+    yaw_moment = lambda yaw: (structure_matrix(np.array([0, 0, 0, 0, 0, yaw]), RIG.exit_points,
+                                               RIG.anchors) @ forces)[5]
+    equilibrium_yaw = brentq(yaw_moment, -0.1, 0.1)
+    assert -0.02 < equilibrium_yaw < -0.005
+    assert sim.pose[5] == pytest.approx(equilibrium_yaw, abs=5e-4)
+    assert np.max(np.abs(sim.pose[:2])) < 1e-6             # point-symmetric rig: no drift
+    np.testing.assert_allclose(sim.cable_forces, 10.0, atol=0.05)
+    assert np.max(np.abs(sim.velocity)) < 1e-3
+
+
+def test_twin_decays_as_the_analytic_linear_oscillator_and_mocap_reports_the_hybrid():
+    stiffness = 16.0
+    sim = BasinSimulation(config(initial_pose=(0.2, 0.0, 0.0),
+                                 mocap=MotionCaptureParameters(rate=200.0, delay=0.01)),
+                          RIG, NumericalSubstructure(LinearMooring((stiffness, 30.0, 12.0))).load)
+    sim.advance_to(0.3)
+    sim.pop_pose_samples()
+    sim.release()
+    mass, damping = BARGE.inertia[0], BARGE.damping[0]
+    natural = math.sqrt(stiffness / mass)
+    zeta = damping / (2.0 * math.sqrt(stiffness * mass))
+    damped = natural * math.sqrt(1.0 - zeta ** 2)
+    held = sim.pose
+    true_poses = {index: held for index in range(61)}      # grid index -> true pose
+    samples, errors = [], []
+    for k in range(1, 1201):                               # 6 s after release, no commands
+        sim.advance_to(0.3 + k * CYCLE)
+        true_poses[round(sim.time / CYCLE)] = sim.pose
+        samples.extend(sim.pop_pose_samples())
+        t = sim.time - 0.3
+        analytic = 0.2 * math.exp(-zeta * natural * t) * (
+            math.cos(damped * t) + zeta * natural / damped * math.sin(damped * t))
+        errors.append(sim.twin_pose[0] - analytic)
+        assert sim.twin_pose[1] == 0.0 and sim.twin_pose[5] == 0.0
+    assert np.max(np.abs(errors)) < 1e-9
+    # motion capture: every 5 ms grid point, delivered 10 ms later, equal to the true pose
+    stamps = np.array([sample.acquisition_time for sample in samples])
+    np.testing.assert_allclose(np.diff(stamps), CYCLE, atol=1e-9)
+    assert stamps[-1] == pytest.approx(sim.time - 0.01)
+    for sample in samples:
+        np.testing.assert_allclose(sample.pose, true_poses[round(sample.acquisition_time / CYCLE)],
+                                   atol=1e-12)
+    assert np.ptp([sample.pose[0] for sample in samples]) > 1e-3   # the hybrid moved a bit
+
+
+def test_winch_readings_encoders_and_load_cells():
+    sim = BasinSimulation(config(load_cell=LoadCellParameters(bias=0.5, noise=0.01),
+                                 encoder_counts=4096), RIG)
+    readings = sim.winch_readings()
+    assert [reading.name for reading in readings] == list(RIG.cable_names)
+    resolution = 2 * math.pi / 4096
+    for reading, plant in zip(readings, sim.plants):
+        assert reading.true_force == pytest.approx(10.0)
+        assert reading.measured_force == pytest.approx(10.5, abs=0.06)
+        assert abs(reading.shaft_angle - plant.shaft_angle) <= resolution / 2 + 1e-12
+        assert reading.shaft_angle / resolution == pytest.approx(
+            round(reading.shaft_angle / resolution), abs=1e-9)
+    offsets = sim.tare_load_cells(samples=200)
+    np.testing.assert_allclose(offsets, 0.5, atol=0.005)
+    measured = np.mean([[r.measured_force for r in sim.winch_readings()] for _ in range(100)], axis=0)
+    np.testing.assert_allclose(measured, 10.0, atol=0.005)
+
+
+def test_commands_reach_the_right_winch_after_the_servo_delay():
+    sim = BasinSimulation(config(), RIG)
+    before = sim.cable_forces
+    target = sim.plants[2].shaft_angle + 0.25
+    sim.command("winch_3", 0.1, target)
+    sim.advance_to(0.114)
+    np.testing.assert_allclose(sim.cable_forces, before)
+    sim.advance_to(0.115)
+    assert sim.cable_forces[2] == pytest.approx(10.0 + 8.0 * 0.25)
+    np.testing.assert_allclose(sim.cable_forces[[0, 1, 3]], before[[0, 1, 3]])
+    with pytest.raises(ValueError, match="unknown cable"):
+        sim.command("winch_9", 0.2, 0.0)
+    with pytest.raises(ValueError, match="cable index"):
+        sim.command(4, 0.2, 0.0)
+    with pytest.raises(ValueError, match="shaft_angle"):
+        sim.command(0, 0.2, math.nan)
+    assert sim.advance_to(0.05) == pytest.approx(0.115)     # the past: nothing happens
+    with pytest.raises(ValueError, match="time"):
+        sim.advance_to(math.nan)
+
+
+def test_cable_wrench_is_w_of_eq_2_4():
+    sim = BasinSimulation(config(initial_pose=(0.3, -0.2, 0.1)), RIG)
+    matrix = structure_matrix(sim.pose, RIG.exit_points, RIG.anchors)
+    np.testing.assert_allclose(sim.cable_wrench(), matrix @ sim.cable_forces, atol=1e-12)
+
+
+@pytest.mark.parametrize("changes, word", [(dict(step=0.002), "step"), (dict(step=0.0), "step"),
+                                           (dict(initial_pose=(0.0, 0.0)), "initial_pose"),
+                                           (dict(initial_pretension=-1.0), "initial_pretension")])
+def test_config_is_validated(changes, word):
+    with pytest.raises(ValueError, match=word):
+        config(**changes)

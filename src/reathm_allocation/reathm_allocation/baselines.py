@@ -79,7 +79,7 @@ class QuadraticProgramAllocator:
         hessian = scipy.sparse.csc_matrix(2.0 * np.eye(cable_count))
         self._solver = osqp.OSQP()
         self._solver.setup(hessian, -2.0 * self._preferred, self._values(W), self._lower, self._upper,
-                           verbose=False, polish=True, eps_abs=self._tolerance, eps_rel=self._tolerance,
+                           verbose=False, polishing=True, eps_abs=self._tolerance, eps_rel=self._tolerance,
                            max_iter=20000)
         self._shape = W.shape
 
@@ -100,7 +100,7 @@ class QuadraticProgramAllocator:
         self._lower[:dof_count] = w_ref
         self._upper[:dof_count] = w_ref
         self._solver.update(Ax=self._values(W).data, l=self._lower, u=self._upper)
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         solved = result.info.status_val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
         if solved:
             forces = np.clip(result.x, self._lower[dof_count:], self._upper[dof_count:])

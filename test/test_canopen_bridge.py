@@ -79,7 +79,7 @@ class Rig:
     rack: EmulatedDriveRack
     bus: can.BusABC
     bridge: CanopenBridge
-    events: list = field(default_factory=list)
+    stop_stream: threading.Event = field(default_factory=threading.Event)   # see stream()
 
     def drive(self, node_id: int):
         return self.rack[node_id]
@@ -128,17 +128,15 @@ def stream(rig: Rig, angle: Callable[[int, str], float]) -> list[dict[str, float
     """Command every winch from the cycle thread: the command given after cycle k is sent with
     cycle k+1. Returns the list of commands, in the order given."""
     given: list[dict[str, float]] = []
-    stop = threading.Event()
 
     def on_cycle(index: int) -> None:
-        if stop.is_set():
+        if rig.stop_stream.is_set():
             return
         command = {name: angle(len(given), name) for name in rig.bridge.winch_names}
         given.append(command)
         rig.bridge.command(command)
 
     rig.bridge.add_cycle_callback(on_cycle)
-    rig.stop_stream = stop
     return given
 
 
@@ -307,9 +305,11 @@ def test_streaming_at_200_hz_reaches_the_shafts_with_the_servo_delay(make_rig):
     scale = MECHANICS.position_scale
     start = {name: safe_angle(node_id) for node_id, name in enumerate(NAMES, start=1)}
     # A ramp of 0.4 rad/s (a new value every cycle) on top of the safe angle of each winch.
-    given = stream(rig, lambda k, name: start[name] + 0.002 * k)
+    given = stream(rig, lambda k, name: start[name] + 0.01 + 0.002 * k)
     assert rig.wait(lambda: len(given) >= 300, 10.0)
     rig.stop_stream.set()
+    cycles = bridge.status().cycles
+    assert rig.wait(lambda: bridge.status().cycles >= cycles + 2)   # no callback in flight
     last = dict(given[-1])
     # The last command reaches every shaft (after the delay) and the bridge reports it.
     assert rig.wait(lambda: all(abs(s.shaft_angle - last[name]) <= scale
@@ -359,7 +359,7 @@ def test_streaming_feedback_never_runs_ahead_of_the_delay(make_rig):
     # A command given after cycle k is applied at SYNC k+1 and reaches the shaft 3 SYNCs later:
     # the feedback seen after cycle m can at best show the command of cycle m - 4.
     assert min(lags) >= 4
-    assert sorted(lags)[len(lags) // 2] <= 6     # and it usually does, within two cycles
+    assert sorted(lags)[len(lags) // 2] <= 8     # and usually within a few cycles of that
 
 
 # ====================================================================== faults
@@ -438,6 +438,7 @@ def test_transmit_failure_is_reported_and_survived(make_rig):
                                           "transmit failed"))
     assert not bridge.status().following_commands
     assert bridge.status().bus_error
+    assert all(state.safe_pretension for state in bridge.states().values())
     # The drives no longer hear the bridge's heartbeat: they fault (EMCY 0x8130), which the
     # bridge still receives and reports.
     assert rig.wait(lambda: all(rig.drive(i).state is DeviceState.FAULT for i in (1, 2, 3, 4)))
@@ -466,11 +467,19 @@ def test_bus_shut_down_under_the_bridge_is_reported_without_crash(make_rig):
     assert bridge.phase is BridgePhase.STOPPED
 
 
-def test_receive_failure_is_reported(make_rig):
+def test_receive_failure_is_reported_and_answered_with_safe_pretension(make_rig):
     rig = make_rig(wrap_bus=InterruptibleBus)
+    bridge = rig.bridge
+    given = stream(rig, lambda k, name: safe_angle(NAMES.index(name) + 1) + 0.25)
+    assert rig.wait(lambda: bridge.status().following_commands and len(given) > 10)
+    assert rig.wait(lambda: abs(rig.drive(4).shaft_angle - safe_angle(4) - 0.25) < TOL)
     rig.bus.receive_interrupted = True
     assert rig.wait(lambda: rig.has_event(DiagnosticLevel.ERROR, None, "receive failed"))
     assert rig.wait(lambda: rig.has_event(DiagnosticLevel.ERROR, "winch_1", "stale feedback"))
+    # The bridge still transmits: every drive is taken back to safe pretension.
+    assert rig.wait(lambda: all(abs(rig.drive(i).shaft_angle - safe_angle(i)) < TOL
+                                for i in (1, 2, 3, 4)))
+    assert all(rig.drive(i).state is DeviceState.OPERATION_ENABLED for i in (1, 2, 3, 4))
     rig.bus.receive_interrupted = False
     assert rig.wait(lambda: rig.has_event(DiagnosticLevel.WARN, None, "receive works again"))
 

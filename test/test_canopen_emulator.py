@@ -220,3 +220,19 @@ def test_mechanics_are_validated():
         DriveMechanics(servo_delay=math.nan)
     with pytest.raises(ValueError, match="position_scale"):
         DriveMechanics(position_scale=0.0)
+
+
+def test_nmt_reset_node_reboots_with_boot_up_and_default_configuration(bench):
+    drive, master, network = bench
+    master.sdo[0x1017].raw = 20
+    master.sdo[0x6060].raw = 8
+    for controlword in (0x06, 0x07, 0x0F):
+        master.sdo[0x6040].raw = controlword
+    booted = threading.Event()
+    network.subscribe(0x700 + NODE, lambda can_id, data, stamp: data[0] == 0 and booted.set())
+    master.nmt.state = "RESET"
+    assert booted.wait(WAIT)                         # boot-up message
+    assert drive.wait_until(lambda: drive.nmt_state == "PRE-OPERATIONAL", WAIT)
+    assert drive.state is DeviceState.SWITCH_ON_DISABLED
+    assert master.sdo[0x1017].raw == 0               # back to the EDS default
+    assert master.sdo[0x6061].raw == 0

@@ -98,7 +98,8 @@ def test_test12_model_correcting_error_stays_within_0_2_n():
     result = run_scenario(params)
     phase = result["runs"][0]["phases"][1]
     assert phase["max_abs_error"] <= 0.2
-    assert result["runs"][0]["safe_mode_cycles"] == 0
+    # Safe only while starting: recovery_time (0.05 s) of good input before the first command.
+    assert result["runs"][0]["safe_mode_cycles"] <= 11
 
 
 def test_cli_writes_the_json_result(tmp_path):

@@ -52,7 +52,8 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
     ideal = record.series("/reathm/sim/ideal_pose")
     ideal_x = np.interp(pose.stamp[after], ideal.stamp, ideal.values["x"])
     assert np.max(np.abs(x - ideal_x)) < 0.05, "hybrid barge strays from the ideal twin"
-    assert not summary["safe_mode_after_release"]
+    assert not any(summary["safe_mode_commands_during_run"].values()), \
+        summary["safe_mode_commands_during_run"]
 
 
 def test_every_topic_flows_at_its_rate(short_run):

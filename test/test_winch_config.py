@@ -61,6 +61,7 @@ def test_per_winch_key_wins_over_the_common_key():
     ("winch_controller.spring_estimator.stiffness_bounds", [9.0, 12.0],
      "winch_controller.spring_estimator.stiffness_bounds"),
     ("winch_controller.winch_1.velocity_saturation", "fast", "winch_controller.winch_1.velocity_saturation"),
+    ("winch_controller.winch_1.prediction.horizon", 0.9, "winch_controller.winch_1.prediction.horizon"),
 ])
 def test_errors_name_the_key(key, value, named):
     with pytest.raises(ParameterError) as error:

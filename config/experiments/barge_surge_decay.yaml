@@ -33,7 +33,7 @@
     winch_controller:
       controller: predictive
       prediction:
-        horizon: 0.020                # s, tau_pred ~ tau_ws
+        horizon: 0.0175               # s, tau_pred ~ tau_ws
 
     # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
     sim:

@@ -31,15 +31,24 @@ Step length. g / min(c1, c2) is self-concordant (a quadratic plus log barriers w
   step is cut to keep f at most 99 % of the way to either bound (fraction-to-boundary) and
   then halved until the KKT residual norm decreases (backtracking, as in the infeasible-start
   Newton method).
-Every iterate is therefore strictly inside the bounds. Convergence: a full step with
-delta <= tolerance (the returned point is after that step, so its error is O(delta^2)).
+Every iterate is therefore strictly inside the bounds. Convergence: after a full step with
+decrement delta, the decrement at the new point is at most (delta / (1 - delta))^2 (quadratic
+convergence of Newton's method on self-concordant functions, which holds for the infeasible
+start step too, since it also solves the quadratic model); the solver stops as soon as this
+bound is <= tolerance, so the returned point is certified to tolerance without evaluating it.
+With J-2's parameters a decrement d at the returned point means a force error below about
+d sqrt(min c / min h) <= 4.5 d N (h >= 2/alpha^2). The slacked version uses the same test as a
+heuristic (its slack cost is not self-concordant).
 
 Fallback (iteration cap, stalled line search, singular Schur complement): solve() returns the
-last accepted iterate. It is strictly inside the bounds and no worse in KKT residual than the
-start point; the solution says converged=False and names the reason in ``status``
-("iteration_limit", "stalled", "singular"); ``feasible`` then says whether that iterate still
-meets W f = w_ref within ``load_tolerance``. Whatever the (finite) input, the returned forces
-never leave [f_min, f_max].
+last accepted iterate (the start point if no step was accepted: the warm start, or f_pref
+pulled inside the bounds). It is strictly inside the bounds, and every accepted step made
+progress (a damped step reduces the KKT residual norm, or the slacked objective; a full step
+reduces the Newton decrement quadratically). The solution then says converged=False and names
+the reason in ``status`` ("iteration_limit", "stalled", "singular"); ``feasible`` says whether
+that iterate still meets W f = w_ref within ``load_tolerance``. Whatever the (finite) input,
+the returned forces never leave [f_min, f_max]; the node keeps its last safe output when a
+solution is not converged, as it prefers.
 
 One allocator holds scratch buffers: use one instance per thread.
 """
@@ -66,7 +75,7 @@ __all__ = [
     "STATUS_SINGULAR",
 ]
 
-#: A full Newton step with scaled decrement <= tolerance was taken.
+#: A full Newton step was taken after which the decrement is certified <= tolerance.
 STATUS_CONVERGED = "converged"
 #: max_iterations Newton steps without convergence; the last iterate is returned.
 STATUS_ITERATION_LIMIT = "iteration_limit"
@@ -83,11 +92,17 @@ _ARMIJO = 1e-4
 _BACKTRACK = 0.5
 _MIN_STEP = 1e-12
 _SLACK_PHASE_ONE_ITERATIONS = 8    # infeasible-start steps before the feasible restart (slacked)
-_SLACK_STALL_DECREMENT = 1e-2
-_SLACK_SHARP_WIDTHS = 10.0         # slacks beyond this many sqrt(eps) may not jump across 0      # decrement accepted as converged at the objective's rounding floor
+_SLACK_STALL_DECREMENT = 1e-2     # decrement accepted as converged at the objective's rounding floor
+_SLACK_SHARP_WIDTHS = 10.0         # slacks beyond this many sqrt(eps) may not jump across 0
 
 
 _HUGE_INPUT = 1e200                # sum of squares of W and w_ref beyond which overflow may occur
+
+
+def _step_decrement_limit(tolerance: float) -> float:
+    """Largest step decrement delta with (delta / (1 - delta))^2 <= tolerance."""
+    root = math.sqrt(tolerance)
+    return root / (1.0 + root)
 
 
 class AllocationInputError(ValueError):
@@ -104,7 +119,8 @@ class AllocationSolution:
     slack: s, shape (m,); zeros for the standard version.
     load_error: W f - w_ref, shape (m,) (-s at a converged slacked solution, ~0 standard).
     iterations: Newton steps taken.
-    converged: the last step was a full Newton step with scaled decrement <= tolerance.
+    converged: the last step was a full Newton step whose decrement delta certifies the
+        returned point: (delta / (1 - delta))^2 <= tolerance.
     feasible: max |load_error| <= load_tolerance (the reference wrench is achieved).
     slack_active: slacked version and the reference is not achieved (feasible is False).
     status: "converged", "iteration_limit", "stalled" or "singular" (fallbacks: module docstring).
@@ -161,7 +177,8 @@ class _CableParameters:
     """
 
     __slots__ = ("count", "force_min", "force_max", "force_preferred", "quadratic", "barrier_min",
-                 "barrier_max", "barrier_floor", "start", "start_min", "start_max", "reach_sign", "interior_min", "interior_max",
+                 "barrier_max", "barrier_floor", "start", "start_min", "start_max", "reach_sign",
+                 "interior_min", "interior_max",
                  "_bound_sign", "_bound_offset", "_barrier_weights", "_stack", "_stack_weights",
                  "_stack_curvature", "_stack_quadratic", "_combine")
 
@@ -228,15 +245,15 @@ class ForceAllocator:
         per controlled DOF (length m), which selects the slacked version.
     slack_quadratic, slack_linear, slack_smoothing: q, c, eps of the slack cost.
     max_iterations: Newton step cap (fallback: see the module docstring).
-    tolerance: convergence threshold on the scaled Newton decrement of the last full step
-        (dimensionless; the error after that step is of order tolerance^2).
+    tolerance: bound on the scaled Newton decrement at the returned point (dimensionless;
+        the default 1e-6 means force errors below ~5e-6 N with J-2's parameters).
     load_tolerance: max |W f - w_ref| (N, N m) for a solution to count as feasible.
     """
 
     def __init__(self, f_min, f_max, f_pref, alpha, c1, c2, *,
                  slack_weights=None, slack_quadratic: float = 1.0, slack_linear: float = 10.0,
                  slack_smoothing: float = 1e-6, max_iterations: int = 50,
-                 tolerance: float = 1e-4, load_tolerance: float = 1e-3):
+                 tolerance: float = 1e-6, load_tolerance: float = 1e-3):
         self._force_min = _as_parameter(f_min, "f_min")
         self._force_max = _as_parameter(f_max, "f_max")
         self._force_preferred = _as_parameter(f_pref, "f_pref")
@@ -479,7 +496,7 @@ class ForceAllocator:
         evaluate = cables.evaluate
         barrier_floor = cables.barrier_floor
         fast_sq = _FAST_DECREMENT * _FAST_DECREMENT * barrier_floor
-        tolerance_sq = self.tolerance * self.tolerance * barrier_floor
+        tolerance_sq = _step_decrement_limit(self.tolerance) ** 2 * barrier_floor
 
         primal = np.dot(W, forces)
         primal -= w_ref
@@ -590,7 +607,7 @@ class ForceAllocator:
         force_preferred = cables.force_preferred
         half_quadratic = 0.5 * cables.quadratic
         barrier_weights = cables._barrier_weights.ravel()
-        tolerance_sq = self.tolerance * self.tolerance * cables.barrier_floor
+        tolerance_sq = _step_decrement_limit(self.tolerance) ** 2 * cables.barrier_floor
         max_iterations = self.max_iterations
 
         def slack_terms(s):
@@ -696,7 +713,9 @@ class ForceAllocator:
                 step, slack_step, mu = result
                 decrement_sq = float(step.dot(hessian * step) + slack_step.dot(slack_hessian * slack_step))
                 multipliers = -mu
-                if decrement_sq <= tolerance_sq:
+                # Below the objective's rounding the line search cannot judge a step any more;
+                # the full Newton step is then as good as it gets.
+                if decrement_sq <= tolerance_sq or decrement_sq <= 1e-13 * (1.0 + abs(value)):
                     iterations += 1
                     forces = forces + step
                     slack = slack + slack_step

@@ -8,7 +8,7 @@ Parameters (values per cable may be one number or a list of n numbers)::
       c1: 0.1                      # barrier weight at f_min, > 0
       c2: 0.1                      # barrier weight at f_max, > 0
       max_iterations: 50           # Newton step cap (optional)
-      tolerance: 1.0e-9            # KKT residual norm for convergence (optional)
+      tolerance: 1.0e-6            # Newton decrement at the solution (optional)
       load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional)
       slack:
         enabled: false             # slacked version (optional, default false)
@@ -76,7 +76,7 @@ def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> 
     c1 = _per_item(params, "allocation.c1", cable_count, positive=True)
     c2 = _per_item(params, "allocation.c2", cable_count, positive=True)
     max_iterations = get_int(params, "allocation.max_iterations", 50, minimum=1)
-    tolerance = get_positive_float(params, "allocation.tolerance", 1e-9)
+    tolerance = get_positive_float(params, "allocation.tolerance", 1e-6)
     load_tolerance = get_positive_float(params, "allocation.load_tolerance", 1e-3)
 
     slack_weights = None

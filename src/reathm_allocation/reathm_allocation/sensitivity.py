@@ -1,8 +1,11 @@
 """Sensitivities of the optimal cable forces f* (J-2 Appendix A, eqs. (A1)-(A3)).
 
 At a KKT point z = (f*, [s*], lambda) of the allocation problem, C(z; p) = 0 (J-2 eq. (A1)) and
-the implicit function theorem gives dz/dp = -(dC/dz)^-1 dC/dp (eq. (A2); the printed sign
-convention folds the minus into H). dC/dz is the KKT matrix
+the implicit function theorem gives dz/dp = -(dC/dz)^-1 dC/dp (eq. (A2)). Two sign slips in
+the printed appendix cancel for w_ref: (A2) writes H^-1 for -(dC/dz)^-1 although H is dC/dz,
+and (A3) writes [0; -d_i] with d_i = -e_i for dC/dw_ref[i], which is [0; -e_i]. The signs used
+here are the derived ones; J-2 Table 3 (both blocks) is reproduced with them. dC/dz is the KKT
+matrix
 
     K = [[H_f, 0, W^T], [0, H_s, I], [W, I, 0]]    (slacked; standard: no s rows/columns)
 

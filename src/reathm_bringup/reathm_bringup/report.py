@@ -135,9 +135,13 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
             "not_converged": int(np.sum(~status["converged"].astype(bool))),
             "slack_active": int(np.sum(status["slack_active"].astype(bool))),
             "fallbacks": int(np.sum(status["fallback"].astype(bool)))}
-    safe = [topic for topic in commands if np.any(record.series(topic).values["safe_mode"]
-                                                  & (record.series(topic).stamp >= (released or 0.0)))]
-    summary["safe_mode_after_release"] = safe
+    if released is not None:  # safe-pretension commands while the experiment ran
+        end = released + float(params.get("experiment.duration", np.inf))
+        summary["safe_mode_commands_during_run"] = {
+            topic: int(np.count_nonzero(
+                record.series(topic).values["safe_mode"]
+                & (record.series(topic).stamp >= released) & (record.series(topic).stamp <= end)))
+            for topic in commands}
     summary["diagnostics_errors"] = sorted({f"{d.name}: {d.message}" for d in record.diagnostics
                                             if d.level >= 2})
     return summary

@@ -382,7 +382,8 @@ class Cia402DriveEmulator:
             self.node.nmt.send_command(0x80)   # -> PRE-OPERATIONAL, starts 0x1017 heartbeat
             if self._heartbeat_stopped:
                 self.node.nmt.stop_heartbeat()
-            self._state = DeviceState.SWITCH_ON_DISABLED
+            self._state = (DeviceState.FAULT if self._fault_persistent
+                           else DeviceState.SWITCH_ON_DISABLED)
             self._changed.notify_all()
 
     def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -391,8 +392,13 @@ class Cia402DriveEmulator:
             return
         with self._lock:
             if command in (0x81, 0x82):      # reset node / reset communication
-                if command == 0x81:
+                if command == 0x81:          # reset node = power cycle of the application
                     self.node.data_store.clear()
+                    self._mode = 0
+                    self._controlword = self._previous_controlword = 0
+                    self._target = self._position
+                    if not self._fault_persistent:
+                        self._error_code = self._error_register = 0
                 else:
                     for index in [i for i in self.node.data_store if 0x1000 <= i <= 0x1FFF]:
                         del self.node.data_store[index]

@@ -313,8 +313,21 @@ class _WinchKeys:
 def controller_config_from_params(params: Mapping[str, Any], winch_name: str) -> WinchControllerConfig:
     """Build and validate the controller configuration of ``winch_name``.
 
-    Raises :class:`~reathm_common.params.ParameterError` naming the offending dotted key.
+    Raises :class:`~reathm_common.params.ParameterError` naming the offending dotted key (the
+    per-winch key when that is the one given).
     """
+    try:
+        return _controller_config_from_params(params, winch_name)
+    except ParameterError as error:
+        prefix = "winch_controller."
+        if error.key.startswith(prefix) and not error.key.startswith(f"{prefix}{winch_name}."):
+            specific = _WinchKeys(params, winch_name).key(error.key[len(prefix):])
+            if specific != error.key:
+                raise ParameterError(specific, error.problem) from None
+        raise
+
+
+def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -> WinchControllerConfig:
     rig = rig_from_params(params)
     try:
         winch = rig.winch(winch_name)

@@ -211,7 +211,7 @@ class CanopenBridge:
             raise
         with self._lock:
             self._phase = BridgePhase.RUNNING
-            self._accepting = True
+            self._accepting = not self._latched_reason   # a fault during bring-up stays latched
             self._supervising = True
             self._report(DiagnosticLevel.OK, None,
                          f"{len(self._drives)} drives OPERATION ENABLED, SYNC every "
@@ -492,8 +492,15 @@ class CanopenBridge:
     def _enable(self, drive: WinchDrive) -> None:
         """CiA 402 state machine to OPERATION ENABLED, each transition within the timeout."""
         timeout = self.config.transition_timeout
+        statusword_key = (cia402.STATUSWORD, 0)
         with self._lock:
             drive.supervised = False
+            asked = time.monotonic()
+        # Decide from a statusword sent after this call, never from an old TPDO.
+        if not self.wait_until(lambda: drive.link.value_time.get(statusword_key, -math.inf)
+                               > asked, timeout):
+            raise BringUpError(drive.name, drive.link.node_id, "read statusword",
+                               f"no TPDO with the statusword within {timeout} s")
         for _ in range(_MAX_TRANSITIONS):
             state = drive.cia402_state
             if state is cia402.Cia402State.OPERATION_ENABLED:
@@ -711,14 +718,17 @@ class CanopenBridge:
                                 f"lost heartbeat of {link.label}: none for {age:.3f} s "
                                 f"(timeout {config.heartbeat_timeout} s)")
         for drive in self._drives.values():
-            for kind, age, what in (
-                    ("feedback", drive.feedback_age(now),
-                     f"statusword/position TPDO of node {drive.link.node_id}"),
-                    ("drum", drive.drum_age(now), f"drum angle {drive.config.drum_angle.label}"),
-                    ("force", drive.force_age(now), f"force {drive.config.force.label}")):
-                if age > config.feedback_timeout and math.isfinite(age):
-                    self._fault(drive.name, kind, f"stale feedback: no {what} for {age:.3f} s "
-                                                  f"(timeout {config.feedback_timeout} s)")
+            stale = [(age, what) for age, what in (
+                (drive.feedback_age(now), f"statusword/position of node {drive.link.node_id}"),
+                (drive.drum_age(now), f"drum angle {drive.config.drum_angle.label}"),
+                (drive.force_age(now), f"force {drive.config.force.label}"))
+                if config.feedback_timeout < age < math.inf]
+            if stale:
+                oldest = max(age for age, _ in stale)
+                names = ", ".join(what for _, what in stale)
+                self._fault(drive.name, f"stale {names}",
+                            f"stale feedback: no TPDO with {names} for {oldest:.3f} s "
+                            f"(timeout {config.feedback_timeout} s)")
 
     def _fault(self, winch: str, kind: str, message: str, code: int | None = None) -> None:
         """A latched fault of one winch: reported once per kind, every winch to safe pretension."""

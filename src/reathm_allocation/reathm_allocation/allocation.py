@@ -27,10 +27,12 @@ Step length. g / min(c1, c2) is self-concordant (a quadratic plus log barriers w
 * delta <= 1/4: the full step is taken directly. It stays inside the bounds (each gap
   f - f_min, f_max - f shrinks by at most the factor delta, the Dikin-ellipsoid property) and
   convergence is quadratic; this is the warm-started case and needs no extra evaluation.
-* otherwise (and always in the slacked version, whose slack cost is not self-concordant): the
-  step is cut to keep f at most 99 % of the way to either bound (fraction-to-boundary) and
-  then halved until the KKT residual norm decreases (backtracking, as in the infeasible-start
-  Newton method).
+* otherwise: the step is cut to keep f at most 99 % of the way to either bound
+  (fraction-to-boundary) and then halved until the KKT residual norm decreases (backtracking,
+  as in the infeasible-start Newton method).
+* the slacked version always line-searches (its slack cost is not self-concordant), first from
+  the warm start as above, then, if that is slow (a new infeasible w_ref), on the constraint
+  with Armijo backtracking on the objective (ForceAllocator._solve_slacked).
 Every iterate is therefore strictly inside the bounds. Convergence: after a full step with
 decrement delta, the decrement at the new point is at most (delta / (1 - delta))^2 (quadratic
 convergence of Newton's method on self-concordant functions, which holds for the infeasible
@@ -47,8 +49,7 @@ progress (a damped step reduces the KKT residual norm, or the slacked objective;
 reduces the Newton decrement quadratically). The solution then says converged=False and names
 the reason in ``status`` ("iteration_limit", "stalled", "singular"); ``feasible`` says whether
 that iterate still meets W f = w_ref within ``load_tolerance``. Whatever the (finite) input,
-the returned forces never leave [f_min, f_max]; the node keeps its last safe output when a
-solution is not converged, as it prefers.
+the returned forces never leave [f_min, f_max].
 
 One allocator holds scratch buffers: use one instance per thread.
 """
@@ -125,6 +126,8 @@ class AllocationSolution:
     slack_active: slacked version and the reference is not achieved (feasible is False).
     status: "converged", "iteration_limit", "stalled" or "singular" (fallbacks: module docstring).
     newton_decrement: scaled Newton decrement of the last step computed.
+
+    Treat the arrays as read-only: a solution passed back as warm_start is reused as is.
     """
 
     forces: np.ndarray

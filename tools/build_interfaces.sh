@@ -12,8 +12,8 @@ python="$venv/bin/python"
 
 python_include=$("$python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 numpy_include=$("$python" -c 'import numpy; print(numpy.get_include())')
-grep -rlE '/opt/python/cp311-cp311/(include/python3.11|lib/python3.11/site-packages/numpy/_core/include)' \
-    "$venv/share" --include='*.cmake' 2>/dev/null | while read -r file; do
+{ grep -rlE '/opt/python/cp311-cp311/(include/python3.11|lib/python3.11/site-packages/numpy/_core/include)' \
+    "$venv/share" --include='*.cmake' 2>/dev/null || true; } | while read -r file; do
   sed -i -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#${numpy_include}#g" \
          -e "s#/opt/python/cp311-cp311/include/python3.11#${python_include}#g" "$file"
 done

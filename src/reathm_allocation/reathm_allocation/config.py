@@ -7,15 +7,15 @@ Parameters (values per cable may be one number or a list of n numbers)::
       alpha: 20.0                  # N, alpha of eq. (5), > 0
       c1: 0.1                      # barrier weight at f_min, > 0
       c2: 0.1                      # barrier weight at f_max, > 0
-      max_iterations: 50           # Newton step cap (optional)
-      tolerance: 1.0e-6            # Newton decrement at the solution (optional)
-      load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional)
+      max_iterations: 50           # Newton step cap (optional, default 50)
+      tolerance: 1.0e-6            # scaled Newton decrement at the solution (optional, default 1e-6)
+      load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional, 1e-3)
       slack:
         enabled: false             # slacked version (optional, default false)
         weights: [1.0, 1.0, 0.1]   # kappa per controlled DOF (rig.controlled_dofs order), > 0
-        quadratic: 1.0             # q (optional)
-        linear: 1.0                # c (optional)
-        smoothing: 1.0e-8          # eps (optional)
+        quadratic: 1.0             # q (optional, default 1)
+        linear: 10.0               # c (optional, default 10): no slack while |lambda_j| < kappa_j c
+        smoothing: 1.0e-6          # eps (optional, default 1e-6, (N or N m)^2): error scale sqrt(eps)
 
 The force bounds are the rig's (``rig.force_min``, ``rig.force_max``). Every problem raises
 reathm_common.params.ParameterError naming the dotted key.
@@ -83,11 +83,11 @@ def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> 
     slack_options: dict[str, float] = {}
     if get_bool(params, "allocation.slack.enabled", False):
         slack_weights = _per_item(params, "allocation.slack.weights", dof_count, positive=True)
-        slack_options = {
-            "slack_quadratic": get_positive_float(params, "allocation.slack.quadratic", 1.0),
-            "slack_linear": get_positive_float(params, "allocation.slack.linear", 1.0),
-            "slack_smoothing": get_positive_float(params, "allocation.slack.smoothing", 1e-8),
-        }
+        # Unset keys keep the ForceAllocator defaults (q = 1, c = 10, eps = 1e-6).
+        for key, option in (("quadratic", "slack_quadratic"), ("linear", "slack_linear"),
+                            ("smoothing", "slack_smoothing")):
+            if f"allocation.slack.{key}" in params:
+                slack_options[option] = get_positive_float(params, f"allocation.slack.{key}")
     return ForceAllocator(rig.force_min, rig.force_max, preferred, alpha, c1, c2,
                           slack_weights=slack_weights, max_iterations=max_iterations,
                           tolerance=tolerance, load_tolerance=load_tolerance, **slack_options)

@@ -4,7 +4,7 @@ std_msgs/Header header
 bool feasible             # W f = w_ref met exactly (within tolerance) with f inside the bounds
 bool slack_active         # the slacked version traded load error for feasibility
 bool converged            # Newton met its tolerance before the iteration cap
-bool fallback             # the solver failed and the last safe solution was published instead
+bool fallback             # no optimum: input rejected (no forces published) or the solver stopped early (its last iterate, inside the bounds, was published)
 uint32 iterations         # Newton iterations of this solve
 float64 solve_time        # s, wall time of the solve
 float64 cost              # g(f*) of J-2 eq. (5)

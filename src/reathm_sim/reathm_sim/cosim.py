@@ -488,8 +488,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     Path(arguments.out).write_text(json.dumps(_json_ready(result), indent=1) + "\n")
     summary = {"scenario": result["scenario"],
-               "runs": {run["name"]: {phase["controller"]: phase["mae_star"] for phase in run["phases"]}
-                        for run in result["runs"]},
+               "mae_star": {run["name"]: [[phase["controller"], phase["mae_star"]] for phase in run["phases"]]
+                            for run in result["runs"]},
                "checks_passed": sum(check["passed"] for check in result["checks"]),
                "checks": len(result["checks"])}
     print(json.dumps(_json_ready(summary)))

@@ -95,7 +95,8 @@ class ForceAllocationNode(Node):
         self._status_publisher.publish(AllocationStatus(
             header=message.header, feasible=bool(solution.feasible),
             slack_active=bool(solution.slack_active), converged=bool(solution.converged),
-            fallback=False, iterations=int(solution.iterations), solve_time=solve_time,
+            fallback=not solution.converged, iterations=int(solution.iterations),
+            solve_time=solve_time,
             cost=float(solution.cost), dof_names=self._dof_names,
             load_reference=reference.tolist(), load_error=solution.load_error.tolist(),
             message="" if solution.converged and not solution.slack_active else solution.status))

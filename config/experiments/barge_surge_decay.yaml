@@ -33,7 +33,7 @@
     winch_controller:
       controller: predictive
       prediction:
-        horizon: 0.0175               # s, tau_pred ~ tau_ws
+        horizon: 0.019                # s, tau_pred ~ tau_ws = tau_cs + state and command transport
 
     # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
     sim:

@@ -11,23 +11,31 @@ reathm_launch:
       nodes: [basin_sim, numerical_substructure, load_reference, force_allocation, winch_controller]
       # The run ends when this node exits (the simulator ends the experiment).
       until_exit: basin_sim
+      # Real-time scheduling (SCHED_FIFO priority, 0 = normal): the loop must not wait for
+      # whatever else the computer runs. The simulator, standing for physics, goes first.
+      recorder_realtime_priority: 10
       basin_sim:
+        realtime_priority: 40
         package: reathm_sim
         executable: basin_sim
         role: simulator
       numerical_substructure:
+        realtime_priority: 30
         package: reathm_numerical
         executable: numerical_substructure
         role: numerical
       load_reference:
+        realtime_priority: 30
         package: reathm_numerical
         executable: load_reference
         role: control
       force_allocation:
+        realtime_priority: 30
         package: reathm_allocation
         executable: force_allocation
         role: control
       winch_controller:
+        realtime_priority: 35
         package: reathm_winch_driver
         executable: winch_controller
         role: control

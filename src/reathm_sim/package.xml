@@ -10,11 +10,15 @@
   <exec_depend>reathm_common</exec_depend>
   <exec_depend>reathm_allocation</exec_depend>
   <exec_depend>reathm_numerical</exec_depend>
+  <exec_depend>reathm_winch_driver</exec_depend>
   <exec_depend>reathm_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <!-- canopen (python-canopen) from PyPI: requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -13,7 +13,12 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <!-- canopen (python, >= 2.4): not a rosdep key on every distribution; pip install canopen
+       (requirements.txt pins it). can.emulate_drives: true also needs reathm_sim (its CiA 402
+       emulator); not declared here because reathm_sim imports this package. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -19,6 +19,7 @@ setup(
     entry_points={
         "console_scripts": [
             "winch_controller = reathm_winch_driver.nodes.winch_controller:main",
+            "canopen_bridge = reathm_winch_driver.nodes.canopen_bridge:main",
         ],
     },
 )

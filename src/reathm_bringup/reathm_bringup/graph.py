@@ -14,6 +14,7 @@ from typing import Any
 from reathm_common.params import (
     ParameterError,
     get_bool,
+    get_int,
     get_str,
     get_str_array,
     load_parameter_file,
@@ -33,6 +34,7 @@ class NodeSpec:
     executable: str
     role: str
     extra_parameters: tuple[tuple[str, str], ...] = ()   # -p name:=value pairs
+    realtime_priority: int = 0    # SCHED_FIFO priority (1-99) of the process; 0 = normal
 
     def ros_arguments(self, parameter_files: Sequence[Path]) -> list[str]:
         arguments = ["--ros-args", "-r", f"__node:={self.name}"]
@@ -49,6 +51,7 @@ class GraphLayout:
     parameter_files: tuple[Path, ...]
     nodes: tuple[NodeSpec, ...]
     until_exit: str | None
+    recorder_priority: int = 0    # SCHED_FIFO priority of the recorder; 0 = normal
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -84,13 +87,15 @@ def load_graph(path: str | Path) -> GraphLayout:
         package = get_str(params, prefix + "package")
         executable = get_str(params, prefix + "executable")
         role = get_str(params, prefix + "role")
+        priority = get_int(params, prefix + "realtime_priority", 0, minimum=0, maximum=99)
         if get_bool(params, prefix + "for_each_cable", False):
             for cable in rig_from_params(shared).cable_names:
                 nodes.append(NodeSpec(f"{entry}_{cable}", package, executable, role,
-                                      (("winch_name", cable),)))
+                                      (("winch_name", cable),), priority))
         else:
-            nodes.append(NodeSpec(entry, package, executable, role))
+            nodes.append(NodeSpec(entry, package, executable, role, (), priority))
     until_exit = params.get("graph.until_exit")
     if until_exit is not None and until_exit not in {node.name for node in nodes}:
         raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
-    return GraphLayout(name, parameter_files, tuple(nodes), until_exit)
+    recorder_priority = get_int(params, "graph.recorder_realtime_priority", 0, minimum=0, maximum=99)
+    return GraphLayout(name, parameter_files, tuple(nodes), until_exit, recorder_priority)

@@ -47,6 +47,22 @@ def resolve_executable(package: str, executable: str) -> str:
     return found
 
 
+def _realtime(priority: int):
+    def set_fifo_priority() -> None:  # runs in the child between fork and exec
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            pass
+    return set_fifo_priority
+
+
+def _policy(pid: int) -> int | None:
+    try:
+        return os.sched_getscheduler(pid)
+    except OSError:
+        return None
+
+
 def graph_environment(domain_id: int | None) -> dict[str, str]:
     """The environment of every node: loopback discovery unless told otherwise, and the
     graph's own ROS_DOMAIN_ID."""
@@ -73,20 +89,29 @@ class GraphProcesses:
     log_dir: Path | None = None
     running: list[_Running] = field(default_factory=list)
 
-    def start(self, name: str, command: Sequence[str]) -> subprocess.Popen:
+    def start(self, name: str, command: Sequence[str], realtime_priority: int = 0
+              ) -> subprocess.Popen:
+        """Start one process; with ``realtime_priority`` > 0 it runs under SCHED_FIFO at that
+        priority (set before exec, so the DDS threads it creates inherit it), as the loop of
+        a real-time test should; where the OS refuses, it runs normally and says so."""
         log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = open(self.log_dir / f"{name}.log", "wb")
         process = subprocess.Popen(list(command), env=self.environment, stdout=log or None,
                                    stderr=subprocess.STDOUT if log else None,
-                                   start_new_session=True)
+                                   start_new_session=True,
+                                   preexec_fn=_realtime(realtime_priority) if realtime_priority else None)
+        if realtime_priority and _policy(process.pid) != os.SCHED_FIFO:
+            print(f"reathm-launch: {name} runs without real-time priority (not permitted here)",
+                  file=sys.stderr)
         self.running.append(_Running(name, process, log))
         return process
 
     def start_node(self, spec: NodeSpec, parameter_files: Sequence[Path]) -> subprocess.Popen:
         command = [resolve_executable(spec.package, spec.executable)]
-        return self.start(spec.name, command + spec.ros_arguments(parameter_files))
+        return self.start(spec.name, command + spec.ros_arguments(parameter_files),
+                          spec.realtime_priority)
 
     def process(self, name: str) -> subprocess.Popen:
         for entry in self.running:
@@ -133,7 +158,7 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
                        "--ros-args", "-r", "__node:=reathm_recorder"]
             for path in layout.parameter_files:
                 command += ["--params-file", str(path)]
-            processes.start("reathm_recorder", command)
+            processes.start("reathm_recorder", command, layout.recorder_priority)
             recorder_first = 1
         for spec in nodes:
             processes.start_node(spec, layout.parameter_files)

@@ -57,7 +57,10 @@ class BasinSimNode(Node):
             self.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
                                      lambda message, i=index: self._on_command(i, message), LOOP_QOS)
         self.create_service(Tare, "~/tare", self._on_tare)
-        self.create_timer(1.0 / config.publish_rate, self._on_tick)
+        self._sample_period = 1.0 / config.publish_rate
+        self._samples = 0
+        self._next_sample = 0.0
+        self.create_timer(self._sample_period, self._on_tick)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
         self.create_timer(1.0, self._report_command_ages)
@@ -103,9 +106,19 @@ class BasinSimNode(Node):
         return response
 
     def _on_tick(self) -> None:
+        """Integrate up to now and publish every sample instant of the 200 Hz grid passed
+        since the last tick (a late tick publishes its samples in a burst, each with its own
+        stamp, as a buffered DAQ would): the winch states keep a uniform sample period."""
         if self.finished:
             return
-        sim_time = self._sim.advance_to(self._sim_time())
+        now = self._sim_time()
+        while not self.finished and self._next_sample <= now:
+            self._publish_sample(self._sim.advance_to(self._next_sample))
+            self._samples += 1
+            self._next_sample = self._samples * self._sample_period
+        self._sim.advance_to(now)
+
+    def _publish_sample(self, sim_time: float) -> None:
         stamp = seconds_to_stamp(self._epoch + sim_time)
         for sample in self._sim.pop_pose_samples():
             self._pose_publisher.publish(pose_message(sample.pose, self._epoch + sample.acquisition_time))

@@ -1,0 +1,43 @@
+# CANopen bridge of the J-3 1-DOF rig in configuration 1 (Fig. 9b: the end effector of
+# actuator 1 is fixed, the drum does not move): the CiA 402 drive of winch_1 in cyclic
+# synchronous position mode, here EMULATED in the bridge's process on python-can's virtual bus
+# (can.emulate_drives). Load after config/rigs/one_dof_rig.yaml (safe pretension, nominal
+# k_theta_r and theta_0). Keys: reathm_winch_driver/canopen_bridge/config.py; emulation keys:
+# reathm_sim/emulated_drives.py. On the rig: interface socketcan, channel can0,
+# emulate_drives false, and the vendor's EDS and objects (config/can/winch_drives.yaml).
+/**:
+  ros__parameters:
+    can:
+      interface: virtual
+      channel: reathm_one_dof_can
+      emulate_drives: true
+      init_on_start: true
+      sync_period: 0.005            # s, 200 Hz: SYNC + RPDO target position every cycle
+      heartbeat_period: 0.1
+      heartbeat_timeout: 0.35
+      master_node_id: 127
+      master_heartbeat_period: 0.1
+      drive_heartbeat_timeout: 0.35
+      transition_timeout: 0.5
+      feedback_timeout: 0.1
+      command_timeout: 0.1
+      sdo_timeout: 0.3
+      safe_ramp_speed: 5.0
+      drum_velocity_window: 5       # samples of the drum encoder behind d theta_w / dt
+      winches: [winch_1]
+      winch_1:
+        node_id: 1
+        eds: package://reathm_sim/data/winch_drive.eds
+        position_scale: 5.992112452678286e-06   # rad/count: 2 pi / 2^20 (motor encoder)
+        drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
+        force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}   # N/count
+      # What stands behind the emulated drive: the true actuator 1 of config/rigs/one_dof_rig.yaml
+      # (one_dof_rig.actuator_1: tau_cs, k_theta_r 2 % stiffer and theta_0 0.02 rad off the
+      # nominal values the controller starts from) and its load cell (eq. 2.8).
+      emulation:
+        seed: 1
+        servo_delay: 0.015            # s, tau_cs
+        spring_stiffness_scale: 1.02  # true k_theta_r = 8.16 N/rad
+        spring_offset_error: 0.02     # rad
+        drum_angle: 0.0               # rad, the fixed drum
+        load_cell: {scale_error: 0.0, bias: 0.05, noise: 0.03, bias_rate: 0.0}

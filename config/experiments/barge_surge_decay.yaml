@@ -28,8 +28,10 @@
       gap_factor: 1.5
 
     # Winch force control (J-3). The predictive feedforward (17) compensates the position
-    # feedforward delay tau_ws: the drum-angle sample's age at command time (about half a
-    # 5 ms cycle plus transport) and the servo delay tau_cs = 15 ms.
+    # feedforward delay tau_ws between a drum-angle sample and the shaft acting on it: the
+    # state's and the command's transport (about 2 ms each in this graph) and the servo delay
+    # tau_cs = 15 ms. The simple feedforward (7) would add ~413 tau_ws N s/m of surge damping
+    # (J-3 Remark 1; test/test_sim_hybrid_loop.py).
     winch_controller:
       controller: predictive
       prediction:

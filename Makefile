@@ -42,7 +42,8 @@ demo: setup
 	ROS_DOMAIN_ID=42 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo
 
 bench: setup
-	ROS_DOMAIN_ID=60 $(BIN)/python bench/allocation.py
+	$(BIN)/python bench/allocation.py
+	$(BIN)/python bench/loop.py
 
 clean:
 	rm -rf $(VENV) build runs

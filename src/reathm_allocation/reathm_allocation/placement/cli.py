@@ -113,20 +113,26 @@ def example_1(problem: PlacementProblem) -> list[dict]:
             reports.append({"name": reference.name, "configuration": reference.configuration,
                             "pose": _pose(reference.pose), "error": str(error)})
             continue
-        lower, upper = problem.wrench.box(reference.pose)
-        check = pose_feasibility(W, lower, upper, problem.cost.force_min, problem.cost.force_max, reference.pose)
-        reports.append({
-            "name": reference.name,
-            "configuration": reference.configuration,
-            "pose": _pose(reference.pose),
-            "wrench_box": {"lower": _array(lower), "upper": _array(upper)},
-            "wrench_feasible": check.feasible,
-            "min_margin_N": _number(check.margin),
-            "vertices": [{"signs": vertex.signs, "wrench": _array(vertex.wrench), "margin_N": _number(vertex.margin),
-                          "feasible": vertex.feasible} for vertex in check.vertices],
-            "failing_vertices": [vertex.signs for vertex in check.failing],
-        })
+        report = {"name": reference.name, "configuration": reference.configuration, "pose": _pose(reference.pose)}
+        report.update(_proposition_1(problem, W, reference.pose, reference.pose))
+        if np.any(problem.wrench.pose_gain != 0.0):
+            # W_req(0): the box of eq. (15) without its pose dependence (what J-2 Fig. 10 draws).
+            report["box_at_origin"] = _proposition_1(problem, W, np.zeros(3), reference.pose)
+        reports.append(report)
     return reports
+
+
+def _proposition_1(problem: PlacementProblem, W: np.ndarray, box_pose: np.ndarray, pose: np.ndarray) -> dict:
+    lower, upper = problem.wrench.box(box_pose)
+    check = pose_feasibility(W, lower, upper, problem.cost.force_min, problem.cost.force_max, pose)
+    return {
+        "wrench_box": {"lower": _array(lower), "upper": _array(upper)},
+        "wrench_feasible": check.feasible,
+        "min_margin_N": _number(check.margin),
+        "vertices": [{"signs": vertex.signs, "wrench": _array(vertex.wrench), "margin_N": _number(vertex.margin),
+                      "feasible": vertex.feasible} for vertex in check.vertices],
+        "failing_vertices": [vertex.signs for vertex in check.failing],
+    }
 
 
 def _prioritisation(problem: PlacementProblem, item) -> dict:
@@ -286,6 +292,8 @@ def _summary(document: dict, out: Path) -> None:
         verdict = "wrench feasible" if report["wrench_feasible"] else \
             f"NOT wrench feasible, failing vertices {', '.join(report['failing_vertices'])}"
         lines.append(f"  {report['name']}: {verdict} (min margin {report['min_margin_N']:.2f} N)")
+        if "box_at_origin" in report and not report["box_at_origin"]["wrench_feasible"]:
+            lines.append(f"    with W_req(0): failing vertices {', '.join(report['box_at_origin']['failing_vertices'])}")
     for item in document.get("prioritisations", []):
         parts = []
         for key in ("uncrossed", "crossed"):

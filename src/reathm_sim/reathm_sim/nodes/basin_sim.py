@@ -38,7 +38,7 @@ class BasinSimNode(Node):
         config = basin_config_from_params(params)
         plan = experiment_plan_from_params(params)
         substructure = substructure_from_params(params)
-        self._epoch = now_seconds(self)
+        self._epoch = 0.0  # ROS time of sim time 0, set when the sample clock starts (below)
         # The twin sees the numerical load at ROS time, like the numerical_substructure node.
         self._sim = BasinSimulation(config, self._rig,
                                     lambda time, pose: substructure.load(self._epoch + time, pose))
@@ -60,6 +60,8 @@ class BasinSimNode(Node):
         self._sample_period = 1.0 / config.publish_rate
         self._samples = 0
         self._next_sample = 0.0
+        # Sim time 0 is now, so the timer fires just after each sample instant k T.
+        self._epoch = now_seconds(self)
         self.create_timer(self._sample_period, self._on_tick)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0

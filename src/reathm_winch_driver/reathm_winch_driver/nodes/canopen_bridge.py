@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 
 from reathm_common.params import get_bool, get_int
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, WARN, Diagnostics, node_parameters, now_seconds, run_node,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds, run_node,
     seconds_to_stamp,
 )
 from reathm_msgs.msg import WinchCommand, WinchState
@@ -158,7 +158,15 @@ class CanopenBridgeNode(Node):
                       "rejected_commands": self._rejected_commands[name]}
             values.update({f"state_age_{key}": f"{value:.3f}"
                            for key, value in monitor.ages.summary_ms().items()})
-            self._drive_diagnostics[name].update_values(values)
+            if state.faulted:
+                level, message = ERROR, f"fault: {state.fault}"
+            elif state.cia402_state != "OPERATION ENABLED":
+                level, message = WARN, state.cia402_state
+            else:
+                level, message = OK, ("OPERATION ENABLED, holding safe pretension"
+                                      if state.safe_pretension
+                                      else "OPERATION ENABLED, following commands")
+            self._drive_diagnostics[name].report(level, message, values)
 
     def _service(self, response: Trigger.Response, action, done: str) -> Trigger.Response:
         try:

@@ -4,8 +4,10 @@ estimators and safety supervisor (reathm_winch_driver.controllers.WinchForceCont
 Parameter ``winch_name`` picks the winch. Subscribes /reathm/cables/target (its entry of f_c),
 /reathm/winch/<name>/state and /reathm/estop; publishes /reathm/winch/<name>/command (theta_c,
 stamped with the stamp of the f_c behind it) and /reathm/winch/<name>/controller every cycle.
-A cycle runs on every winch state sample (the drive's 5 ms cycle); a watchdog runs it when
-the state stops, so a lost drive still ends in a reported safe pretension. The controller and
+A cycle runs on every f_c (the outer loop's 5 ms cycle, so theta_c follows the pose that
+started the chain with the least delay); while no f_c arrives it runs on every winch state
+sample (the drive's clock), and a watchdog runs it when the state stops too, so a lost input
+still ends in a reported safe pretension. The controller and
 the estimator modes switch at run time through the parameters ``winch_controller.controller``,
 ``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``.
 """
@@ -65,11 +67,13 @@ class WinchControllerNode(Node):
             self._cable_index = list(message.cable_names).index(self._winch)
         self._target_force = float(message.forces[self._cable_index])
         self._target_stamp = message.header.stamp
+        self._cycle()
 
     def _on_state(self, message: WinchState) -> None:
         self._controller.observe(stamp_to_seconds(message.header.stamp), message.drum_angle,
                                  message.shaft_angle, message.force)
-        self._cycle()
+        if now_seconds(self) - self._last_cycle > 1.5 * self._control_period:
+            self._cycle()  # no f_c is driving the cycle: keep commanding on the drive's clock
 
     def _on_estop(self, message: Bool) -> None:
         self._controller.set_estop(bool(message.data))

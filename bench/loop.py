@@ -1,0 +1,174 @@
+"""Benchmark: the real-time loop of the barge graph, against a bare DDS hop in the same run.
+
+1. Baseline: two processes ping-pong a std_msgs/Float64 at 200 Hz over DDS with the
+   executor the nodes use (EventsExecutor), for ``--baseline`` seconds: the round-trip time
+   of one message pair is the floor of what a hop costs on this machine now.
+2. The graph: config/graphs/barge_surge_decay.yaml, every node a process (real-time
+   priorities as configured), recorded, for a decay run of ``--duration`` seconds; while it
+   runs, each process's CPU time is sampled from /proc.
+
+Prints human-readable lines, then one JSON line: the baseline round trip (median, p99), the
+graph's end-to-end latency pose -> theta_c at the drive (median, p99, from basin_sim's
+diagnostics; the mocap delay of the simulator is in it) and per stage from the bag's stamps,
+the allocation solve time in the graph, the CPU share of each node (percent of one core) and
+of the whole graph (percent of the machine), and the ratio of the loop period (5 ms) to the
+median processing latency (pose delivery -> theta_c at the drive), i.e. the room to spare.
+Run from the repository root (uses ROS_DOMAIN_ID 60/61, loopback only):
+
+    .venv/bin/python bench/loop.py [--duration 20]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from reathm_bringup.bagdata import read_run
+from reathm_bringup.graph import load_graph
+from reathm_bringup.launch import GraphProcesses, graph_environment, resolve_executable
+from reathm_bringup.report import summarise_run
+
+ROOT = Path(__file__).resolve().parents[1]
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+PING = r'''
+import sys, time, json
+import rclpy
+from rclpy.experimental import EventsExecutor
+from std_msgs.msg import Float64
+role, seconds = sys.argv[1], float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("bench_" + role)
+executor = EventsExecutor()
+executor.add_node(node)
+if role == "echo":
+    publisher = node.create_publisher(Float64, "bench_pong", 10)
+    node.create_subscription(Float64, "bench_ping", publisher.publish, 10)
+    end = time.monotonic() + seconds + 5.0
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+else:
+    publisher = node.create_publisher(Float64, "bench_ping", 10)
+    trips = []
+    node.create_subscription(Float64, "bench_pong", lambda m: trips.append(time.perf_counter() - m.data), 10)
+    node.create_timer(0.005, lambda: publisher.publish(Float64(data=time.perf_counter())))
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    print(json.dumps(trips[len(trips) // 10:]))
+'''
+
+
+def baseline_round_trip(seconds: float) -> dict:
+    environment = graph_environment(60)
+    echo = subprocess.Popen([sys.executable, "-c", PING, "echo", str(seconds)], env=environment)
+    try:
+        time.sleep(1.0)  # let the echo process start: a one-off start-up, not a measurement
+        out = subprocess.run([sys.executable, "-c", PING, "ping", str(seconds)], env=environment,
+                             capture_output=True, text=True, timeout=seconds + 60, check=True)
+    finally:
+        echo.terminate()
+        echo.wait(10)
+    trips = np.array(json.loads(out.stdout.strip().splitlines()[-1])) * 1e3
+    return {"samples": int(trips.size), "median_ms": float(np.median(trips)),
+            "p99_ms": float(np.percentile(trips, 99))}
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def run_graph(duration: float, workdir: Path) -> dict:
+    short = workdir / "bench.yaml"
+    short.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
+    document = yaml.safe_load((ROOT / "config/graphs/barge_surge_decay.yaml").read_text())
+    graph = document["reathm_launch"]["ros__parameters"]["graph"]
+    graph["parameter_files"] = [str((ROOT / "config/graphs" / p).resolve())
+                                for p in graph["parameter_files"]] + [str(short)]
+    (workdir / "graph.yaml").write_text(yaml.safe_dump(document))
+    layout = load_graph(workdir / "graph.yaml")
+    processes = GraphProcesses(graph_environment(61), workdir / "logs")
+    recorder = [resolve_executable("reathm_bringup", "reathm-record"), "--output",
+                str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder"]
+    for path in layout.parameter_files:
+        recorder += ["--params-file", str(path)]
+    processes.start("reathm_recorder", recorder, layout.recorder_priority)
+    for spec in layout.nodes:
+        processes.start_node(spec, layout.parameter_files)
+    simulator = processes.process("basin_sim")
+    cpu: dict[str, list[tuple[float, float]]] = {entry.spec_name: [] for entry in processes.running}
+    try:
+        while simulator.poll() is None:
+            now = time.monotonic()
+            for entry in processes.running:
+                try:
+                    cpu[entry.spec_name].append((now, cpu_seconds(entry.process.pid)))
+                except (FileNotFoundError, ProcessLookupError):
+                    pass
+            time.sleep(0.5)
+            if processes.failed():
+                raise RuntimeError(f"a node failed: {processes.failed()}")
+    finally:
+        processes.stop(keep_last=1)
+    # CPU over the last `duration` seconds (start-up imports excluded)
+    shares = {}
+    for name, samples in cpu.items():
+        samples = [s for s in samples if s[0] >= samples[-1][0] - duration] if samples else []
+        if len(samples) >= 2:
+            shares[name] = 100.0 * (samples[-1][1] - samples[0][1]) / (samples[-1][0] - samples[0][0])
+    summary = summarise_run(read_run(workdir / "bag"))
+    return {"summary": summary, "cpu_percent_of_one_core": shares}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=20.0, help="decay run, s after release")
+    parser.add_argument("--baseline", type=float, default=10.0, help="ping-pong run, s")
+    args = parser.parse_args()
+    baseline = baseline_round_trip(args.baseline)
+    print(f"baseline DDS round trip (2 hops): median {baseline['median_ms']:.3f} ms, "
+          f"p99 {baseline['p99_ms']:.3f} ms")
+    with tempfile.TemporaryDirectory() as directory:
+        graph = run_graph(args.duration, Path(directory))
+    summary = graph["summary"]
+    latency = summary["latency"]
+    mocap_delay = 0.010e3
+    drive = latency["shaft_angle_command_at_drive"]
+    processing = drive["median_ms"] - mocap_delay
+    shares = graph["cpu_percent_of_one_core"]
+    total = sum(shares.values()) / os.cpu_count()
+    for name, share in sorted(shares.items(), key=lambda item: -item[1]):
+        print(f"  cpu {name:28s} {share:5.1f} % of one core")
+    print(f"graph cpu: {total:.1f} % of this {os.cpu_count()}-core machine")
+    print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, p99 {drive['p99_ms']:.2f} ms "
+          f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms")
+    result = {
+        "benchmark": "loop", "duration_s": args.duration, "cpus": os.cpu_count(),
+        "baseline_round_trip": baseline,
+        "latency_at_drive": drive,
+        "latency_recorded": {stage: {k: v for k, v in value.items() if k != "count"}
+                             for stage, value in latency.items()},
+        "processing_median_ms": processing,
+        "hops_in_chain": 5,
+        "processing_per_hop_vs_baseline_half_trip": processing / 5 / (baseline["median_ms"] / 2),
+        "room_to_spare_period_over_processing": 5.0 / processing,
+        "allocation": summary.get("allocation"),
+        "cpu_percent_of_one_core": shares,
+        "graph_cpu_percent_of_machine": total,
+        "period_relative_difference": summary.get("decay", {}).get("period_relative_difference"),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -29,13 +29,14 @@
 
     # Winch force control (J-3). The predictive feedforward (17) compensates the position
     # feedforward delay tau_ws between a drum-angle sample and the shaft acting on it: the
-    # state's and the command's transport (about 2 ms each in this graph) and the servo delay
-    # tau_cs = 15 ms. The simple feedforward (7) would add ~413 tau_ws N s/m of surge damping
-    # (J-3 Remark 1; test/test_sim_hybrid_loop.py).
+    # sample's age when f_c arrives, the command's transport and the servo delay tau_cs =
+    # 15 ms. tau_pred = 22 ms is tau_ws of this graph as tuned by decay tests (thesis 2.1.3,
+    # verification steps 3 and 5): with 19 ms the hybrid damping came out 2.8 N s/m against
+    # the twin's 1.6 (J-3 Remark 1: ~413 N s/m per second of mismatch in surge).
     winch_controller:
       controller: predictive
       prediction:
-        horizon: 0.019                # s, tau_pred ~ tau_ws = tau_cs + state and command transport
+        horizon: 0.022                # s, tau_pred ~ tau_ws = tau_cs + state and command transport
 
     # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
     sim:

@@ -20,6 +20,8 @@ setup(
     entry_points={
         "console_scripts": [
             "basin_sim = reathm_sim.nodes.basin_sim:main",
+            "one_dof_sim = reathm_sim.nodes.one_dof_sim:main",
+            "force_profile = reathm_sim.nodes.force_profile:main",
             "reathm-cosim = reathm_sim.cosim:main",
         ],
     },

@@ -64,9 +64,10 @@ class RealTimeOneDofRig:
         self._last_command_time = arrival
         return arrival
 
-    def advance_to(self, time: float) -> int:
-        """Integrate in whole steps up to ``time``; returns the number of steps taken."""
-        steps = 0
+    def advance_to(self, time: float) -> list[RigSample]:
+        """Integrate in whole steps up to ``time``; the sample of actuator 1 at the end of
+        each step (a uniform sample grid k T_d, however late the caller is)."""
+        samples = []
         while self.rig.time + self.step <= time + _TIME_TOLERANCE:
             now = self.rig.time
             if self._moving:
@@ -74,8 +75,8 @@ class RealTimeOneDofRig:
                 offset = 0.0 if since is None else self.scenario.trajectory.offset_from_rest(since)
                 self.rig.command_actuator_2(now, self._rest_angle + offset)
             self.rig.advance(self.step)
-            steps += 1
-        return steps
+            samples.append(self.rig.sample())
+        return samples
 
     def sample(self) -> RigSample:
         """Encoders and load cell of actuator 1 now (with the truth)."""

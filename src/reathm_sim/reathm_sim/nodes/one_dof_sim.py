@@ -20,7 +20,7 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from reathm_common.params import get_float, get_positive_float, get_str
+from reathm_common.params import ParameterError, get_float, get_positive_float, get_str
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
     ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, now_seconds, run_node, seconds_to_stamp,
@@ -43,7 +43,9 @@ class OneDofSimNode(Node):
         scenario = scenario_from_params(params)
         plan = run_plan_from_params(params, scenario)
         self._winch = get_str(params, "cosim.winch", self._rig.cable_names[0])
-        self._rig.winch(self._winch)
+        if self._winch not in self._rig.cable_names:
+            raise ParameterError("cosim.winch", f"{self._winch!r} is not a cable of rig "
+                                 f"'{self._rig.name}' (has {list(self._rig.cable_names)})")
         second = next((name for name in self._rig.cable_names if name != self._winch), self._winch)
         step = get_positive_float(params, "winch_controller.control_period", 0.005)
         self._plan = ExperimentPlan(
@@ -56,7 +58,6 @@ class OneDofSimNode(Node):
         self._sim = RealTimeOneDofRig(rig_model, scenario, step)
         self._sequencer = ExperimentSequencer(self._plan, 1)
         self._second = second
-        self._epoch = now_seconds(self)
         self.finished = False
         self.exit_code = 0
         self._rejected_commands = 0
@@ -67,6 +68,8 @@ class OneDofSimNode(Node):
                                                        LOOP_QOS)
         self.create_subscription(WinchCommand, f"/reathm/winch/{self._winch}/command",
                                  self._on_command, LOOP_QOS)
+        # Sim time 0 is now, so the timer fires just after each sample instant k T_d.
+        self._epoch = now_seconds(self)
         self.create_timer(step, self._on_tick)
         self._diagnostics.report(OK, f"scenario {scenario.name} run {plan.name}: holding "
                                  f"actuator 2 until the loop is closed",
@@ -88,10 +91,15 @@ class OneDofSimNode(Node):
         self._sequencer.on_command(0, time, message.safe_mode)
 
     def _on_tick(self) -> None:
-        if self.finished:
-            return
-        self._sim.advance_to(self._sim_time())
-        sample = self._sim.sample()
+        """Integrate up to now and publish every sample of the 5 ms grid passed since the
+        last tick (a late tick publishes its samples in a burst, each with its own stamp)."""
+        for sample in self._sim.advance_to(self._sim_time()):
+            if self.finished:
+                return
+            self._publish(sample)
+            self._advance_sequence(sample.time)
+
+    def _publish(self, sample) -> None:
         stamp = seconds_to_stamp(self._epoch + sample.time)
         state = WinchState(shaft_angle=sample.shaft_angle, drum_angle=sample.drum_angle,
                            drum_velocity=sample.drum_velocity, force=sample.measured_force,
@@ -105,7 +113,6 @@ class OneDofSimNode(Node):
         forces.header.stamp = stamp
         forces.header.frame_id = self._rig.name
         self._forces_publisher.publish(forces)
-        self._advance_sequence(sample.time)
 
     def _advance_sequence(self, sim_time: float) -> None:
         before = self._sequencer.phase

@@ -4,6 +4,10 @@
 # Set-up is incremental: when .venv is current it costs seconds.
 
 PYTHON ?= python3
+SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -ec
+# pip's notes about this machine's unused package mirrors are noise; errors still show and fail.
+QUIET_PIP := 2>&1 | { grep -v '^WARNING: Location' || true; }
 VENV := .venv
 BIN := $(VENV)/bin
 PY_PACKAGES := reathm_common reathm_allocation reathm_numerical reathm_winch_driver reathm_sim reathm_bringup
@@ -23,7 +27,7 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(VENV)/.requirements: requirements.txt | $(BIN)/python
-	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.txt $(QUIET_PIP)
 	touch $@
 
 $(VENV)/.msgs: $(VENV)/.requirements $(MSG_SOURCES) tools/build_interfaces.sh
@@ -32,7 +36,7 @@ $(VENV)/.msgs: $(VENV)/.requirements $(MSG_SOURCES) tools/build_interfaces.sh
 
 $(VENV)/.packages: $(VENV)/.msgs $(PKG_SOURCES)
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
-	    $(foreach p,$(PY_PACKAGES),-e src/$(p))
+	    $(foreach p,$(PY_PACKAGES),-e src/$(p)) $(QUIET_PIP)
 	touch $@
 
 test: setup

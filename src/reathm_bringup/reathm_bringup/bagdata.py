@@ -98,7 +98,8 @@ def _row(message, msgtype: str) -> dict[str, Any]:
     if msgtype == "reathm_msgs/msg/WinchControllerState":
         return {"target_force": message.target_force, "measured_force": message.measured_force,
                 "force_error": message.force_error, "prediction_horizon": message.prediction_horizon,
-                "spring_stiffness": message.spring_stiffness, "safe_mode": message.safe_mode}
+                "spring_stiffness": message.spring_stiffness, "safe_mode": message.safe_mode,
+                "controller": message.controller}
     if msgtype == "std_msgs/msg/Bool":
         return {"data": message.data}
     return {}

@@ -145,6 +145,11 @@ class GraphProcesses:
         return codes
 
 
+def _stop_on_sigterm(signum, frame) -> None:
+    """SIGTERM ends the graph like Ctrl-C does: every node is stopped, the bag closed."""
+    raise KeyboardInterrupt
+
+
 def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
               record: Path | None, log_dir: Path | None, duration: float | None) -> int:
     """Start the recorder (if asked), then the role's nodes; wait for the graph's until_exit
@@ -152,6 +157,7 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
     processes = GraphProcesses(graph_environment(domain_id), log_dir)
     nodes = layout.nodes_for(role)
     recorder_first = 0
+    previous_handler = signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         if record is not None:
             command = [resolve_executable("reathm_bringup", "reathm-record"), "--output", str(record),
@@ -178,9 +184,10 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
             if deadline is not None and time.monotonic() > deadline:
                 return 0
             time.sleep(0.2)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (see _stop_on_sigterm)
         return 0
     finally:
+        signal.signal(signal.SIGTERM, previous_handler)
         codes = processes.stop(keep_last=recorder_first)
         if record is not None and codes.get("reathm_recorder") not in (0, None):
             print(f"reathm-launch: recorder exited with code {codes['reathm_recorder']}",

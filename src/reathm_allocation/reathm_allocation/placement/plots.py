@@ -131,7 +131,7 @@ def plot_cost_curve(path: Path, problem: PlacementProblem, result: SearchResult)
                           label=f"{label}: l_pa = {optimum.evaluation.parameter:.2f}, k = {optimum.global_measure:.2f}")
         if crossing is not None:
             axis.axvline(crossing, color="tab:red", lw=0.8, ls="--")
-        axis.set_ylim(low - 0.05 * (high - low), low + min(high - low, 3.0 * (high - low) / 2.0) + 1e-9)
+        axis.set_ylim(low - 0.05 * (high - low), high + 0.05 * (high - low) + 1e-9)
         axis.set_xlim(0.0, problem.placement.total_length)
         axis.set_ylabel("global measure k")
         axis.set_title(prioritisation.weights.name, fontsize=9)

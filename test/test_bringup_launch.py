@@ -1,0 +1,48 @@
+"""reathm-launch: one computer role at a time, on its own domain; a bad layout stops it with
+exit code 2 and the key named."""
+import subprocess
+
+import pytest
+
+from reathm_bringup.launch import resolve_executable
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from reathm_common.ros import LOOP_QOS, pose_message
+
+from conftest import write_parameter_file
+from graph_support import DdsProbe
+
+DOMAIN_ID = 73
+
+
+def test_role_starts_only_its_nodes_and_they_run(repo, tmp_path):
+    command = [resolve_executable("reathm_bringup", "reathm-launch"),
+               str(repo / "config/graphs/barge_surge_decay.yaml"), "--role", "numerical",
+               "--domain-id", str(DOMAIN_ID), "--log-dir", str(tmp_path)]
+    launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = DdsProbe(DOMAIN_ID)
+    try:
+        seen = []
+        probe.node.create_subscription(WrenchStamped, "/reathm/load/numerical", seen.append, LOOP_QOS)
+        poses = probe.node.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+        probe.spin_until(lambda: bool(seen), 30, "w_I from the launched numerical node",
+                         during=lambda: poses.publish(pose_message([0.1, 0, 0, 0, 0, 0], 5.0)))
+        assert seen[-1].wrench.force.x == pytest.approx(-1.6)
+        names = sorted(path.stem for path in tmp_path.glob("*.log"))
+        assert names == ["numerical_substructure"]
+    finally:
+        probe.close()
+        launcher.terminate()
+        output, _ = launcher.communicate(timeout=30)
+    assert "started 1 node(s)" in output
+    assert launcher.returncode == 0, output
+
+
+def test_bad_layout_names_the_key(repo, tmp_path):
+    layout = {"graph": {"name": "g", "parameter_files": [str(repo / "config/rigs/barge_configuration_2.yaml")],
+                        "nodes": ["a"], "a": {"package": "reathm_sim", "executable": "basin_sim",
+                                              "role": "sim", "realtime_priority": 120}}}
+    path = write_parameter_file(tmp_path / "g.yaml", layout, "reathm_launch")
+    completed = subprocess.run([resolve_executable("reathm_bringup", "reathm-launch"), str(path), "--all"],
+                               capture_output=True, text=True, timeout=60)
+    assert completed.returncode == 2
+    assert "graph.a.realtime_priority" in completed.stderr

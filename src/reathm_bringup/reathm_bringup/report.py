@@ -19,6 +19,9 @@ import numpy as np
 
 from reathm_bringup.bagdata import RunRecord, Series, read_run
 from reathm_bringup.decay import DecayAnalysisError, analyse_decay, relative_difference
+from reathm_bringup.tracking import (
+    analyse_tracking, tracking_headline, tracking_plot, tracking_winches,
+)
 from reathm_common.params import ParameterError, get_float_array
 from reathm_common.rig import rig_from_params
 
@@ -142,6 +145,9 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
                 record.series(topic).values["safe_mode"]
                 & (record.series(topic).stamp >= released) & (record.series(topic).stamp <= end)))
             for topic in commands}
+    # Force tracking per winch (J-3 eq. 6) and the CAN bridge's facts, when f_c was applied.
+    if tracking_winches(record) and "/reathm/cables/target" in record.topics:
+        summary["tracking"] = analyse_tracking(record)
     summary["diagnostics_errors"] = sorted({f"{d.name}: {d.message}" for d in record.diagnostics
                                             if d.level >= 2})
     return summary
@@ -207,6 +213,8 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
         figure.savefig(out / "latency.png", dpi=110)
         plt.close(figure)
         written.append("latency.png")
+    if "tracking" in summary:
+        written += tracking_plot(record, summary["tracking"], out)
     return written
 
 
@@ -248,6 +256,8 @@ def headline(summary: dict[str, Any]) -> list[str]:
         lines.append(f"{kind} cable forces: {entry['min']:.2f} .. {entry['max']:.2f} N within "
                      f"[{rig['force_min']:g}, {rig['force_max']:g}]: "
                      f"{'ok' if entry['within_bounds'] else 'VIOLATED'}")
+    if "tracking" in summary:
+        lines += tracking_headline(summary["tracking"])
     return lines
 
 

@@ -4,11 +4,12 @@ controller phases on the winch controllers (reathm_sim.scenario_player.ScenarioP
 The stand-in for the outer loop on the 1-DOF rig: where the barge graph's force_allocation
 publishes f_c, this node publishes the scenario's f_c = mean + amplitude sin(phase(t)) (J-3
 Table 2b; ``cosim.target_force.*`` of the scenario file) for the cables
-``force_profile.cables`` (default: ``cosim.winch``, else the rig's first cable) at
-``force_profile.rate`` (default 1 / winch_controller.control_period), stamped with the time
-it is computed. The run ``experiment.run`` starts once every one of those winches reports a
-state (the rig is up). At each phase of the run it sets the controller nodes'
-(``force_profile.controller_nodes``, default [winch_controller]) run-time parameters
+``force_profile.cables`` (default: ``cosim.winch``, else the rig's first cable). Like the outer
+loop, it runs on the rig's sample clock: for every state sample t_k of the first of those
+winches it publishes f_c(t_k), stamped t_k, so each control cycle follows a fresh sample as in
+J-3 (and reathm-cosim). The run ``experiment.run`` starts at the first sample once every one of
+the winches reports a state (the rig is up). At each phase of the run it sets the controller
+nodes' (``force_profile.controller_nodes``, default [winch_controller]) run-time parameters
 winch_controller.controller / .prediction.adaptive / .spring_estimator.mode /
 .model_estimator.mode through their parameter services, exactly as an operator would with
 ``ros2 param set``; a refused or unanswered switch is an ERROR on /diagnostics. After the run's
@@ -23,17 +24,18 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from reathm_common.params import get_bool, get_positive_float, get_str, get_str_array
+from reathm_common.params import get_bool, get_str, get_str_array
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
     ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds, run_node,
-    seconds_to_stamp,
+    stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchState
 from reathm_sim.scenario_player import ScenarioPlayer, SettingChange, run_plan_from_params
 from reathm_sim.scenarios import scenario_from_params
 
 _SWITCH_TIMEOUT = 2.0   # s, a controller switch not acknowledged by then is an error
+_SERVICE_PERIOD = 0.02  # s, parameter service responses and the end of the run
 
 
 class _ControllerLink:
@@ -60,50 +62,47 @@ class ForceProfileNode(Node):
         default_cable = get_str(params, "cosim.winch", self._rig.cable_names[0])
         cables = get_str_array(params, "force_profile.cables", [default_cable], min_length=1)
         self._player = ScenarioPlayer(scenario, plan, self._rig, cables)
-        period = 1.0 / get_positive_float(
-            params, "force_profile.rate",
-            1.0 / get_positive_float(params, "winch_controller.control_period", 0.005))
         self._exit_after_profile = get_bool(params, "force_profile.exit_after_profile", True)
         self._links = [_ControllerLink(self, name) for name in get_str_array(
             params, "force_profile.controller_nodes", ["winch_controller"], min_length=1)]
-        self._start: float | None = None
+        self._start: float | None = None        # stamp of the sample that started the run
+        self._started_at = 0.0                  # ROS time then
         self._phase = -1
         self._seen_states: set[str] = set()
         self.finished = False
         self.exit_code = 0
         self._diagnostics = Diagnostics(self, "target force profile")
         self._publisher = self.create_publisher(CableForces, "/reathm/cables/target", LOOP_QOS)
-        self._state_subscriptions = [
+        for cable in cables:
             self.create_subscription(WinchState, f"/reathm/winch/{cable}/state",
-                                     lambda _message, c=cable: self._seen_states.add(c), LOOP_QOS)
-            for cable in cables]
-        self.create_timer(period, self._on_tick)
+                                     lambda message, c=cable: self._on_state(c, message), LOOP_QOS)
+        self.create_timer(_SERVICE_PERIOD, self._on_timer)
         self._diagnostics.report(WARN, f"scenario {scenario.name} run {plan.name}: waiting for "
                                  f"the state of {', '.join(cables)}",
                                  {"scenario": scenario.name, "run": plan.name,
                                   "cables": " ".join(cables), "duration": plan.duration})
 
-    def _on_tick(self) -> None:
+    def _on_state(self, cable: str, message: WinchState) -> None:
+        """The rig's sample clock: f_c(t_k) for every sample t_k of the first cable."""
         if self.finished:
             return
-        now = now_seconds(self)
+        stamp = stamp_to_seconds(message.header.stamp)
         if self._start is None:
-            if len(self._seen_states) < len(self._player.cables):
+            self._seen_states.add(cable)
+            if len(self._seen_states) < len(self._player.cables) or cable != self._player.cables[0]:
                 return
-            self._start = now
-            for subscription in self._state_subscriptions:
-                self.destroy_subscription(subscription)
-            self._state_subscriptions = []
-        time = now - self._start
-        if time >= self._player.duration and self._exit_after_profile:
-            self._diagnostics.report(OK, "profile finished", {"phase": "finished"})
-            self.finished = True
+            self._start, self._started_at = stamp, now_seconds(self)
+        elif cable != self._player.cables[0]:
             return
-        message = CableForces(cable_names=list(self._player.cables),
-                              forces=self._player.target_forces(time))
-        message.header.stamp = seconds_to_stamp(now)
-        message.header.frame_id = self._rig.name
-        self._publisher.publish(message)
+        time = stamp - self._start
+        if time >= self._player.duration and self._exit_after_profile:
+            self._finish()
+            return
+        forces = CableForces(cable_names=list(self._player.cables),
+                             forces=self._player.target_forces(max(time, 0.0)))
+        forces.header.stamp = message.header.stamp    # the sample that clocked this f_c
+        forces.header.frame_id = self._rig.name
+        self._publisher.publish(forces)
         phase = self._player.phase_index(time)
         if phase != self._phase:
             self._phase = phase
@@ -112,9 +111,25 @@ class ForceProfileNode(Node):
                 "profile_start": f"{self._start:.6f}",
                 "phase_start": f"{self._start + time:.6f}"})
         changes = self._player.due_changes(time)
+        if changes:
+            now = now_seconds(self)
+            for link in self._links:
+                link.pending.extend(changes)
+                self._service(link, now)
+
+    def _on_timer(self) -> None:
+        if self.finished or self._start is None:
+            return
+        now = now_seconds(self)
+        if self._exit_after_profile and now - self._started_at > self._player.duration + 1.0:
+            self._finish()  # the samples stopped coming: end on the clock
+            return
         for link in self._links:
-            link.pending.extend(changes)
             self._service(link, now)
+
+    def _finish(self) -> None:
+        self._diagnostics.report(OK, "profile finished", {"phase": "finished"})
+        self.finished = True
 
     def _service(self, link: _ControllerLink, now: float) -> None:
         """Send the pending changes of one controller node, one request at a time."""

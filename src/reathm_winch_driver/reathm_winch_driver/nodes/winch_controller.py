@@ -7,8 +7,9 @@ stamped with the stamp of the f_c behind it) and /reathm/winch/<name>/controller
 A cycle runs on every f_c (the outer loop's 5 ms cycle, so theta_c follows the pose that
 started the chain with the least delay); while no f_c arrives it runs on every winch state
 sample (the drive's clock), and a watchdog runs it when the state stops too, so a lost input
-still ends in a reported safe pretension. The controller and
-the estimator modes switch at run time through the parameters ``winch_controller.controller``,
+still ends in a reported safe pretension. The controller, the horizon adaptation of eq. (20)
+and the estimator modes switch at run time through the parameters
+``winch_controller.controller``, ``winch_controller.prediction.adaptive``,
 ``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``.
 """
 from __future__ import annotations
@@ -121,6 +122,7 @@ class WinchControllerNode(Node):
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         switches = {"winch_controller.controller": self._controller.select,
+                    "winch_controller.prediction.adaptive": self._controller.set_adaptive_horizon,
                     "winch_controller.spring_estimator.mode": self._controller.set_spring_estimator_mode,
                     "winch_controller.model_estimator.mode": self._controller.set_model_estimator_mode}
         for parameter in parameters:

@@ -45,6 +45,11 @@ test: setup
 demo: setup
 	ROS_DOMAIN_ID=42 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo
 
+# The J-3 configuration 1 rig on a CAN bus: force_profile -> winch_controller -> canopen_bridge
+# -> CiA 402 drive emulated on python-can's virtual bus (in-process with the bridge), ~60 s.
+demo-can: setup
+	ROS_DOMAIN_ID=43 $(BIN)/reathm-demo config/graphs/demo_can.yaml --out runs/demo-can
+
 bench: setup
 	$(BIN)/python bench/allocation.py
 	$(BIN)/python bench/loop.py

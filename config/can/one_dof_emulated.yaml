@@ -19,7 +19,10 @@
       master_heartbeat_period: 0.1
       drive_heartbeat_timeout: 0.35
       transition_timeout: 0.5
-      feedback_timeout: 0.1
+      # s, older TPDO feedback is a latched fault. 0.1 s on the rig (config/can/winch_drives.yaml);
+      # here the drive and the bridge share one Python process on a possibly busy computer, and
+      # a stall of that process would look like a dead drive.
+      feedback_timeout: 0.25
       command_timeout: 0.1
       sdo_timeout: 0.3
       safe_ramp_speed: 5.0

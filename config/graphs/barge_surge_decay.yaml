@@ -13,7 +13,7 @@ reathm_launch:
       until_exit: basin_sim
       # Real-time scheduling (SCHED_FIFO priority, 0 = normal): the loop must not wait for
       # whatever else the computer runs. The simulator, standing for physics, goes first.
-      recorder_realtime_priority: 10
+      recorder_realtime_priority: 20
       basin_sim:
         realtime_priority: 40
         package: reathm_sim

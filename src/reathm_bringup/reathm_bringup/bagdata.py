@@ -81,7 +81,8 @@ def _row(message, msgtype: str) -> dict[str, Any]:
         return {"fx": force.x, "fy": force.y, "fz": force.z,
                 "mx": torque.x, "my": torque.y, "mz": torque.z}
     if msgtype == "reathm_msgs/msg/CableForces":
-        return {"forces": np.asarray(message.forces, dtype=float)}
+        return {"forces": np.asarray(message.forces, dtype=float),
+                "cable_names": np.asarray(message.cable_names, dtype=str)}
     if msgtype == "reathm_msgs/msg/AllocationStatus":
         return {"feasible": message.feasible, "slack_active": message.slack_active,
                 "converged": message.converged, "fallback": message.fallback,

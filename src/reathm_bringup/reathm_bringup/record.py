@@ -58,8 +58,12 @@ class RecorderNode(Node):
                 self.get_logger().warning(f"not recording {topic}: unknown type {type_name}")
                 self._connections[topic] = None
                 continue
+            # Best effort takes both best-effort and reliable publishers; the latched e-stop
+            # needs a reliable, transient-local reader to get its last value.
             latched = topic == "/reathm/estop"
-            qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+            qos = QoSProfile(depth=1000,
+                             reliability=(ReliabilityPolicy.RELIABLE if latched
+                                          else ReliabilityPolicy.BEST_EFFORT),
                              durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                          else DurabilityPolicy.VOLATILE))
             connection = self._writer.add_connection(topic, type_name, typestore=self._typestore)

@@ -4,7 +4,9 @@ For a decay test: the decay analysis of C-2 eqs. 7-8 for the hybrid run (measure
 for the ideal unpartitioned twin (/reathm/sim/ideal_pose), natural period and linear damping
 of each and their relative differences; the end-to-end latency pose -> theta_c from the header
 stamps (each stage's age when the recorder received it); the min/max of the commanded and the
-simulated cable forces against the rig's [f_min, f_max]. Writes ``summary.json`` and PNG plots.
+simulated cable forces against the rig's [f_min, f_max]. When the run applied f_c through winch
+controllers: the force tracking of every winch (J-3 eq. 6 MAE* per controller phase, and the
+CANopen bridge's facts; reathm_bringup.tracking). Writes ``summary.json`` and PNG plots.
 """
 from __future__ import annotations
 
@@ -183,7 +185,8 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
         figure, axis = plt.subplots(figsize=(10, 4))
         target = record.series("/reathm/cables/target")
         names = summary["rig"]["cables"]
-        for index, name in enumerate(names):
+        # f_c may name only some cables (a force profile on the 1-DOF rig's actuator 1).
+        for index, name in enumerate(target.values["cable_names"][0]):
             axis.plot(target.stamp - released, target.values["forces"][:, index], label=f"f_c {name}")
         if "/reathm/sim/cable_forces" in record.topics:
             simulated = record.series("/reathm/sim/cable_forces")

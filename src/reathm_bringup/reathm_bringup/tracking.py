@@ -9,7 +9,8 @@ safe mode), on the uniform grid of the state's sample period:
     MAE* = mean |e_k - b_0|,    b_0 = mean e_k  (J-3 eq. (6)), with the bias b_0 and max |e_k|.
 
 Samples count from ``warmup`` after the start of the run and from ``settle_time`` after the
-start of each controller phase, outside safe mode: the windows of reathm-cosim
+start of each controller phase, outside safe mode and drive faults (both reported as shares of
+the run): the windows of reathm-cosim
 (``cosim.warmup``, ``cosim.settle_time`` when the run played a scenario file), so a graph run
 and the co-simulation of the same scenario give comparable figures. The start of the run is the
 force profile's start (force_profile diagnostics), else the simulator's release, else the first
@@ -34,7 +35,7 @@ from reathm_sim.cosim import MAE_FILTER_CUTOFF, lowpass, mae_star
 
 __all__ = ["TrackingTrace", "PhaseTracking", "WinchTracking", "tracking_winches",
            "tracking_windows", "run_start", "tracking_trace", "analyse_trace",
-           "analyse_tracking", "can_facts", "tracking_headline"]
+           "analyse_tracking", "can_facts", "tracking_headline", "tracking_plot"]
 
 _MIN_SAMPLES = 20
 
@@ -50,6 +51,7 @@ class TrackingTrace:
     filtered_force: np.ndarray  # N, f'
     target_force: np.ndarray    # N, f_c in use (NaN where none is known)
     safe_mode: np.ndarray       # bool, the controller held the safe pretension
+    drive_fault: np.ndarray     # bool, the winch state reported a fault (the drive side holds)
     controller: np.ndarray      # str, the active controller
 
     @property
@@ -79,6 +81,7 @@ class WinchTracking:
     state_rate: float          # Hz, winch state samples per second of stamps
     start_time: float          # s, stamp of the start of the run
     safe_mode_fraction: float  # share of the grid after warm-up in safe mode
+    drive_fault_fraction: float  # share of the grid after warm-up with a drive fault
     phases: tuple[PhaseTracking, ...]
 
     def as_dict(self) -> dict[str, Any]:
@@ -133,14 +136,17 @@ def tracking_trace(record: RunRecord, winch: str, cutoff: float = MAE_FILTER_CUT
     state = record.series(f"/reathm/winch/{winch}/state")
     stamps, order = _ordered(state)
     forces = state.values["force"][order]
+    faults = (state.values["fault"][order].astype(bool) if "fault" in state.values
+              else np.zeros(stamps.size, bool))
     keep = np.concatenate(([True], np.diff(stamps) > 0.0)) & np.isfinite(forces)
-    stamps, forces = stamps[keep], forces[keep]
+    stamps, forces, faults = stamps[keep], forces[keep], faults[keep]
     if stamps.size < _MIN_SAMPLES:
         raise ValueError(f"{winch}: {stamps.size} winch states, too few to analyse")
     period = float(np.median(np.diff(stamps)))
     grid = stamps[0] + period * np.arange(int(math.floor((stamps[-1] - stamps[0]) / period)) + 1)
     measured = np.interp(grid, stamps, forces)
     filtered = lowpass(measured, period, cutoff)
+    fault = faults[np.clip(np.searchsorted(stamps, grid, side="right") - 1, 0, stamps.size - 1)]
 
     controller = record.series(f"/reathm/winch/{winch}/controller")
     c_stamps, c_order = _ordered(controller)
@@ -161,7 +167,7 @@ def tracking_trace(record: RunRecord, winch: str, cutoff: float = MAE_FILTER_CUT
              else np.full(grid.size, "none"))
     return TrackingTrace(winch=winch, sample_period=period, time=grid, measured_force=measured,
                          filtered_force=filtered, target_force=target, safe_mode=safe,
-                         controller=names)
+                         drive_fault=fault, controller=names)
 
 
 def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle_time: float,
@@ -171,7 +177,7 @@ def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle
     time = trace.time
     in_run = time >= start_time
     after_warmup = time >= start_time + warmup
-    valid = after_warmup & ~trace.safe_mode & np.isfinite(error)
+    valid = after_warmup & ~trace.safe_mode & ~trace.drive_fault & np.isfinite(error)
     phases = []
     run_index = np.flatnonzero(in_run)
     if run_index.size:
@@ -195,9 +201,11 @@ def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle
                 mae=float(np.mean(np.abs(errors))) if errors.size else math.nan))
     considered = after_warmup & np.isfinite(trace.filtered_force)
     safe_fraction = float(np.mean(trace.safe_mode[considered])) if considered.any() else math.nan
+    fault_fraction = float(np.mean(trace.drive_fault[considered])) if considered.any() else math.nan
     return WinchTracking(winch=trace.winch, sample_period=trace.sample_period,
                          state_rate=state_rate, start_time=start_time,
-                         safe_mode_fraction=safe_fraction, phases=tuple(phases))
+                         safe_mode_fraction=safe_fraction, drive_fault_fraction=fault_fraction,
+                         phases=tuple(phases))
 
 
 def analyse_tracking(record: RunRecord, warmup: float | None = None,
@@ -224,7 +232,20 @@ def analyse_tracking(record: RunRecord, warmup: float | None = None,
     can = can_facts(record)
     if can is not None:
         result["can"] = can
-    return result
+    return _json_ready(result)
+
+
+def _json_ready(value: Any) -> Any:
+    """NaN -> None, numpy scalars -> Python (summary.json is strict JSON)."""
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(item) for item in value]
+    if isinstance(value, (np.floating, np.integer)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def can_facts(record: RunRecord) -> dict[str, Any] | None:
@@ -268,16 +289,18 @@ def tracking_headline(tracking: Mapping[str, Any]) -> list[str]:
             lines.append(f"force tracking {winch}: {entry['error']}")
             continue
         for phase in entry["phases"]:
-            if not phase["samples"]:
+            if not phase["samples"]:   # e.g. the instant before the first controller switch
                 continue
             lines.append(
                 f"force tracking {winch} [{phase['controller']}, {phase['start']:.0f}-"
                 f"{phase['end']:.0f} s]: MAE* {phase['mae_star']:.4f} N (J-3 eq. 6, f' at "
                 f"{tracking['filter_cutoff_hz']:g} Hz), bias {phase['bias']:+.4f} N, "
                 f"max |f' - f_c| {phase['max_abs_error']:.3f} N")
-        fraction = entry["safe_mode_fraction"]
-        lines.append(f"{winch}: winch states at {entry['state_rate']:.1f} Hz; safe mode in "
-                     f"{fraction * 100:.2f} % of the run after warm-up")
+        fraction = _number(entry["safe_mode_fraction"])
+        faults = _number(entry["drive_fault_fraction"])
+        lines.append(f"{winch}: winch states at {_number(entry['state_rate']):.1f} Hz; after "
+                     f"warm-up, controller in safe mode {fraction * 100:.2f} % and drive "
+                     f"faulted {faults * 100:.2f} % of the time (both left out of MAE*)")
     can = tracking.get("can")
     if can:
         line = (f"CAN: {can['sync_cycles']:.0f} SYNC cycles of {can['sync_period_ms']:g} ms, "
@@ -289,3 +312,53 @@ def tracking_headline(tracking: Mapping[str, Any]) -> list[str]:
         line += f"; {len(can['errors'])} error(s) reported"
         lines.append(line)
     return lines
+
+
+def tracking_plot(record: RunRecord, tracking: Mapping[str, Any], out) -> list[str]:
+    """tracking.png: per winch f_c and f' against time since the start of the run, and the
+    error f' - f_c with the controller phases. Returns the file names written."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    winches = [name for name, entry in tracking.get("winches", {}).items() if "error" not in entry]
+    if not winches:
+        return []
+    figure, axes = plt.subplots(2 * len(winches), 1, figsize=(10, 3.2 * 2 * len(winches)),
+                                sharex=True, squeeze=False)
+    for row, winch in enumerate(winches):
+        entry = tracking["winches"][winch]
+        trace = tracking_trace(record, winch, tracking["filter_cutoff_hz"])
+        time = trace.time - entry["start_time"]
+        stride = max(1, trace.time.size // 20000)
+        force_axis, error_axis = axes[2 * row, 0], axes[2 * row + 1, 0]
+        force_axis.plot(time[::stride], trace.measured_force[::stride], color="0.75", lw=0.5,
+                        label="f_m (load cell)")
+        force_axis.plot(time[::stride], trace.filtered_force[::stride], lw=0.9,
+                        label=f"f' (f_m at {tracking['filter_cutoff_hz']:g} Hz)")
+        force_axis.plot(time[::stride], trace.target_force[::stride], "--", lw=0.9, label="f_c")
+        force_axis.set(ylabel="force [N]", title=f"Force tracking, {winch}")
+        error = np.where(trace.safe_mode, np.nan, trace.error)
+        error_axis.plot(time[::stride], error[::stride], lw=0.6, color="tab:red")
+        for phase in entry["phases"]:
+            if not phase["samples"]:
+                continue
+            error_axis.axvline(phase["start"], color="k", lw=0.6)
+            force_axis.axvline(phase["start"], color="k", lw=0.6)
+            error_axis.text(phase["start"], 1.0, f" {phase['controller']}: MAE* "
+                            f"{phase['mae_star']:.3f} N", transform=error_axis.get_xaxis_transform(),
+                            va="top", fontsize=8)
+        analysed = (time >= tracking["warmup"]) & np.isfinite(error)
+        if analysed.any():   # scale to the analysed part, not the start-up transient
+            reach = 1.2 * float(np.max(np.abs(error[analysed])))
+            error_axis.set_ylim(-reach, reach)
+            error_axis.axvspan(time[0], tracking["warmup"], color="0.9")
+        error_axis.set(ylabel="f' - f_c [N]")
+        force_axis.grid(True)
+        error_axis.grid(True)
+        force_axis.legend(fontsize=7, loc="lower right")
+    axes[-1, 0].set(xlabel="time since the start of the run [s]")
+    figure.tight_layout()
+    figure.savefig(out / "tracking.png", dpi=110)
+    plt.close(figure)
+    return ["tracking.png"]

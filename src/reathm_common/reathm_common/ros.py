@@ -31,9 +31,12 @@ __all__ = [
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
 
-#: Every loop topic: reliable, shallow (a late sample is worth less than the next one).
+#: Every loop topic: best effort, shallow, as for sensor data: a lost sample is replaced by the
+#: next one 5 ms later, a retransmitted one would come too late to matter. Measured with
+#: bench/loop.py: the graph's CPU falls from ~80 % to ~70 % of this machine against RELIABLE
+#: at the same end-to-end latency.
 LOOP_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 #: The e-stop: the last value reaches late joiners (transient local, DESIGN.md).
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,

@@ -39,6 +39,7 @@ __all__ = [
     "structure_matrices",
     "requirement_vertices",
     "workspace_margins",
+    "FeasibilityMap",
     "feasibility_map",
 ]
 

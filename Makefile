@@ -52,6 +52,7 @@ demo-can: setup
 
 bench: setup
 	$(BIN)/python bench/allocation.py
+	$(BIN)/python bench/winch_controller.py
 	$(BIN)/python bench/loop.py
 
 clean:

@@ -294,7 +294,7 @@ def _class_optima(evaluations: Iterable[PlacementEvaluation], weights: Performan
 
 def _parameter_grid(start: float, stop: float, step: float) -> np.ndarray:
     count = int(math.floor((stop - start) / step + 1e-9)) + 1
-    values = start + step * np.arange(count)
+    values = np.round(start + step * np.arange(count), 9)
     if stop - values[-1] > 1e-9 * max(1.0, abs(stop)):
         values = np.append(values, stop)
     return values

@@ -171,13 +171,20 @@ def tracking_trace(record: RunRecord, winch: str, cutoff: float = MAE_FILTER_CUT
 
 
 def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle_time: float,
-                  state_rate: float = math.nan) -> WinchTracking:
+                  state_rate: float = math.nan, cutoff: float = MAE_FILTER_CUTOFF
+                  ) -> WinchTracking:
     """J-3 eq. (6) per controller phase of one winch (module docstring)."""
     error = trace.error
     time = trace.time
     in_run = time >= start_time
     after_warmup = time >= start_time + warmup
-    valid = after_warmup & ~trace.safe_mode & ~trace.drive_fault & np.isfinite(error)
+    # Left out: safe mode and drive faults, and the filter's reach (3 / cutoff) around them,
+    # where f' still carries the held force.
+    held = trace.safe_mode | trace.drive_fault
+    reach = int(math.ceil(3.0 / (cutoff * trace.sample_period)))
+    if held.any() and reach > 0:
+        held = np.convolve(held.astype(float), np.ones(2 * reach + 1), mode="same") > 0.0
+    valid = after_warmup & ~held & np.isfinite(error)
     phases = []
     run_index = np.flatnonzero(in_run)
     if run_index.size:
@@ -228,7 +235,8 @@ def analyse_tracking(record: RunRecord, warmup: float | None = None,
         span = float(np.ptp(state.stamp)) if len(state) > 1 else 0.0
         rate = (len(state) - 1) / span if span > 0.0 else math.nan
         begin = start if start is not None else float(trace.time[0])
-        result["winches"][winch] = analyse_trace(trace, begin, warmup, settle_time, rate).as_dict()
+        result["winches"][winch] = analyse_trace(trace, begin, warmup, settle_time, rate,
+                                                 cutoff).as_dict()
     can = can_facts(record)
     if can is not None:
         result["can"] = can

@@ -44,6 +44,7 @@ import can
 import canopen
 from canopen.objectdictionary import ODArray, ODRecord
 from canopen.sdo import SdoAbortedError
+from reathm_common.waiting import wait_until
 
 __all__ = [
     "WINCH_DRIVE_EDS",
@@ -320,14 +321,7 @@ class Cia402DriveEmulator:
 
     def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Wait (on SYNCs and state changes) until ``predicate()`` holds; False on timeout."""
-        deadline = time.monotonic() + timeout
-        with self._changed:
-            while not predicate():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    return False
-                self._changed.wait(min(remaining, 0.05))
-            return True
+        return wait_until(self._changed, predicate, timeout)
 
     def close(self) -> None:
         """Stop the supervisor thread and the heartbeat; leave the network to its owner."""

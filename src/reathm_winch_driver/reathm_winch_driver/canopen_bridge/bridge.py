@@ -61,6 +61,8 @@ import canopen
 from canopen.emcy import EmcyError
 from canopen.pdo import PdoMap
 
+from reathm_common.waiting import wait_until
+
 from . import cia402
 from .config import BridgeConfig, bridge_config_from_params
 from .diagnostics import DiagnosticEvent, DiagnosticLevel
@@ -393,14 +395,7 @@ class CanopenBridge:
     def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Wait until ``predicate()`` holds, re-checked on every cycle, TPDO and event;
         False on timeout."""
-        deadline = time.monotonic() + timeout
-        with self._changed:
-            while not predicate():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    return False
-                self._changed.wait(min(remaining, 0.05))
-            return True
+        return wait_until(self._changed, predicate, timeout)
 
     def __enter__(self) -> CanopenBridge:
         return self

@@ -56,9 +56,10 @@ class RealTimeOneDofRig:
         Raises ValueError for a non-finite angle."""
         if not math.isfinite(shaft_angle):
             raise ValueError(f"shaft angle must be finite, got {shaft_angle}")
-        since = self.scenario_time(time)
+        received = max(time, self.rig.time)    # the rig cannot receive it in its past
+        since = self.scenario_time(received)
         added = self.scenario.added_delay(since) if since is not None else 0.0
-        arrival = max(time, self.rig.time) + added
+        arrival = received + added
         arrival = max(arrival, self._last_command_time)   # commands never overtake each other
         self.rig.command(arrival, shaft_angle)
         self._last_command_time = arrival

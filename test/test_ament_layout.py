@@ -12,7 +12,7 @@ PYTHON_PACKAGES = ["reathm_common", "reathm_allocation", "reathm_numerical",
                    "reathm_winch_driver", "reathm_sim", "reathm_bringup"]
 REQUIRED_EXECUTABLES = {
     "reathm_numerical": {"numerical_substructure", "load_reference"},
-    "reathm_allocation": {"force_allocation"},
+    "reathm_allocation": {"force_allocation", "reathm-placement"},
     "reathm_winch_driver": {"winch_controller"},
     "reathm_sim": {"basin_sim"},
     "reathm_bringup": {"reathm-launch", "reathm-record", "reathm-report", "reathm-demo"},

@@ -19,6 +19,7 @@ setup(
     entry_points={
         "console_scripts": [
             "force_allocation = reathm_allocation.nodes.force_allocation:main",
+            "reathm-placement = reathm_allocation.placement.cli:main",
         ],
     },
 )

@@ -1,0 +1,91 @@
+"""J-3 Test 9 through the real-time DDS graph (config/graphs/one_dof_test_09.yaml, shortened):
+one_dof_sim, winch_controller and force_profile as processes (loopback, own domain), recorded
+with reathm-launch --record. From the bag: force tracking works (J-3 eq. 6 MAE* small, no safe
+mode), the controller was switched (7) -> (17) -> (21) at run time and the error falls at each
+switch, and the figures match reathm-cosim's for the same shortened scenario."""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+import yaml
+
+from reathm_bringup.bagdata import read_run
+from reathm_bringup.launch import resolve_executable
+from reathm_bringup.report import summarise_run
+from reathm_sim.cosim import load_scenario_parameters, run_scenario
+
+from conftest import REPO, write_parameter_file
+from graph_support import log_tail
+
+DOMAIN_ID = 65
+PHASE = 8.0      # s per controller phase: two periods of the T_2 = 4 s trajectory
+SHORT = {"cosim": {"trajectory": {"ramp_time": 2.0}, "warmup": 4.0, "settle_time": 4.0,
+                   "main": {"phase_durations": [PHASE, PHASE, PHASE]}}}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("one_dof")
+    short = write_parameter_file(tmp / "short.yaml", SHORT)
+    document = yaml.safe_load((REPO / "config/graphs/one_dof_test_09.yaml").read_text())
+    graph = document["reathm_launch"]["ros__parameters"]["graph"]
+    graph["parameter_files"] = [str((REPO / "config/graphs" / p).resolve())
+                                for p in graph["parameter_files"]] + [str(short)]
+    (tmp / "graph.yaml").write_text(yaml.safe_dump(document))
+    completed = subprocess.run(
+        [resolve_executable("reathm_bringup", "reathm-launch"), str(tmp / "graph.yaml"), "--all",
+         "--domain-id", str(DOMAIN_ID), "--record", str(tmp / "bag"), "--log-dir", str(tmp / "logs")],
+        capture_output=True, text=True, timeout=180)
+    logs = "\n".join(f"--- {p.name}\n{log_tail(p)}" for p in sorted((tmp / "logs").glob("*.log")))
+    assert completed.returncode == 0, completed.stdout + completed.stderr + logs
+    record = read_run(tmp / "bag")
+    return record, summarise_run(record)
+
+
+def phases_of(tracking):
+    return [phase for phase in tracking["winches"]["winch_1"]["phases"] if phase["samples"]]
+
+
+def test_force_tracking_works_and_improves_at_each_switch(run):
+    record, summary = run
+    tracking = summary["tracking"]
+    phases = phases_of(tracking)
+    assert [phase["controller"] for phase in phases] == ["feedforward", "predictive",
+                                                         "model_correcting"]
+    for phase, start in zip(phases, (0.0, PHASE, 2 * PHASE)):
+        assert phase["start"] == pytest.approx(start, abs=0.1)   # switched on the profile's clock
+        assert phase["samples"] >= 0.9 * (PHASE - 4.0) / 0.005
+    feedforward, predictive, model_correcting = (phase["mae_star"] for phase in phases)
+    assert feedforward > predictive > model_correcting
+    assert model_correcting < 0.05, phases                      # N, J-3 eq. (6)
+    assert phases[-1]["max_abs_error"] < 0.2
+    entry = tracking["winches"]["winch_1"]
+    assert entry["safe_mode_fraction"] == 0.0 and entry["drive_fault_fraction"] == 0.0
+    assert entry["state_rate"] == pytest.approx(200.0, rel=0.02)
+    assert not any(summary["safe_mode_commands_during_run"].values())
+    assert all(forces["within_bounds"] for forces in summary["forces"].values())
+    # The switches went through the controller's parameters, as force_profile reported.
+    switched = {key: value for d in record.diagnostics if d.name.startswith("force_profile")
+                for key, value in d.values.items() if key.startswith("winch_controller.")}
+    assert switched["winch_controller.controller"] == "model_correcting"
+    assert switched["winch_controller.prediction.adaptive"] == "True"
+    assert switched["winch_controller.spring_estimator.mode"] == "offline"
+    horizon = record.series("/reathm/winch/winch_1/controller").values["prediction_horizon"]
+    assert horizon[-1] != pytest.approx(horizon[0])               # eq. (20) adapted it
+
+
+def test_graph_matches_the_cosimulation_of_the_same_scenario(run):
+    _, summary = run
+    params = load_scenario_parameters(REPO / "config/scenarios/test_09_controller_comparison.yaml")
+    params.update({"cosim.trajectory.ramp_time": 2.0, "cosim.warmup": 4.0,
+                   "cosim.settle_time": 4.0, "cosim.main.phase_durations": [PHASE, PHASE, PHASE]})
+    cosim = {phase["controller"]: phase["mae_star"]
+             for phase in run_scenario(params)["runs"][0]["phases"]}
+    graph = {phase["controller"]: phase["mae_star"] for phase in phases_of(summary["tracking"])}
+    ratios = {name: graph[name] / cosim[name] for name in cosim}
+    # Generous: the graph's delays (DDS transport instead of one whole cycle) and its clocks
+    # differ from the co-simulation's; the figures must still be the same size.
+    assert all(0.5 < ratio < 2.0 for ratio in ratios.values()), (graph, cosim)
+    assert np.argsort(list(graph.values())).tolist() == np.argsort(list(cosim.values())).tolist()

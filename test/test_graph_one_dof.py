@@ -64,7 +64,11 @@ def test_force_tracking_works_and_improves_at_each_switch(run):
     entry = tracking["winches"]["winch_1"]
     assert entry["safe_mode_fraction"] == 0.0 and entry["drive_fault_fraction"] == 0.0
     assert entry["state_rate"] == pytest.approx(200.0, rel=0.02)
-    assert not any(summary["safe_mode_commands_during_run"].values())
+    commands = record.series("/reathm/winch/winch_1/command")
+    during = ((commands.stamp >= tracking["start_time"] + 0.5)
+              & (commands.stamp <= tracking["start_time"] + 3 * PHASE))
+    assert during.sum() > 0.9 * (3 * PHASE - 0.5) / 0.005
+    assert not commands.values["safe_mode"][during].any(), "safe pretension during the run"
     assert all(forces["within_bounds"] for forces in summary["forces"].values())
     # The switches went through the controller's parameters, as force_profile reported.
     switched = {key: value for d in record.diagnostics if d.name.startswith("force_profile")

@@ -195,6 +195,19 @@ def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files):
         graph.spin_until(lambda: any("force_allocation" in e for e in errors), 10,
                          "a diagnostic for a NaN w_ref")
         assert all(all(1.0 <= f <= 50.0 for f in message.forces) for message in forces[before:])
+
+        # An infeasible w_ref: the slacked allocation gives bounded forces and says so.
+        warnings: list[str] = []
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: warnings.extend(
+            s.message for s in m.status if s.name.startswith("force_allocation")), 10)
+        graph.spin_until(lambda: any(s.slack_active for s in statuses), 10,
+                         "a slacked solve for an infeasible w_ref",
+                         during=lambda: publish_reference(-500.0))
+        graph.spin_until(lambda: any("slack" in w for w in warnings), 10,
+                         "a diagnostic for the slacked solve")
+        slacked = [s for s in statuses if s.slack_active][-1]
+        assert slacked.load_error[0] > 100.0
+        assert all(1.0 <= f <= 50.0 for f in forces[-1].forces)
     finally:
         graph.close()
         stop(numerical, allocation)

@@ -53,3 +53,9 @@
       alpha: 20.0                    # N
       c1: 0.1
       c2: 0.1
+      # Slacked version (J-1, DESIGN.md): an infeasible w_ref yields the nearest achievable
+      # load with forces inside the bounds, and is reported, instead of a failed solve.
+      # Equal weights kappa on surge, sway and yaw; a feasible w_ref is met to ~1e-3 N.
+      slack:
+        enabled: true
+        weights: [1.0, 1.0, 1.0]

@@ -6,6 +6,7 @@ Only node modules import this; the cores never do.
 from __future__ import annotations
 
 import array
+import gc
 import math
 import sys
 from collections.abc import Callable, Mapping
@@ -144,6 +145,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     try:
         node = make_node()
         executor.add_node(node)
+        # What start-up allocated lives as long as the node: keep it out of the collector's
+        # sweeps, so that a garbage collection in the loop stays short.
+        gc.collect()
+        gc.freeze()
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as error:

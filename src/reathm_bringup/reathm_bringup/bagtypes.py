@@ -2,6 +2,7 @@
 their .msg definitions so that bags written here are readable by ``rosbags`` and ``ros2 bag``."""
 from __future__ import annotations
 
+import contextlib
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,13 +16,12 @@ _PACKAGE = "reathm_msgs"
 
 def interface_directory() -> Path:
     """Where reathm_msgs' .msg files are: the installed share folder, else the source tree."""
-    try:
+    # No ament index (a plain venv): fall back to the source tree.
+    with contextlib.suppress(ImportError, LookupError, OSError, ValueError):
         from ament_index_python.packages import get_package_share_directory
         share = Path(get_package_share_directory(_PACKAGE)) / "msg"
         if share.is_dir():
             return share
-    except Exception:  # noqa: BLE001 - no ament index here: fall back to the source tree
-        pass
     source = Path(__file__).resolve().parents[2] / _PACKAGE / "msg"
     if source.is_dir():
         return source

@@ -8,6 +8,7 @@ LOCALHOST) unless the environment already says otherwise, as it must on a multi-
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import signal
@@ -28,16 +29,12 @@ __all__ = ["GraphProcesses", "resolve_executable", "graph_environment", "main"]
 def resolve_executable(package: str, executable: str) -> str:
     """The path of a node executable: ``<prefix>/lib/<package>/<executable>`` on a colcon
     install, else the console script beside this interpreter (the venv), else on PATH."""
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-        try:
-            candidate = Path(get_package_prefix(package)) / "lib" / package / executable
-            if candidate.is_file() and os.access(candidate, os.X_OK):
-                return str(candidate)
-        except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH (a venv)
-            pass
-    except ImportError:
-        pass
+    # LookupError: package not in the index; OSError: no AMENT_PREFIX_PATH (a plain venv).
+    with contextlib.suppress(ImportError, LookupError, OSError):
+        from ament_index_python.packages import get_package_prefix
+        candidate = Path(get_package_prefix(package)) / "lib" / package / executable
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return str(candidate)
     beside = Path(sys.executable).parent / executable
     if beside.is_file():
         return str(beside)
@@ -49,10 +46,8 @@ def resolve_executable(package: str, executable: str) -> str:
 
 def _realtime(priority: int):
     def set_fifo_priority() -> None:  # runs in the child between fork and exec
-        try:
+        with contextlib.suppress(OSError):  # not permitted: the parent reports it
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except OSError:
-            pass
     return set_fifo_priority
 
 

@@ -155,7 +155,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         print(f"configuration error: {error}", file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        print(f"{getattr(node, 'get_name', lambda: 'node')()}: shutting down", file=sys.stderr, flush=True)
     except RCLError:
         if rclpy.ok(context=node.context if node is not None else None):
             raise

@@ -29,6 +29,7 @@ several Bus objects on one channel name see each other's frames.
 """
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
 import struct
@@ -327,10 +328,8 @@ class Cia402DriveEmulator:
         """Stop the supervisor thread and the heartbeat; leave the network to its owner."""
         self._closed.set()
         self._supervisor.join(timeout=1.0)
-        try:
+        with contextlib.suppress(Exception):  # the bus may already be gone
             self.node.nmt.stop_heartbeat()
-        except Exception:  # the bus may already be gone
-            pass
 
     # ----------------------------------------------------------------- firmware
     def _counts(self, angle: float) -> int:
@@ -445,9 +444,7 @@ class Cia402DriveEmulator:
                 self._consumer_last = None
                 if self._consumer_node:
                     self.network.subscribe(0x700 + self._consumer_node, self._on_master_heartbeat)
-            elif index == 0x1017:
-                pass   # the library's NMT slave (re)starts the heartbeat producer
-            else:
+            elif index != 0x1017:  # 0x1017: the library's NMT slave (re)starts the heartbeat
                 self._apply_object(index, subindex, value, via_sdo=True)
             self._changed.notify_all()
         if index == 0x1017 and self._heartbeat_stopped:
@@ -504,10 +501,9 @@ class Cia402DriveEmulator:
         self._fault_reaction_end = time.monotonic() + 0.01
         self._hold_position()
         self.emcy_sent.append(code)
-        try:
+        # The bus may be down: the fault stands, the EMCY is lost as on a real bus.
+        with contextlib.suppress(can.CanError):
             self.node.emcy.send(code, self._error_register)
-        except can.CanError:
-            pass   # the bus is down: the fault stands, the EMCY is lost as on a real bus
         self._changed.notify_all()
 
     def _hold_position(self) -> None:
@@ -530,10 +526,8 @@ class Cia402DriveEmulator:
                 self._state = S.SWITCH_ON_DISABLED                          # 15
                 self._error_code = 0
                 self._error_register = 0
-                try:
+                with contextlib.suppress(can.CanError):  # a lost EMCY reset, as on a real bus
                     self.node.emcy.reset()
-                except can.CanError:
-                    pass
             return
         if state in (S.FAULT_REACTION_ACTIVE, S.NOT_READY_TO_SWITCH_ON):
             return
@@ -580,10 +574,8 @@ class Cia402DriveEmulator:
                 self._run_state_machine()
 
     def _apply_pdo_value(self, index: int, subindex: int, value: Any) -> None:
-        try:
+        with contextlib.suppress(SdoAbortedError):  # an invalid value by PDO is ignored
             self._apply_object(index, subindex, value, via_sdo=False)
-        except SdoAbortedError:
-            pass   # an invalid mode of operation by PDO is ignored
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self._lock:
@@ -603,10 +595,8 @@ class Cia402DriveEmulator:
             messages = self._transmit_pdos()
             self._changed.notify_all()
         for pdo_map in messages:
-            try:
+            with contextlib.suppress(can.CanError):  # the bus is down: the TPDO is lost
                 pdo_map.transmit()
-            except can.CanError:
-                pass
 
     def _servo_step(self) -> None:
         """J-3 eq. (1) with h(s) = 1: theta_s(k) = theta_c(k - d), d = servo_delay / cycle."""

@@ -44,13 +44,19 @@ TOL = MECHANICS.drum_scale / 2 + 2 * MECHANICS.position_scale
 pytestmark = pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExceptionWarning")
 
 
+# Timeouts generous enough for a loaded 2-core machine (threads of 4 drives + the bridge share
+# one GIL), short enough that the tests stay quick.
+HEARTBEAT_TIMEOUT = 0.6
+
+
 def bridge_params(names=NAMES, **overrides) -> dict:
     params = {
         "can.interface": "virtual", "can.channel": "unused", "can.winches": list(names),
-        "can.sync_period": 0.005, "can.heartbeat_period": 0.1, "can.heartbeat_timeout": 0.35,
-        "can.master_heartbeat_period": 0.05, "can.drive_heartbeat_timeout": 0.3,
-        "can.transition_timeout": 0.5, "can.feedback_timeout": 0.3,
-        "can.command_timeout": 0.3, "can.safe_ramp_speed": 5.0,
+        "can.sync_period": 0.005, "can.heartbeat_period": 0.1,
+        "can.heartbeat_timeout": HEARTBEAT_TIMEOUT,
+        "can.master_heartbeat_period": 0.05, "can.drive_heartbeat_timeout": 0.6,
+        "can.transition_timeout": 1.0, "can.feedback_timeout": 0.5,
+        "can.command_timeout": 0.5, "can.safe_ramp_speed": 5.0,
         "rig.safe_pretension": SAFE_PRETENSION,
     }
     for node_id, name in enumerate(names, start=1):
@@ -222,7 +228,7 @@ def test_bring_up_four_drives_to_operation_enabled_and_safe_pretension(make_rig)
         assert drive.nmt_state == "OPERATIONAL"
         assert drive.node.sdo[0x6061].raw == 8               # cyclic synchronous position
         assert drive.node.sdo[0x1017].raw == 100             # heartbeat producer, ms
-        assert drive.node.sdo[0x1016][1].raw == (127 << 16) | 300
+        assert drive.node.sdo[0x1016][1].raw == (127 << 16) | 600
         assert drive.delay_cycles == 3                       # 0x1006 = 5000 us written
     states = bridge.states()
     assert all(state.cia402_state == "OPERATION ENABLED" and state.nmt_state == "OPERATIONAL"
@@ -416,7 +422,7 @@ def test_lost_heartbeat_is_detected_within_the_timeout(make_rig):
     assert rig.wait(lambda: rig.has_event(DiagnosticLevel.ERROR, "winch_3", "lost heartbeat"))
     event = next(e for e in bridge.diagnostics if "lost heartbeat" in e.message)
     age = float(event.message.split("none for ")[1].split(" s")[0])
-    assert 0.35 <= age < 0.35 + 0.5         # just past the timeout (0.1 s heartbeat period)
+    assert HEARTBEAT_TIMEOUT <= age < HEARTBEAT_TIMEOUT + 0.5   # just past the timeout
     assert not bridge.status().following_commands
     assert rig.wait(lambda: all(abs(rig.drive(i).shaft_angle - safe_angle(i)) < TOL
                                 for i in (1, 2, 3, 4)))

@@ -248,7 +248,10 @@ def headline(summary: dict[str, Any]) -> list[str]:
                      f"ideal {decay['ideal'].get('error', 'ok')}")
     end = summary.get("latency", {}).get("shaft_angle_command")
     if end and end.get("count"):
-        lines.append(f"latency pose -> theta_c (recorded): median {end['median_ms']:.2f} ms, "
+        # The chain starts at the pose sample (outer loop), else at the winch state sample
+        # that clocked f_c (a force profile on the 1-DOF rig).
+        source = "pose" if "pose" in summary.get("latency", {}) else "winch state"
+        lines.append(f"latency {source} -> theta_c (recorded): median {end['median_ms']:.2f} ms, "
                      f"p99 {end['p99_ms']:.2f} ms ({end['count']} commands)")
     drive = summary.get("latency", {}).get("shaft_angle_command_at_drive")
     if drive:

@@ -718,7 +718,7 @@ class InterruptibleBus(can.BusABC):
     def _recv_internal(self, timeout: float | None):
         if self.receive_interrupted:
             while self.inner.recv(0.0) is not None:
-                pass
+                continue  # drop what is queued: the interface is down
             raise can.CanOperationError("receive failed: interface down (emulated)")
         return self.inner.recv(timeout), False
 

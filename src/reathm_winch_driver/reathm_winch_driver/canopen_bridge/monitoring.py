@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from dataclasses import dataclass
 
@@ -97,21 +98,25 @@ class WinchStateSample:
 
 
 class AgeStatistics:
-    """Median and 99th percentile of the last ``size`` ages (s), reported in ms."""
+    """Median and 99th percentile of the last ``size`` ages (s), reported in ms. Safe to add
+    from one thread (the CAN cycle) while another reads the summary."""
 
     def __init__(self, size: int = 2000):
         self._ages: deque[float] = deque(maxlen=size)
+        self._lock = threading.Lock()
         self.count = 0
 
     def add(self, age: float) -> None:
         if math.isfinite(age):
-            self._ages.append(age)
-            self.count += 1
+            with self._lock:
+                self._ages.append(age)
+                self.count += 1
 
     def summary_ms(self) -> dict[str, float]:
-        if not self._ages:
-            return {}
-        ages = np.fromiter(self._ages, float) * 1e3
+        with self._lock:
+            if not self._ages:
+                return {}
+            ages = np.fromiter(self._ages, float) * 1e3
         return {"median_ms": float(np.median(ages)), "p99_ms": float(np.percentile(ages, 99))}
 
 

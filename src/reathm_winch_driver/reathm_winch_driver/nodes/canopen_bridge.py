@@ -16,6 +16,10 @@ start (``can.init_on_start``, default true) and then:
   driver): bring-up, quick stop, fault reset and re-enable; on failure the response's message
   names the drive and the step that failed.
 
+Node keys besides the bridge's (canopen_bridge/config.py): ``can.init_on_start`` [true],
+``can.drum_velocity_window`` [5] drum encoder samples behind d theta_w / dt,
+``can.emulate_drives`` [false].
+
 With ``can.emulate_drives: true`` the node first starts emulated drives in-process on
 python-can's virtual bus (J-3 configuration 1 behind each: reathm_sim.emulated_drives, keys
 ``can.emulation.*``), which is how ``make demo-can`` runs without hardware. On shutdown every
@@ -106,7 +110,7 @@ class CanopenBridgeNode(Node):
     # ------------------------------------------------------------ CAN cycle thread
     def _on_cycle(self, _index: int) -> None:
         """After every SYNC (bridge cycle thread): publish what is new of every winch."""
-        if self._closing.is_set():
+        if self._closing.is_set() or not self.context.ok():
             return
         clock_now = now_seconds(self)
         wall_now = time.time()
@@ -119,9 +123,12 @@ class CanopenBridgeNode(Node):
                                  fault=sample.fault, drive_state=sample.drive_state)
             message.header.stamp = seconds_to_stamp(sample.stamp)
             message.header.frame_id = name
-            if self._closing.is_set():
-                return
-            self._state_publishers[name].publish(message)
+            try:
+                self._state_publishers[name].publish(message)
+            except Exception:
+                if self.context.ok() and not self._closing.is_set():
+                    raise
+                return   # shutting down (SIGTERM shuts the context before destroy_node)
 
     # ------------------------------------------------------------ executor callbacks
     def _on_command(self, name: str, message: WinchCommand) -> None:

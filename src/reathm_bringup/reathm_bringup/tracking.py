@@ -10,7 +10,7 @@ safe mode), on the uniform grid of the state's sample period:
 
 Samples count from ``warmup`` after the start of the run and from ``settle_time`` after the
 start of each controller phase, outside safe mode and drive faults (both reported as shares of
-the run): the windows of reathm-cosim
+the run) and the second after them: the windows of reathm-cosim
 (``cosim.warmup``, ``cosim.settle_time`` when the run played a scenario file), so a graph run
 and the co-simulation of the same scenario give comparable figures. The start of the run is the
 force profile's start (force_profile diagnostics), else the simulator's release, else the first
@@ -38,6 +38,9 @@ __all__ = ["TrackingTrace", "PhaseTracking", "WinchTracking", "tracking_winches"
            "analyse_tracking", "can_facts", "tracking_headline", "tracking_plot"]
 
 _MIN_SAMPLES = 20
+#: s after a safe-mode or drive-fault episode left out of MAE* (the force returning from the
+#: held pretension is no tracking of f_c); the episodes themselves are reported as shares.
+RECOVERY_TIME = 1.0
 
 
 @dataclass(frozen=True)
@@ -163,27 +166,32 @@ def tracking_trace(record: RunRecord, winch: str, cutoff: float = MAE_FILTER_CUT
     before = index < 0
     index = np.clip(index, 0, max(c_stamps.size - 1, 0))
     safe = np.where(before, True, c_safe[index]) if c_stamps.size else np.ones(grid.size, bool)
-    names = (np.where(before, "none", c_names[index]) if c_stamps.size
-             else np.full(grid.size, "none"))
+    # Before the first recorded cycle (the recorder subscribes once it discovers the topic)
+    # the phase is the first one recorded; those samples stay out as "safe" (nothing known).
+    names = c_names[index] if c_stamps.size else np.full(grid.size, "none")
     return TrackingTrace(winch=winch, sample_period=period, time=grid, measured_force=measured,
                          filtered_force=filtered, target_force=target, safe_mode=safe,
                          drive_fault=fault, controller=names)
 
 
 def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle_time: float,
-                  state_rate: float = math.nan, cutoff: float = MAE_FILTER_CUTOFF
-                  ) -> WinchTracking:
+                  state_rate: float = math.nan, cutoff: float = MAE_FILTER_CUTOFF,
+                  recovery_time: float = RECOVERY_TIME) -> WinchTracking:
     """J-3 eq. (6) per controller phase of one winch (module docstring)."""
     error = trace.error
     time = trace.time
     in_run = time >= start_time
     after_warmup = time >= start_time + warmup
-    # Left out: safe mode and drive faults, and the filter's reach (3 / cutoff) around them,
-    # where f' still carries the held force.
+    # Left out: safe mode and drive faults, the filter's reach (3 / cutoff) before them, where
+    # f' already carries the held force, and RECOVERY_TIME after them, while the force comes
+    # back from the held pretension (``recovery_time``).
     held = trace.safe_mode | trace.drive_fault
-    reach = int(math.ceil(3.0 / (cutoff * trace.sample_period)))
-    if held.any() and reach > 0:
-        held = np.convolve(held.astype(float), np.ones(2 * reach + 1), mode="same") > 0.0
+    if held.any():
+        before = int(math.ceil(3.0 / (cutoff * trace.sample_period)))
+        after = int(math.ceil(recovery_time / trace.sample_period))
+        kernel = np.ones(before + after + 1)
+        spread = np.convolve(held.astype(float), kernel, mode="full")[before:before + held.size]
+        held = spread > 0.0
     valid = after_warmup & ~held & np.isfinite(error)
     phases = []
     run_index = np.flatnonzero(in_run)
@@ -216,15 +224,16 @@ def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle
 
 
 def analyse_tracking(record: RunRecord, warmup: float | None = None,
-                     settle_time: float | None = None, cutoff: float = MAE_FILTER_CUTOFF
-                     ) -> dict[str, Any]:
+                     settle_time: float | None = None, cutoff: float = MAE_FILTER_CUTOFF,
+                     recovery_time: float = RECOVERY_TIME) -> dict[str, Any]:
     """The tracking section of the report: every winch with state and controller topics."""
     default_warmup, default_settle = tracking_windows(record.parameters)
     warmup = default_warmup if warmup is None else warmup
     settle_time = default_settle if settle_time is None else settle_time
     start = run_start(record)
     result: dict[str, Any] = {"filter_cutoff_hz": cutoff, "warmup": warmup,
-                              "settle_time": settle_time, "start_time": start, "winches": {}}
+                              "settle_time": settle_time, "recovery_time": recovery_time,
+                              "start_time": start, "winches": {}}
     for winch in tracking_winches(record):
         try:
             trace = tracking_trace(record, winch, cutoff)
@@ -236,7 +245,7 @@ def analyse_tracking(record: RunRecord, warmup: float | None = None,
         rate = (len(state) - 1) / span if span > 0.0 else math.nan
         begin = start if start is not None else float(trace.time[0])
         result["winches"][winch] = analyse_trace(trace, begin, warmup, settle_time, rate,
-                                                 cutoff).as_dict()
+                                                 cutoff, recovery_time).as_dict()
     can = can_facts(record)
     if can is not None:
         result["can"] = can

@@ -27,6 +27,7 @@ drive is shut down (CiA 402 shutdown, NMT pre-operational) and SYNC stops.
 """
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 import time
@@ -41,7 +42,8 @@ from reathm_common.ros import (
 )
 from reathm_msgs.msg import WinchCommand, WinchState
 from reathm_winch_driver.canopen_bridge import (
-    BridgeError, CanopenBridge, CommandError, bridge_config_from_params, open_bus,
+    BridgeError, BridgePhase, BridgeStateError, CanopenBridge, CommandError,
+    bridge_config_from_params, open_bus,
 )
 from reathm_winch_driver.canopen_bridge.monitoring import StampMapper, WinchStateMonitor
 
@@ -97,15 +99,24 @@ class CanopenBridgeNode(Node):
         self._bridge.add_cycle_callback(self._on_cycle)
         if init_on_start:
             self._bus_diagnostics.report(WARN, f"bringing up {len(self._names)} drive(s)")
-            try:
-                self._bridge.start()
-            except BridgeError as error:
-                self._bus_diagnostics.report(ERROR, f"bring-up failed: {error}; call ~/init "
-                                             "to retry")
+            with contextlib.suppress(BridgeError):   # on /diagnostics; ~/init retries
+                self._bring_up()
         else:
             self._bus_diagnostics.report(WARN, "drives not brought up: call ~/init")
         self._forward_events()
         self._update_status()
+
+    def _bring_up(self) -> None:
+        """bridge.start(); a failure stays the bus's standing ERROR (naming drive and step)
+        until the next bring-up, after the bridge's own events."""
+        try:
+            self._bridge.start()
+        except BridgeStateError:   # e.g. already running: nothing changed
+            raise
+        except BridgeError as error:
+            self._forward_events()
+            self._bus_diagnostics.report(ERROR, f"bring-up failed: {error}; call ~/init to retry")
+            raise
 
     # ------------------------------------------------------------ CAN cycle thread
     def _on_cycle(self, _index: int) -> None:
@@ -155,6 +166,8 @@ class CanopenBridgeNode(Node):
             "sync_cycles": status.cycles,
             "sync_overruns": status.overruns,
             "winches": " ".join(self._names)})
+        # The drives' own status once the bridge has them (else the bring-up's events stand).
+        drives_known = status.phase in (BridgePhase.RUNNING, BridgePhase.HALTED)
         for name, state in self._bridge.states().items():
             monitor = self._monitors[name]
             values = {"cia402_state": state.cia402_state, "statusword": f"0x{state.statusword & 0xFFFF:04X}"
@@ -165,6 +178,9 @@ class CanopenBridgeNode(Node):
                       "rejected_commands": self._rejected_commands[name]}
             values.update({f"state_age_{key}": f"{value:.3f}"
                            for key, value in monitor.ages.summary_ms().items()})
+            if not drives_known:
+                self._drive_diagnostics[name].update_values(values)
+                continue
             if state.faulted:
                 level, message = ERROR, f"fault: {state.fault}"
             elif state.cia402_state != "OPERATION ENABLED":
@@ -187,7 +203,7 @@ class CanopenBridgeNode(Node):
         return response
 
     def _on_init(self, _request, response: Trigger.Response) -> Trigger.Response:
-        return self._service(response, self._bridge.init,
+        return self._service(response, self._bring_up,
                              "every drive OPERATION ENABLED; safe pretension until commands arrive")
 
     def _on_halt(self, _request, response: Trigger.Response) -> Trigger.Response:

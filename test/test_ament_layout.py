@@ -13,8 +13,8 @@ PYTHON_PACKAGES = ["reathm_common", "reathm_allocation", "reathm_numerical",
 REQUIRED_EXECUTABLES = {
     "reathm_numerical": {"numerical_substructure", "load_reference"},
     "reathm_allocation": {"force_allocation", "reathm-placement"},
-    "reathm_winch_driver": {"winch_controller"},
-    "reathm_sim": {"basin_sim"},
+    "reathm_winch_driver": {"winch_controller", "canopen_bridge"},
+    "reathm_sim": {"basin_sim", "one_dof_sim", "force_profile", "reathm-cosim"},
     "reathm_bringup": {"reathm-launch", "reathm-record", "reathm-report", "reathm-demo"},
 }
 

@@ -9,6 +9,7 @@
 
   <exec_depend>reathm_common</exec_depend>
   <exec_depend>reathm_msgs</exec_depend>
+  <exec_depend>reathm_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -27,6 +27,7 @@ from reathm_numerical.config import substructure_from_params
 from reathm_sim.basin import BasinSimulation
 from reathm_sim.config import basin_config_from_params
 from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_from_params
+from reathm_sim.nodes.sequence import follow_sequence
 
 
 class BasinSimNode(Node):
@@ -141,21 +142,8 @@ class BasinSimNode(Node):
         self._advance_sequence(sim_time)
 
     def _advance_sequence(self, sim_time: float) -> None:
-        before = self._sequencer.phase
-        phase = self._sequencer.update(sim_time)
-        if phase is before:
-            return
-        if phase is Phase.RUNNING:
-            self._sim.release()
-            self._diagnostics.report(OK, "platform released", {
-                "phase": phase.value, "release_time": f"{self._epoch + self._sim.release_time:.6f}"})
-        elif phase is Phase.FINISHED:
-            self._diagnostics.report(OK, "experiment finished", {"phase": phase.value})
-            self.finished = True
-        elif phase is Phase.FAILED:
-            self._diagnostics.report(ERROR, "the loop never closed: every winch must receive "
-                                     "normal commands", {"phase": phase.value})
-            self.finished, self.exit_code = True, 1
+        follow_sequence(self, self._sequencer, self._diagnostics, sim_time, self._epoch,
+                        self._sim.release, "platform released")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from reathm_common.ros import (
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
 from reathm_sim.experiment import ExperimentPlan, ExperimentSequencer, Phase
+from reathm_sim.nodes.sequence import follow_sequence
 from reathm_sim.one_dof_realtime import RealTimeOneDofRig
 from reathm_sim.one_dof_rig import OneDofRig, one_dof_rig_parameters_from_params
 from reathm_sim.scenario_player import run_plan_from_params
@@ -115,21 +116,8 @@ class OneDofSimNode(Node):
         self._forces_publisher.publish(forces)
 
     def _advance_sequence(self, sim_time: float) -> None:
-        before = self._sequencer.phase
-        phase = self._sequencer.update(sim_time)
-        if phase is before:
-            return
-        if phase is Phase.RUNNING:
-            self._sim.release(sim_time)
-            self._diagnostics.report(OK, "loop closed: trajectory started", {
-                "phase": phase.value, "release_time": f"{self._epoch + sim_time:.6f}"})
-        elif phase is Phase.FINISHED:
-            self._diagnostics.report(OK, "run finished", {"phase": phase.value})
-            self.finished = True
-        elif phase is Phase.FAILED:
-            self._diagnostics.report(ERROR, f"the loop never closed: {self._winch} must receive "
-                                     "normal commands", {"phase": phase.value})
-            self.finished, self.exit_code = True, 1
+        follow_sequence(self, self._sequencer, self._diagnostics, sim_time, self._epoch,
+                        lambda: self._sim.release(sim_time), "loop closed: trajectory started")
 
 
 def main(args: list[str] | None = None) -> int:

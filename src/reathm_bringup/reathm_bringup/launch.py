@@ -22,6 +22,7 @@ from typing import IO
 
 from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph
 from reathm_common.params import ParameterError
+from reathm_common.ros import REALTIME_PRIORITY_VARIABLE
 
 __all__ = ["GraphProcesses", "resolve_executable", "graph_environment", "main"]
 
@@ -42,20 +43,6 @@ def resolve_executable(package: str, executable: str) -> str:
     if found is None:
         raise FileNotFoundError(f"executable '{executable}' of package '{package}' not found")
     return found
-
-
-def _realtime(priority: int):
-    def set_fifo_priority() -> None:  # runs in the child between fork and exec
-        with contextlib.suppress(OSError):  # not permitted: the parent reports it
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    return set_fifo_priority
-
-
-def _policy(pid: int) -> int | None:
-    try:
-        return os.sched_getscheduler(pid)
-    except OSError:
-        return None
 
 
 def graph_environment(domain_id: int | None) -> dict[str, str]:
@@ -86,20 +73,20 @@ class GraphProcesses:
 
     def start(self, name: str, command: Sequence[str], realtime_priority: int = 0
               ) -> subprocess.Popen:
-        """Start one process; with ``realtime_priority`` > 0 it runs under SCHED_FIFO at that
-        priority (set before exec, so the DDS threads it creates inherit it), as the loop of
-        a real-time test should; where the OS refuses, it runs normally and says so."""
+        """Start one process. With ``realtime_priority`` > 0 the node switches itself to
+        SCHED_FIFO at that priority once it is built (reathm_common.ros.run_node reads
+        REATHM_REALTIME_PRIORITY), so that the loop runs real-time while start-up (imports,
+        discovery) stays fair to the other processes."""
         log = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = open(self.log_dir / f"{name}.log", "wb")
-        process = subprocess.Popen(list(command), env=self.environment, stdout=log or None,
+        environment = dict(self.environment)
+        if realtime_priority:
+            environment[REALTIME_PRIORITY_VARIABLE] = str(realtime_priority)
+        process = subprocess.Popen(list(command), env=environment, stdout=log or None,
                                    stderr=subprocess.STDOUT if log else None,
-                                   start_new_session=True,
-                                   preexec_fn=_realtime(realtime_priority) if realtime_priority else None)
-        if realtime_priority and _policy(process.pid) != os.SCHED_FIFO:
-            print(f"reathm-launch: {name} runs without real-time priority (not permitted here)",
-                  file=sys.stderr)
+                                   start_new_session=True)
         self.running.append(_Running(name, process, log))
         return process
 

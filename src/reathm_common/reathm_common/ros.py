@@ -8,6 +8,7 @@ from __future__ import annotations
 import array
 import gc
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -28,7 +29,7 @@ from reathm_common.params import ParameterError
 __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
     "node_parameters", "stamp_to_seconds", "seconds_to_stamp", "now_seconds",
-    "Diagnostics", "run_node", "quaternion_from_euler", "euler_from_quaternion",
+    "Diagnostics", "run_node", "become_realtime", "REALTIME_PRIORITY_VARIABLE", "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
 
@@ -125,6 +126,24 @@ class Diagnostics:
         self._publisher.publish(array_msg)
 
 
+#: Set by reathm-launch: the SCHED_FIFO priority a node takes once it is built.
+REALTIME_PRIORITY_VARIABLE = "REATHM_REALTIME_PRIORITY"
+
+
+def become_realtime(priority: int) -> bool:
+    """Put every thread of this process (the node's and the DDS stack's) under SCHED_FIFO at
+    ``priority``; threads started later inherit it. False (and a message) where the OS
+    refuses, e.g. without CAP_SYS_NICE: the node then runs at normal priority."""
+    try:
+        for thread in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(thread), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, ValueError) as error:
+        print(f"real-time priority {priority} not granted ({error}); running at normal priority",
+              file=sys.stderr, flush=True)
+        return False
+    return True
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin until shutdown (SIGINT or SIGTERM) or until the node
     sets ``finished`` (its ``exit_code``, default 0, is then the process's).
@@ -149,6 +168,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         # sweeps, so that a garbage collection in the loop stays short.
         gc.collect()
         gc.freeze()
+        priority = int(os.environ.get(REALTIME_PRIORITY_VARIABLE, "0") or 0)
+        if priority > 0:
+            become_realtime(priority)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as error:

@@ -90,12 +90,7 @@ def cpu_seconds(pid: int) -> float:
 def run_graph(duration: float, workdir: Path) -> dict:
     short = workdir / "bench.yaml"
     short.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
-    document = yaml.safe_load((ROOT / "config/graphs/barge_surge_decay.yaml").read_text())
-    graph = document["reathm_launch"]["ros__parameters"]["graph"]
-    graph["parameter_files"] = [str((ROOT / "config/graphs" / p).resolve())
-                                for p in graph["parameter_files"]] + [str(short)]
-    (workdir / "graph.yaml").write_text(yaml.safe_dump(document))
-    layout = load_graph(workdir / "graph.yaml")
+    layout = load_graph(ROOT / "config/graphs/barge_surge_decay.yaml", [short])
     processes = GraphProcesses(graph_environment(61), workdir / "logs")
     recorder = [resolve_executable("reathm_bringup", "reathm-record"), "--output",
                 str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder"]

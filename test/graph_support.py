@@ -74,3 +74,18 @@ def log_tail(path: Path, lines: int = 30) -> str:
 
 
 PYTHON = sys.executable
+
+
+def run_graph(graph: Path, extra_parameter_files: list[Path], workdir: Path, domain_id: int,
+              timeout: float = 180.0) -> Path:
+    """Run a graph layout to its end through reathm-launch (recorded into workdir/bag, node logs
+    in workdir/logs) with extra parameter files after the layout's; returns the bag."""
+    command = [resolve_executable("reathm_bringup", "reathm-launch"), str(graph), "--all",
+               "--domain-id", str(domain_id), "--record", str(workdir / "bag"),
+               "--log-dir", str(workdir / "logs")]
+    for path in extra_parameter_files:
+        command += ["--params-file", str(path)]
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+    logs = "\n".join(f"--- {p.name}\n{log_tail(p)}" for p in sorted((workdir / "logs").glob("*.log")))
+    assert completed.returncode == 0, completed.stdout + completed.stderr + logs
+    return workdir / "bag"

@@ -1,41 +1,28 @@
 """The whole loop through real processes over DDS (loopback, own domain): the loop closes, the
 barge returns toward equilibrium, every topic flows at its rate, forces stay in bounds, and the
 bag reads back."""
-import subprocess
-
 import numpy as np
 import pytest
 import yaml
 
 from reathm_bringup.bagdata import read_run
 from reathm_bringup.report import summarise_run
-from reathm_bringup.launch import resolve_executable
 
 from conftest import write_parameter_file
-from graph_support import log_tail
+from graph_support import run_graph
 
 DOMAIN_ID = 61
 RUN_SECONDS = 6.0
 
 
 @pytest.fixture(scope="module")
-def short_run(tmp_path_factory, repo=None):
+def short_run(tmp_path_factory):
     from conftest import REPO
     tmp = tmp_path_factory.mktemp("graph")
     short = write_parameter_file(tmp / "short.yaml", {"experiment": {
         "duration": RUN_SECONDS, "settle_time": 1.0, "start_timeout": 60.0}})
-    document = yaml.safe_load((REPO / "config/graphs/barge_surge_decay.yaml").read_text())
-    graph = document["reathm_launch"]["ros__parameters"]["graph"]
-    graph["parameter_files"] = [str((REPO / "config/graphs" / p).resolve())
-                                for p in graph["parameter_files"]] + [str(short)]
-    (tmp / "graph.yaml").write_text(yaml.safe_dump(document))
-    completed = subprocess.run(
-        [resolve_executable("reathm_bringup", "reathm-launch"), str(tmp / "graph.yaml"), "--all",
-         "--domain-id", str(DOMAIN_ID), "--record", str(tmp / "bag"), "--log-dir", str(tmp / "logs")],
-        capture_output=True, text=True, timeout=180)
-    logs = "\n".join(f"--- {p.name}\n{log_tail(p)}" for p in sorted((tmp / "logs").glob("*.log")))
-    assert completed.returncode == 0, completed.stdout + completed.stderr + logs
-    return tmp, read_run(tmp / "bag")
+    bag = run_graph(REPO / "config/graphs/barge_surge_decay.yaml", [short], tmp, DOMAIN_ID)
+    return tmp, read_run(bag)
 
 
 def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):

@@ -70,13 +70,17 @@ class GraphLayout:
         return load_parameter_files(self.parameter_files)
 
 
-def load_graph(path: str | Path) -> GraphLayout:
-    """Read and validate a graph layout file; per-cable nodes are expanded from the rig."""
+def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = ()) -> GraphLayout:
+    """Read and validate a graph layout file; per-cable nodes are expanded from the rig.
+
+    ``extra_parameter_files`` come after the layout's own (so they override them), e.g. a
+    shortened experiment for a test run."""
     path = Path(path)
     params: Mapping[str, Any] = load_parameter_file(path, "reathm_launch")
     name = get_str(params, "graph.name")
     parameter_files = tuple((path.parent / file).resolve()
                             for file in get_str_array(params, "graph.parameter_files", min_length=1))
+    parameter_files += tuple(Path(file).resolve() for file in extra_parameter_files)
     for file in parameter_files:
         if not file.is_file():
             raise ParameterError("graph.parameter_files", f"no such file: {file}")

@@ -186,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record", type=Path, help="record every topic into this new bag folder")
     parser.add_argument("--log-dir", type=Path, help="write each node's output to <dir>/<node>.log")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--params-file", action="append", default=[], type=Path,
+                        help="one more parameter file for every node, after the layout's own "
+                             "(repeatable), e.g. a shorter experiment")
     return parser
 
 
@@ -195,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("reathm-launch: --domain-id must be within 0-101", file=sys.stderr)
         return 2
     try:
-        layout = load_graph(args.graph)
+        layout = load_graph(args.graph, args.params_file)
         layout.nodes_for(args.role)
     except ParameterError as error:
         print(f"reathm-launch: configuration error: {error}", file=sys.stderr)

@@ -126,7 +126,7 @@ class _BusListener(can.Listener):
         self._bridge._stop_cycle.wait(0.1)
 
     def stop(self) -> None:
-        pass
+        """Nothing to release: the bus belongs to the bridge's caller."""
 
 
 class CanopenBridge:

@@ -9,7 +9,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from reathm_bringup.bagtypes import reathm_typestore
 from reathm_bringup.report import main as report_main
-from reathm_bringup.report import summarise_run, write_report
+from reathm_bringup.report import summarise_run
 from reathm_bringup.bagdata import read_run
 from reathm_common.params import load_parameter_files
 

@@ -135,7 +135,8 @@ def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, 
 
         feed["state"] = False  # the drive goes silent: the watchdog must answer
         graph.spin_until(lambda: latest_is(True), 5, "safe mode on a stale winch state")
-        assert commands[-1].target_force == pytest.approx(12.0) or commands[-1].safe_mode
+        # held from the last good drum angle
+        assert commands[-1].shaft_angle == pytest.approx(drum_angle + 10.0 / 8.0, abs=1e-9)
     finally:
         graph.close()
         stop(process)

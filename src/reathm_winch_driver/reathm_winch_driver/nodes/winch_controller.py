@@ -15,6 +15,7 @@ and the estimator modes switch at run time through the parameters
 from __future__ import annotations
 
 import math
+import re
 import sys
 
 from builtin_interfaces.msg import Time
@@ -32,6 +33,7 @@ from reathm_winch_driver.config import controller_config_from_params
 from reathm_winch_driver.controllers import WinchForceController
 
 _WATCHDOG_PERIOD = 0.02  # s
+_MEASURED = re.compile(r"\s*\([^)]*\)")  # parenthesised figures in a reason
 
 
 class WinchControllerNode(Node):
@@ -113,12 +115,14 @@ class WinchControllerNode(Node):
         state.header.stamp = stamp
         state.header.frame_id = self._winch
         self._state_publisher.publish(state)
+        # report() logs and republishes when the message changes: keep the measured ages
+        # ("stale (0.060 s old)") out of it, so that a safe-pretension episode is one line;
+        # the full reason goes with the values, published every second.
         if output.safe_mode:
-            self._diagnostics.report(WARN, f"safe pretension: {reason}",
-                                     {"controller": output.controller})
+            self._diagnostics.report(WARN, f"safe pretension: {_MEASURED.sub('', reason)}",
+                                     {"reason": reason})
         else:
-            self._diagnostics.report(OK, f"force control ({output.controller})",
-                                     {"controller": output.controller})
+            self._diagnostics.report(OK, f"force control ({output.controller})")
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         switches = {"winch_controller.controller": self._controller.select,

@@ -2,6 +2,11 @@
 #   make demo   set everything up, run the full graph against the simulator, record, report
 #   make test   set everything up and run the tests
 # Set-up is incremental: when .venv is current it costs seconds.
+#
+# Which ROS 2 the set-up takes is decided by tools/ros_setup.py, which prints one line saying
+# which: a system ROS 2 Jazzy (sourced), else the Jazzy wheels (Linux x86_64), else none (a
+# ROS-free set-up: the cores, the in-process co-simulation, the report; the DDS graph's tests
+# are skipped with the reason).
 
 PYTHON ?= python3
 SHELL := /bin/bash
@@ -15,23 +20,55 @@ MSG_SOURCES := $(wildcard src/reathm_msgs/msg/*.msg src/reathm_msgs/srv/*.srv) \
                src/reathm_msgs/CMakeLists.txt src/reathm_msgs/package.xml
 PKG_SOURCES := $(foreach p,$(PY_PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 
+# The set-up mode: system | wheels | none (and "foreign-ros" when another ROS distro is sourced).
+ROS_SETUP := $(shell $(PYTHON) tools/ros_setup.py choose --venv $(VENV))
+ROS_MODE := $(firstword $(ROS_SETUP))
+ifeq ($(ROS_MODE),)
+$(error tools/ros_setup.py could not choose a set-up (is $(PYTHON) a Python 3?))
+endif
+# Another ROS distribution is ignored as a whole: none of its paths reach our commands.
+ifneq ($(filter foreign-ros,$(ROS_SETUP)),)
+unexport ROS_DISTRO ROS_VERSION ROS_PYTHON_VERSION PYTHONPATH AMENT_PREFIX_PATH CMAKE_PREFIX_PATH \
+         COLCON_PREFIX_PATH LD_LIBRARY_PATH PKG_CONFIG_PATH
+endif
+# A system Jazzy finds reathm_msgs (installed into the venv prefix) through these.
+ifeq ($(ROS_MODE),system)
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV):$(AMENT_PREFIX_PATH)
+export LD_LIBRARY_PATH := $(CURDIR)/$(VENV)/lib:$(LD_LIBRARY_PATH)
+endif
+export REATHM_ROS_SETUP := $(ROS_MODE)
+
 # DDS stays on loopback for everything started from here (../shared/notes/ros2-in-a-venv.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 unexport ROS_STATIC_PEERS
 
-.PHONY: setup test demo demo-can bench clean
+.PHONY: setup test test-fast demo demo-can bench clean
 
 setup: $(VENV)/.packages
 
 $(BIN)/python:
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv $(if $(filter system,$(ROS_MODE)),--system-site-packages) $(VENV)
+	echo $(ROS_MODE) > $(VENV)/.ros-setup
+ifeq ($(ROS_MODE),system)
+	printf '%s\n' '# ReaTHM-CDPR: reathm_msgs lives in this venv (after sourcing /opt/ros/jazzy)' \
+	    'export AMENT_PREFIX_PATH="$$VIRTUAL_ENV$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}"' \
+	    'export LD_LIBRARY_PATH="$$VIRTUAL_ENV/lib$${LD_LIBRARY_PATH:+:$$LD_LIBRARY_PATH}"' \
+	    >> $(BIN)/activate
+endif
 
-$(VENV)/.requirements: requirements.txt | $(BIN)/python
-	$(BIN)/pip install --quiet --disable-pip-version-check -r requirements.txt $(QUIET_PIP)
+$(VENV)/.requirements: requirements.txt requirements-ros-wheels.txt tools/ros_setup.py | $(BIN)/python
+	$(PYTHON) tools/ros_setup.py requirements $(ROS_MODE) > $(VENV)/requirements-$(ROS_MODE).txt
+	$(BIN)/pip install --quiet --disable-pip-version-check -r $(VENV)/requirements-$(ROS_MODE).txt $(QUIET_PIP)
 	touch $@
 
+# reathm_msgs: built with the wheels' or the system's rosidl; a ROS-free set-up has no rosidl
+# (the bag tools read the .msg files themselves).
 $(VENV)/.msgs: $(VENV)/.requirements $(MSG_SOURCES) tools/build_interfaces.sh
+ifeq ($(ROS_MODE),none)
+	@echo "reathm_msgs: not built (ROS-free set-up; rosbags reads src/reathm_msgs/msg directly)"
+else
 	tools/build_interfaces.sh $(VENV) src/reathm_msgs build/reathm_msgs
+endif
 	touch $@
 
 $(VENV)/.packages: $(VENV)/.msgs $(PKG_SOURCES)
@@ -39,21 +76,36 @@ $(VENV)/.packages: $(VENV)/.msgs $(PKG_SOURCES)
 	    $(foreach p,$(PY_PACKAGES),-e src/$(p)) $(QUIET_PIP)
 	touch $@
 
+# Every test; on a ROS-free set-up the DDS graph tier is reported as skipped with the reason.
 test: setup
-	ROS_DOMAIN_ID=0 $(BIN)/python -m pytest test
+	$(BIN)/python -m pytest test
 
+# The ROS-free tier only (cores, co-simulation, report, CLIs): no DDS process is started.
+test-fast: setup
+	$(BIN)/python -m pytest test -m "not ros"
+
+# The main job: over DDS where ROS 2 is there, else the same experiment in-process (the bag
+# and the report say which).
 demo: setup
 	ROS_DOMAIN_ID=42 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo
 
 # The J-3 configuration 1 rig on a CAN bus: force_profile -> winch_controller -> canopen_bridge
 # -> CiA 402 drive emulated on python-can's virtual bus (in-process with the bridge), ~60 s.
 demo-can: setup
+ifeq ($(ROS_MODE),none)
+	@echo "demo-can: needs the DDS graph (ROS 2 Jazzy), which this ROS-free set-up lacks" >&2; exit 2
+else
 	ROS_DOMAIN_ID=43 $(BIN)/reathm-demo config/graphs/demo_can.yaml --out runs/demo-can
+endif
 
 bench: setup
 	$(BIN)/python bench/allocation.py
 	$(BIN)/python bench/winch_controller.py
+ifeq ($(ROS_MODE),none)
+	@echo "bench/loop.py: skipped, it measures the DDS graph (ROS-free set-up)"
+else
 	$(BIN)/python bench/loop.py
+endif
 
 clean:
 	rm -rf $(VENV) build runs

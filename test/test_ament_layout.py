@@ -8,6 +8,9 @@ import importlib
 import pytest
 from catkin_pkg.package import parse_package
 
+from conftest import REPO, require_ros, ros_available
+from test_ros_free_imports import ROS_MODULES
+
 PYTHON_PACKAGES = ["reathm_common", "reathm_allocation", "reathm_numerical",
                    "reathm_winch_driver", "reathm_sim", "reathm_bringup"]
 REQUIRED_EXECUTABLES = {
@@ -47,7 +50,21 @@ def test_python_package_is_an_ament_python_package(repo, name):
     assert REQUIRED_EXECUTABLES.get(name, set()) <= set(scripts)
     for executable, target in scripts.items():
         module, function = target.split(":")
-        assert callable(getattr(importlib.import_module(module), function)), executable
+        if ros_available() or not _is_ros_module(module):
+            assert callable(getattr(importlib.import_module(module), function)), executable
+        else:  # a node without rclpy to import it: its file defines the entry point
+            assert function in _module_functions(module), executable
+
+
+def _is_ros_module(module):
+    return ".nodes." in module or module in ROS_MODULES
+
+
+def _module_functions(module):
+    package = module.split(".")[0]
+    path = REPO / "src" / package / (module.replace(".", "/") + ".py")
+    return {node.name for node in ast.parse(path.read_text()).body
+            if isinstance(node, ast.FunctionDef)}
 
 
 def test_interface_package_is_an_ament_cmake_rosidl_package(repo):
@@ -61,7 +78,9 @@ def test_interface_package_is_an_ament_cmake_rosidl_package(repo):
         assert f'"{path.parent.name}/{path.name}"' in cmake
 
 
+@pytest.mark.ros
 def test_interfaces_are_built_and_importable():
+    require_ros()
     from reathm_msgs.msg import (AllocationStatus, CableForces, WinchCommand,
                                  WinchControllerState, WinchState)
     from reathm_msgs.srv import Tare

@@ -1,17 +1,22 @@
-"""reathm-launch: one computer role at a time, on its own domain; a bad layout stops it with
-exit code 2 and the key named."""
+"""reathm-launch over DDS: one computer role at a time, on its own domain (the layout checks are
+in test_bringup_launch_config.py)."""
 import subprocess
 
 import pytest
+
+from conftest import lease_domain, require_ros
+
+require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
 
 from reathm_bringup.launch import resolve_executable
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from reathm_common.ros import LOOP_QOS, pose_message
 
-from conftest import write_parameter_file
 from graph_support import DdsProbe
 
-DOMAIN_ID = 73
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = lease_domain()
 
 
 def test_role_starts_only_its_nodes_and_they_run(repo, tmp_path):
@@ -35,14 +40,3 @@ def test_role_starts_only_its_nodes_and_they_run(repo, tmp_path):
         output, _ = launcher.communicate(timeout=30)
     assert "started 1 node(s)" in output
     assert launcher.returncode == 0, output
-
-
-def test_bad_layout_names_the_key(repo, tmp_path):
-    layout = {"graph": {"name": "g", "parameter_files": [str(repo / "config/rigs/barge_configuration_2.yaml")],
-                        "nodes": ["a"], "a": {"package": "reathm_sim", "executable": "basin_sim",
-                                              "role": "sim", "realtime_priority": 120}}}
-    path = write_parameter_file(tmp_path / "g.yaml", layout, "reathm_launch")
-    completed = subprocess.run([resolve_executable("reathm_bringup", "reathm-launch"), str(path), "--all"],
-                               capture_output=True, text=True, timeout=60)
-    assert completed.returncode == 2
-    assert "graph.a.realtime_priority" in completed.stderr

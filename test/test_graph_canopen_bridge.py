@@ -11,6 +11,10 @@ import subprocess
 import uuid
 
 import pytest
+from conftest import lease_domain, require_ros
+
+require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
+
 from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
 
@@ -20,7 +24,9 @@ from reathm_msgs.msg import WinchCommand, WinchState
 from conftest import REPO, write_parameter_file
 from graph_support import DdsProbe, log_tail, start_node, stop
 
-DOMAIN_ID = 64
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = lease_domain()
 NAMES = ("winch_1", "winch_2")
 DRUM = {"winch_1": 0.3, "winch_2": -0.2}       # rad, fixed drums (J-3 configuration 1)
 STIFFNESS = 8.0                                 # N/rad, rig.winch_*.spring_stiffness

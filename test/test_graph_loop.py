@@ -5,13 +5,19 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import lease_domain, require_ros
+
+require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
+
 from reathm_bringup.bagdata import read_run
 from reathm_bringup.report import summarise_run
 
 from conftest import write_parameter_file
 from graph_support import run_graph
 
-DOMAIN_ID = 61
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = lease_domain()
 RUN_SECONDS = 6.0
 
 

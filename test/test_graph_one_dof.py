@@ -9,6 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import lease_domain, require_ros
+
+require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
+
 from reathm_bringup.bagdata import read_run
 from reathm_bringup.report import summarise_run
 from reathm_bringup.tracking import analyse_tracking
@@ -17,7 +21,9 @@ from reathm_sim.cosim import load_scenario_parameters, run_scenario
 from conftest import REPO, write_parameter_file
 from graph_support import run_graph
 
-DOMAIN_ID = 65
+pytestmark = pytest.mark.ros
+
+DOMAIN_ID = lease_domain()
 PHASE = 12.0     # s per controller phase: three periods of the T_2 = 4 s trajectory
 SETTLE = 4.0     # s, so that each phase is measured over two whole periods
 # A scheduling hiccup of this shared 2-core computer can make a few winch states stale: the

@@ -5,6 +5,10 @@ import math
 import subprocess
 
 import pytest
+from conftest import require_ros
+
+require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from std_msgs.msg import Bool
@@ -16,6 +20,8 @@ from reathm_msgs.msg import AllocationStatus, CableForces, WinchCommand, WinchSt
 
 from conftest import write_parameter_file
 from graph_support import DdsProbe, log_tail, start_node, stop
+
+pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
@@ -38,8 +44,8 @@ def _run_to_exit(package, executable, parameter_files, domain_id):
     ("reathm_allocation", "force_allocation", "allocation.alpha", -1.0),
     ("reathm_numerical", "load_reference", "load_reference.order", "three"),
 ])
-def test_malformed_config_fails_at_start_up_naming_the_key(tmp_path, files, package, executable,
-                                                           key, value):
+def test_malformed_config_fails_at_start_up_naming_the_key(tmp_path, files, domain_id, package,
+                                                           executable, key, value):
     merged = {}
     for path in files:
         merged.update(load_parameter_file(path))
@@ -55,7 +61,7 @@ def test_malformed_config_fails_at_start_up_naming_the_key(tmp_path, files, pack
             target = target.setdefault(parent, {})
         target[leaf] = item
     bad = write_parameter_file(tmp_path / "bad.yaml", nested)
-    completed = _run_to_exit(package, executable, [bad], domain_id=70)
+    completed = _run_to_exit(package, executable, [bad], domain_id=domain_id)
     assert completed.returncode == 2, completed.stdout + completed.stderr
     assert key in completed.stderr
     assert "Traceback" not in completed.stderr
@@ -68,8 +74,8 @@ def _state(angle, force, stamp):
     return message
 
 
-def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, files):
-    domain = 71
+def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, files, domain_id):
+    domain = domain_id
     process = start_node("reathm_winch_driver", "winch_controller", files, domain,
                          tmp_path / "controller.log", name="winch_controller_winch_1",
                          extra={"winch_name": "winch_1",
@@ -143,8 +149,8 @@ def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, 
     assert process.returncode == 0, log_tail(tmp_path / "controller.log")
 
 
-def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files):
-    domain = 72
+def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files, domain_id):
+    domain = domain_id
     numerical = start_node("reathm_numerical", "numerical_substructure", files, domain,
                            tmp_path / "numerical.log")
     allocation = start_node("reathm_allocation", "force_allocation", files, domain,

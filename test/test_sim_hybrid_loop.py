@@ -31,6 +31,9 @@ def test_predictive_feedforward_keeps_the_period_of_the_ideal_twin(params):
     hybrid, ideal, record = _decays(params)
     assert hybrid.period == pytest.approx(ideal.period, rel=0.01)
     assert ideal.damping == pytest.approx(1.6, rel=0.05)   # the twin is the model itself
+    # tau_pred = 22 ms, tuned on the DDS graph, holds in-process too: the loop reproduces the
+    # graph's delays (configured transport, the controllers' cycle on f_c).
+    assert hybrid.damping == pytest.approx(ideal.damping, rel=0.10)
     assert not record["safe_mode"][50:].any()
     forces = record["true_forces"]
     assert forces.min() >= 1.0 and forces.max() <= 50.0
@@ -40,8 +43,13 @@ def test_predictive_feedforward_keeps_the_period_of_the_ideal_twin(params):
 def test_simple_feedforward_adds_the_delay_induced_damping_of_remark_1(params):
     hybrid, ideal, _ = _decays(params, **{"winch_controller.controller": "feedforward"})
     # Remark 1: force error -k_theta_r tau theta_w_dot per cable, i.e. a surge damping of
-    # sum_i k_theta_r tau u_x,i^2 / r0 with tau ~ tau_cs + command transport.
+    # sum_i k_theta_r tau u_x,i^2 / r0 with tau = tau_ws, the age of the drum sample the
+    # command is built on: the controllers cycle on each f_c (as the node does), which arrives
+    # mocap delay + pipeline delay after a 5 ms sample instant, so the newest drum sample is
+    # (0.010 + 0.0035) mod 0.005 = 3.5 ms old; then the command transport and tau_cs.
+    sample_age = (params["sim.mocap.delay"] + params["in_process.pipeline_delay"]) % 0.005
+    tau = sample_age + params["in_process.command_delay"] + params["sim.winch.servo_delay"]
     unit_x_sq = np.array([0.87, 0.87, 0.87, 0.87]) ** 2
-    expected = float(np.sum(8.0 * 0.0155 * unit_x_sq / 0.06))
+    expected = float(np.sum(8.0 * tau * unit_x_sq / 0.06))
     assert hybrid.damping - ideal.damping == pytest.approx(expected, rel=0.25)
     assert hybrid.period > ideal.period * 1.02

@@ -38,6 +38,15 @@
       prediction:
         horizon: 0.022                # s, tau_pred ~ tau_ws = tau_cs + state and command transport
 
+    # The in-process loop (reathm_sim.hybrid_loop: the ROS-free `make demo`, design studies):
+    # the transport delays the DDS graph adds, as its stamps measure them. The graph takes
+    # pose acquisition -> theta_c at the drive 14.0-14.2 ms median (bench/loop.py, the demo
+    # reports), of which 10 ms are the mocap delay: ~4.2 ms along the hops, most of it before
+    # f_c reaches the winch controllers (three hops), the rest from controller to drive.
+    in_process:
+      pipeline_delay: 0.0035          # s, pose delivered -> f_c at the winch controllers
+      command_delay: 0.0007           # s, theta_c computed -> at the drive
+
     # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
     sim:
       step: 0.001                     # s, fixed RK4 step (<= 1 ms)

@@ -19,9 +19,13 @@ from rosbags.highlevel import AnyReader
 
 from reathm_bringup.bagtypes import reathm_typestore
 
-__all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "yaw_from_quaternion"]
+__all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "yaw_from_quaternion",
+           "PARAMETERS_KEY", "TRANSPORT_KEY"]
 
 PARAMETERS_KEY = "reathm.parameters"
+#: How the run's messages travelled: "dds" (the node graph, reathm-record) or "in-process"
+#: (reathm_bringup.inprocess); a bag without the key was recorded from the DDS graph.
+TRANSPORT_KEY = "reathm.transport"
 
 
 @dataclass
@@ -53,6 +57,7 @@ class DiagnosticRecord:
 @dataclass
 class RunRecord:
     parameters: dict[str, Any]
+    transport: str = "dds"
     topics: dict[str, Series] = field(default_factory=dict)
     diagnostics: list[DiagnosticRecord] = field(default_factory=list)
     message_counts: dict[str, int] = field(default_factory=dict)
@@ -106,11 +111,10 @@ def _row(message, msgtype: str) -> dict[str, Any]:
     return {}
 
 
-def _stored_parameters(bag: Path) -> dict[str, Any]:
-    """The recorder's parameters, kept in metadata.yaml custom_data (rosbag2 format >= 6)."""
+def _custom_data(bag: Path) -> dict[str, str]:
+    """The recorder's metadata.yaml custom_data (rosbag2 format >= 6): parameters, transport."""
     metadata = yaml.safe_load((bag / "metadata.yaml").read_text())
-    custom_data = metadata["rosbag2_bagfile_information"].get("custom_data") or {}
-    return json.loads(custom_data[PARAMETERS_KEY]) if PARAMETERS_KEY in custom_data else {}
+    return metadata["rosbag2_bagfile_information"].get("custom_data") or {}
 
 
 def read_run(bag: str | Path) -> RunRecord:
@@ -120,7 +124,10 @@ def read_run(bag: str | Path) -> RunRecord:
     rows: dict[str, list[tuple[float, float, dict]]] = defaultdict(list)
     record = RunRecord(parameters={})
     with AnyReader([bag], default_typestore=typestore) as reader:
-        record.parameters = _stored_parameters(bag)
+        custom_data = _custom_data(bag)
+        if PARAMETERS_KEY in custom_data:
+            record.parameters = json.loads(custom_data[PARAMETERS_KEY])
+        record.transport = custom_data.get(TRANSPORT_KEY, "dds")
         for connection in reader.connections:
             record.message_counts[connection.topic] = connection.msgcount
         for connection, timestamp, raw in reader.messages():

@@ -22,7 +22,7 @@ from typing import IO
 
 from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph
 from reathm_common.params import ParameterError
-from reathm_common.ros import REALTIME_PRIORITY_VARIABLE
+from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 
 __all__ = ["GraphProcesses", "resolve_executable", "graph_environment", "main"]
 

@@ -18,13 +18,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from reathm_bringup.bagdata import PARAMETERS_KEY, TRANSPORT_KEY
 from reathm_bringup.bagtypes import reathm_typestore
 from reathm_common.ros import node_parameters, run_node
 
 __all__ = ["RecorderNode", "main"]
 
 RECORDED_PREFIXES = ("/reathm/", "/diagnostics")
-PARAMETERS_KEY = "reathm.parameters"
 
 
 def _message_class(type_name: str):
@@ -39,6 +39,7 @@ class RecorderNode(Node):
         self._typestore = reathm_typestore()
         self._writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_custom_data(PARAMETERS_KEY, json.dumps(node_parameters(self), sort_keys=True))
+        self._writer.set_custom_data(TRANSPORT_KEY, "dds")
         self._writer.open()
         self._connections = {}
         self._recorded_subscriptions = []

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import array
 import gc
-import math
 import os
 import sys
 from collections.abc import Callable, Mapping
@@ -25,6 +24,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from reathm_common.params import ParameterError
+from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
+from reathm_common.rotations import euler_from_quaternion, quaternion_from_euler
 
 __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
@@ -126,24 +127,6 @@ class Diagnostics:
         self._publisher.publish(array_msg)
 
 
-#: Set by reathm-launch: the SCHED_FIFO priority a node takes once it is built.
-REALTIME_PRIORITY_VARIABLE = "REATHM_REALTIME_PRIORITY"
-
-
-def become_realtime(priority: int) -> bool:
-    """Put every thread of this process (the node's and the DDS stack's) under SCHED_FIFO at
-    ``priority``; threads started later inherit it. False (and a message) where the OS
-    refuses, e.g. without CAP_SYS_NICE: the node then runs at normal priority."""
-    try:
-        for thread in os.listdir("/proc/self/task"):
-            os.sched_setscheduler(int(thread), os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, ValueError) as error:
-        print(f"real-time priority {priority} not granted ({error}); running at normal priority",
-              file=sys.stderr, flush=True)
-        return False
-    return True
-
-
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin until shutdown (SIGINT or SIGTERM) or until the node
     sets ``finished`` (its ``exit_code``, default 0, is then the process's).
@@ -192,23 +175,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
 
 
 # --- wire formats: pose and wrench vectors <-> geometry_msgs -----------------------------------
-
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of R = R_z(yaw) R_y(pitch) R_x(roll) (thesis eq. 2.1, REP-103 roll-pitch-yaw)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def euler_from_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
-    """(roll, pitch, yaw), the zyx Euler angles of the thesis, of a unit quaternion."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
 
 def pose_from_message(message: PoseStamped) -> np.ndarray:
     """eta = (x, y, z, roll, pitch, yaw) of a PoseStamped (NaN passes through for the cores to

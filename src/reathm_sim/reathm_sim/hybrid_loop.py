@@ -3,38 +3,86 @@ composed with no DDS in between, deterministic and faster than real time.
 
     numerical substructure -> load reference -> force allocation -> winch controllers -> basin
 
-Every control cycle (5 ms) at t_k:
+Every sample instant t_k (5 ms):
 
-1. the basin is integrated to t_k; motion-capture samples delivered by t_k go through the
+1. each f_c that reached the winch controllers since t_{k-1} starts a control cycle, with the
+   winch states received until then (the winch_controller node's policy: it cycles on each
+   f_c); theta_c reaches the drive ``in_process.command_delay`` later, then the servo delay
+   tau_cs;
+2. the basin is integrated to t_k; motion-capture samples delivered by t_k go through the
    numerical substructure (w_I), the delay compensation (w_ref) and the allocation (f_c); each
-   f_c reaches the controllers ``pipeline_delay`` after the pose's delivery (the DDS hops of the
-   graph, measured from its bags);
-2. each winch controller observes its winch state of t_k and commands theta_c for the latest
-   f_c it has; theta_c reaches the drive ``command_delay`` later, then the servo delay tau_cs.
+   f_c reaches the controllers ``in_process.pipeline_delay`` after the pose's delivery (the
+   DDS hops of the graph, as its stamps measure them);
+3. the controllers observe the winch states of t_k; while no f_c drives them (start-up, a
+   stale pipeline) they cycle on this clock every 1.5 control periods, as the node does.
 
-Used for design studies and for regression tests of the loop's physics (the graph test checks
-the real processes); the report's decay analysis applies to its records unchanged.
+Both delays are configuration (the experiment file's ``in_process`` section, each within
+[0, 0.1] s).
+Used for design studies, for regression tests of the loop's physics (the graph test checks
+the real processes) and, through a :class:`LoopObserver`, for the ROS-free ``make demo``
+(reathm_bringup.inprocess writes every event into a rosbag2 bag like the graph's recorder).
 """
 from __future__ import annotations
 
 import heapq
-from collections.abc import Mapping
+import time as wall_clock
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from reathm_allocation.allocation import AllocationSolution
 from reathm_allocation.config import allocator_from_params
 from reathm_allocation.kinematics import structure_matrix
 from reathm_common.params import get_float
 from reathm_common.rig import rig_from_params
 from reathm_numerical.config import load_reference_from_params, substructure_from_params
-from reathm_sim.basin import BasinSimulation
+from reathm_sim.basin import BasinSimulation, WinchReading
 from reathm_sim.config import basin_config_from_params
 from reathm_winch_driver.config import controller_config_from_params
-from reathm_winch_driver.controllers import WinchForceController
+from reathm_winch_driver.controllers import WinchControllerOutput, WinchForceController
 
-__all__ = ["HybridLoopRecord", "run_hybrid_loop"]
+__all__ = ["HybridLoopRecord", "LoopObserver", "loop_delays", "run_hybrid_loop"]
+
+#: The largest transport delay the in-process loop accepts (s): 20 control cycles.
+MAX_DELAY = 0.1
+
+
+class LoopObserver:
+    """What the in-process loop tells an observer, event by event, in sim time (s); the
+    default ignores everything. The events are those the graph's nodes publish."""
+
+    def on_pose(self, delivered: float, acquisition_time: float, pose: np.ndarray) -> None:
+        """A motion-capture sample, delivered to the numerical side (/reathm/platform/pose)."""
+
+    def on_loads(self, time: float, stamp: float, numerical_load: np.ndarray,
+                 load_reference: np.ndarray) -> None:
+        """w_I (C-2 eq. 1) and the delay-compensated w_ref (J-3 III-4) of the pose of ``stamp``."""
+
+    def on_allocation(self, arrival: float, stamp: float, solution: AllocationSolution,
+                      load_reference: np.ndarray, solve_time: float) -> None:
+        """f_c for the pose of ``stamp`` (J-2 eq. 5), reaching the winch controllers at
+        ``arrival``; ``load_reference`` in the controlled DOFs."""
+
+    def on_command(self, time: float, cable: int, stamp: float,
+                   output: WinchControllerOutput, arrival: float) -> None:
+        """One winch controller cycle: theta_c computed at ``time``, at the drive at ``arrival``."""
+
+    def on_sample(self, time: float, twin_pose: np.ndarray, readings: Sequence[WinchReading],
+                  true_forces: np.ndarray) -> None:
+        """The simulator's sample of ``time``: ideal twin, winch states, true tensions."""
+
+    def on_release(self, time: float) -> None:
+        """The platform (and its twin) released: the decay starts."""
+
+
+def loop_delays(params: Mapping[str, Any]) -> tuple[float, float]:
+    """(pipeline_delay, command_delay) of the experiment: ``in_process.pipeline_delay`` (pose
+    delivery -> f_c at the winch controllers) and ``in_process.command_delay`` (theta_c -> the
+    drive), each within [0, MAX_DELAY] s."""
+    return (get_float(params, "in_process.pipeline_delay", minimum=0.0, maximum=MAX_DELAY),
+            get_float(params, "in_process.command_delay", minimum=0.0, maximum=MAX_DELAY))
 
 
 @dataclass
@@ -57,10 +105,12 @@ class HybridLoopRecord:
 
 
 def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
-                    pipeline_delay: float | None = None,
-                    command_delay: float | None = None) -> HybridLoopRecord:
+                    pipeline_delay: float | None = None, command_delay: float | None = None,
+                    observer: LoopObserver | None = None) -> HybridLoopRecord:
     """Run the experiment of ``params`` (rig + experiment parameter files, merged): hold the
-    platform for ``hold`` seconds of closed loop, release it, run ``experiment.duration``."""
+    platform for ``hold`` seconds of closed loop, release it, run ``experiment.duration``.
+    The delays default to the configured ones (:func:`loop_delays`); ``observer`` is told
+    every event."""
     rig = rig_from_params(params)
     substructure = substructure_from_params(params)
     reference = load_reference_from_params(params)
@@ -69,8 +119,10 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
                    for name in rig.cable_names]
     period = controllers[0].config.control_period
     duration = get_float(params, "experiment.duration")
-    pipeline_delay = get_float(params, "cosim.pipeline_delay", 0.003) if pipeline_delay is None else pipeline_delay
-    command_delay = get_float(params, "cosim.command_delay", 0.0005) if command_delay is None else command_delay
+    configured_pipeline, configured_command = loop_delays(params)
+    pipeline_delay = configured_pipeline if pipeline_delay is None else pipeline_delay
+    command_delay = configured_command if command_delay is None else command_delay
+    observer = observer or LoopObserver()
     sim = BasinSimulation(basin_config_from_params(params), rig, substructure.load)
     dofs = list(rig.controlled_dofs)
     exit_points, anchors = rig.exit_points, rig.anchors
@@ -82,10 +134,36 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     target_stamp = -np.inf
     warm_start = None
     latest_pose = sim.pose
+    last_cycle = -np.inf
+    safe = False
     record = HybridLoopRecord(release_time=hold)
+
+    def control_cycle(now: float) -> bool:
+        """Every winch controller commands theta_c for the f_c it has; True if any is in
+        safe mode. Cycle policy of the winch_controller node: on each f_c, else on the
+        drive's clock while no f_c arrives (1.5 control periods)."""
+        nonlocal sequence, last_cycle
+        last_cycle = now
+        any_safe = False
+        for index, controller in enumerate(controllers):
+            output = controller.command(now, float(target[index]), target_stamp)
+            any_safe = any_safe or output.safe_mode
+            # A normal command carries the stamp of its f_c, a safe-pretension one its own time.
+            observer.on_command(now, index, now if output.safe_mode else target_stamp,
+                                output, now + command_delay)
+            heapq.heappush(pending_commands, (now + command_delay, sequence, index,
+                                              output.shaft_angle_command))
+            sequence += 1
+        return any_safe
+
     steps = int(round((hold + duration) / period))
     for step in range(steps + 1):
         time = step * period
+        # f_c that reached the controllers since the last sample: each starts a cycle, with
+        # the winch states received until then.
+        while pending_targets and pending_targets[0][0] <= time:
+            arrival, _, target, target_stamp = heapq.heappop(pending_targets)
+            safe = control_cycle(arrival)
         while pending_commands and pending_commands[0][0] <= time:
             arrival, _, cable, angle = heapq.heappop(pending_commands)
             sim.advance_to(arrival)
@@ -93,28 +171,33 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
         sim.advance_to(time)
         if step * period >= hold and not sim.released:
             sim.release()
+            observer.on_release(sim.release_time)
         for sample in sim.pop_pose_samples():
             latest_pose = sample.pose
+            delivered = sample.acquisition_time + sim.config.mocap.delay
+            observer.on_pose(delivered, sample.acquisition_time, sample.pose)
             load = substructure.load(sample.acquisition_time, sample.pose)
             w_ref = reference.push(sample.acquisition_time, load)
+            observer.on_loads(delivered, sample.acquisition_time, load, w_ref)
+            started = wall_clock.perf_counter()
             W = structure_matrix(sample.pose, exit_points, anchors, dofs)
             solution = allocator.solve(W, w_ref[dofs], warm_start=warm_start)
+            solve_time = wall_clock.perf_counter() - started
             if solution.converged:
                 warm_start = solution
-            delivered = sample.acquisition_time + sim.config.mocap.delay
-            heapq.heappush(pending_targets, (delivered + pipeline_delay, sequence,
-                                             solution.forces.copy(), sample.acquisition_time))
+            arrival = delivered + pipeline_delay
+            observer.on_allocation(arrival, sample.acquisition_time, solution, w_ref[dofs],
+                                   solve_time)
+            heapq.heappush(pending_targets, (arrival, sequence, solution.forces.copy(),
+                                             sample.acquisition_time))
             sequence += 1
-        while pending_targets and pending_targets[0][0] <= time:
-            _, _, target, target_stamp = heapq.heappop(pending_targets)
-        safe = False
-        for index, (controller, reading) in enumerate(zip(controllers, sim.winch_readings())):
-            controller.observe(time, reading.drum_angle, reading.shaft_angle, reading.measured_force)
-            output = controller.command(time, float(target[index]), target_stamp)
-            safe = safe or output.safe_mode
-            heapq.heappush(pending_commands, (time + command_delay, sequence, index,
-                                              output.shaft_angle_command))
-            sequence += 1
+        readings = sim.winch_readings()
+        observer.on_sample(time, sim.twin_pose, readings, sim.cable_forces)
+        for controller, reading in zip(controllers, readings):
+            controller.observe(time, reading.drum_angle, reading.shaft_angle,
+                               reading.measured_force)
+        if time - last_cycle > 1.5 * period:
+            safe = control_cycle(time)
         record.times.append(time)
         record.pose.append(latest_pose.copy())
         record.twin_pose.append(sim.twin_pose.copy())

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Build an ament_cmake interface package (rosidl) and install it into the virtual environment.
+# Build an ament_cmake interface package (rosidl) and install it into the virtual environment,
+# with the Jazzy wheels' ament/rosidl in the venv or a system ROS 2 Jazzy's (sourced).
 # Usage: tools/build_interfaces.sh VENV PACKAGE_DIR BUILD_DIR
 # See ../shared/notes/ros2-in-a-venv.md: the wheels' CMake exports carry the build host's Python
 # and numpy include paths, which are rewritten to this venv's own before configuring.
@@ -18,7 +19,9 @@ numpy_include=$("$python" -c 'import numpy; print(numpy.get_include())')
          -e "s#/opt/python/cp311-cp311/include/python3.11#${python_include}#g" "$file"
 done
 
-export PATH="$venv/bin:$PATH" CMAKE_PREFIX_PATH="$venv" AMENT_PREFIX_PATH="$venv"
+# The venv first; a system ROS 2 Jazzy (set-up 'system') adds its own prefixes after it.
+export PATH="$venv/bin:$PATH" CMAKE_PREFIX_PATH="$venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}" \
+       AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 cmake -S "$package_dir" -B "$build_dir" -G Ninja \
   -DCMAKE_INSTALL_PREFIX="$venv" -DPython3_EXECUTABLE="$python" -DBUILD_TESTING=OFF \
   -DCMAKE_BUILD_TYPE=Release > "$build_dir.configure.log" 2>&1 \

@@ -52,11 +52,13 @@ def require_ros() -> None:
     error = ros_import_error()
     if error is None:
         return
+    module = sys._getframe(1).f_globals.get("__name__", "?")
     mode = ros_setup_mode()
     if mode in ("none", "unknown"):
-        pytest.skip(f"DDS graph tier: ROS-free set-up ({mode}; tools/ros_setup.py): {error}",
-                    allow_module_level=True)
-    pytest.fail(f"set-up '{mode}' should provide ROS 2 Jazzy, but {error}", pytrace=False)
+        pytest.skip(f"{module}: DDS graph tier, ROS-free set-up ({mode}; tools/ros_setup.py): "
+                    f"{error}", allow_module_level=True)
+    pytest.fail(f"{module}: set-up '{mode}' should provide ROS 2 Jazzy, but {error}",
+                pytrace=False)
 
 
 def ros_available() -> bool:

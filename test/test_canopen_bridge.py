@@ -34,6 +34,7 @@ from reathm_winch_driver.canopen_bridge import (
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ("winch_1", "winch_2", "winch_3", "winch_4")
 SAFE_PRETENSION = 10.0     # N
+FORCE_MIN, FORCE_MAX = 1.0, 50.0   # N, rig.force_min / rig.force_max
 STIFFNESS = 8.0            # N/rad, k_theta_r
 SPRING_OFFSET = 0.05       # rad, theta_0
 DRUM = {1: 0.10, 2: -0.20, 3: 0.30, 4: 0.05, 5: -0.5}   # rad, fixed drums (J-3 config. 1)
@@ -58,6 +59,7 @@ def bridge_params(names=NAMES, **overrides) -> dict:
         "can.transition_timeout": 1.0, "can.feedback_timeout": 0.5,
         "can.command_timeout": 0.5, "can.safe_ramp_speed": 5.0,
         "rig.safe_pretension": SAFE_PRETENSION,
+        "rig.force_min": FORCE_MIN, "rig.force_max": FORCE_MAX,
     }
     for node_id, name in enumerate(names, start=1):
         params.update({
@@ -310,6 +312,9 @@ def test_streaming_at_200_hz_reaches_the_shafts_with_the_servo_delay(make_rig):
     bridge = rig.bridge
     scale = MECHANICS.position_scale
     start = {name: safe_angle(node_id) for node_id, name in enumerate(NAMES, start=1)}
+    # From safe pretension (reached at can.safe_ramp_speed: targets move in bounded steps).
+    assert rig.wait(lambda: all(abs(rig.drive(i).shaft_angle - safe_angle(i)) < TOL
+                                for i in (1, 2, 3, 4)))
     # A ramp of 0.4 rad/s (a new value every cycle) on top of the safe angle of each winch.
     given = stream(rig, lambda k, name: start[name] + 0.01 + 0.002 * k)
     assert rig.wait(lambda: len(given) >= 300, 10.0)

@@ -54,6 +54,22 @@ def test_limited_parameters_rate_limit_and_saturate():
     assert limited.value == pytest.approx([16.0, -0.5])
 
 
+def test_overflowing_least_squares_and_non_finite_targets_never_reach_the_values_in_use():
+    """A load cell reading 1.7e308 N overflows the solve: no estimate rather than NaN, and a
+    non-finite target leaves the rate-limited values where they are (finite, in bounds)."""
+    window = WindowedLeastSquares(1, 10)
+    for k in range(10):
+        window.append((float(k),), 1.7e308)
+    assert window.solve() is None
+    limited = LimitedParameters((8.0, 0.0), (4.0, -1.0), (16.0, 1.0), (0.1, 0.01))
+    limited.set_target((math.nan, 0.5))
+    limited.step(1.0)
+    assert limited.value == pytest.approx([8.0, 0.0])
+    limited.set_target((9.0, math.inf))
+    limited.step(1.0)
+    assert limited.value == pytest.approx([8.0, 0.0])
+
+
 def test_sign_helpers():
     assert saturate_unit(0.3) == 0.3 and saturate_unit(4.0) == 1.0 and saturate_unit(-2.0) == -1.0
     assert truncated_sign(0.04, 0.05) == 0.0 and truncated_sign(-0.2, 0.05) == -1.0

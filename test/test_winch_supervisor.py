@@ -107,3 +107,30 @@ def test_safe_command_is_the_eq7_pretension_from_the_last_good_drum_angle():
     assert command == pytest.approx(1.0 + 3.0 / 8.0 + 0.1)
     assert supervisor.safe_command(2.0, 0.1, 8.0) == pytest.approx(2.0 + 3.0 / 8.0 + 0.1)
     assert math.isnan(SafetySupervisor(CONFIG).safe_command(math.nan, 0.1, 8.0))
+
+
+def test_feedback_plausibility_reach_grows_with_the_time_since_the_last_plausible_sample():
+    supervisor = SafetySupervisor(CONFIG, max_drum_speed=10.0, max_shaft_deflection_change=3.0,
+                                  sample_period=0.005)
+    assert supervisor.note_state(0.0, 1.0, 2.0, 8.0)
+    assert supervisor.note_state(0.005, 1.09, 2.0, 8.0)        # reach 10 * (0.005 + 0.005)
+    assert not supervisor.note_state(0.01, 2.0, 2.0, 8.0)      # 0.91 rad in 5 ms
+    status = supervisor.evaluate(0.01)
+    assert status.safe_mode and status.reasons[0].startswith("implausible drum angle jump")
+    assert supervisor.last_good_drum_angle == 1.09
+    assert supervisor.note_state(0.2, 2.0, 2.0, 8.0)           # 0.91 rad in 0.195 s: possible
+    assert not supervisor.note_state(0.205, 2.0, 5.2, 8.0)     # shaft: 3.2 > 0.1 + 3.0 rad
+    assert supervisor.evaluate(0.205).reasons[0].startswith("implausible shaft angle jump")
+    assert supervisor.note_state(0.21, 2.0, 5.0, 8.0)
+    assert supervisor.feedback_faults == 2
+
+
+def test_receipt_times_ahead_of_the_clock_and_targets_stale_on_arrival_are_bad_input():
+    supervisor = _fed(1.0)
+    assert supervisor.note_state(1.0, 1.0, 2.0, 8.0, receipt_time=5.0)
+    status = supervisor.evaluate(1.0)
+    assert status.safe_mode and status.reasons[0].startswith("winch state stamped ahead")
+    assert supervisor.note_state(1.005, 1.0, 2.0, 8.0, receipt_time=1.005)
+    assert not any("ahead" in reason for reason in supervisor.evaluate(1.005).reasons)
+    assert not supervisor.note_target(0.3, 8.0, receipt_time=1.005)     # 0.7 s old on receipt
+    assert supervisor.evaluate(1.005).reasons[0].startswith("target force stale")

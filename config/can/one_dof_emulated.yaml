@@ -1,9 +1,9 @@
 # CANopen bridge of the J-3 1-DOF rig in configuration 1 (Fig. 9b: the end effector of
 # actuator 1 is fixed, the drum does not move): the CiA 402 drive of winch_1 in cyclic
 # synchronous position mode, here EMULATED in the bridge's process on python-can's virtual bus
-# (can.emulate_drives). Load after config/rigs/one_dof_rig.yaml (safe pretension, nominal
-# k_theta_r and theta_0). Keys: reathm_winch_driver/canopen_bridge/config.py; emulation keys:
-# reathm_sim/emulated_drives.py. On the rig: interface socketcan, channel can0,
+# (can.emulate_drives). Load after config/rigs/one_dof_rig.yaml (safe pretension, force
+# bounds, nominal k_theta_r and theta_0). Keys: reathm_winch_driver/canopen_bridge/config.py;
+# emulation keys: reathm_sim/emulated_drives.py. On the rig: interface socketcan, channel can0,
 # emulate_drives false, and the vendor's EDS and objects (config/can/winch_drives.yaml).
 /**:
   ros__parameters:
@@ -26,6 +26,9 @@
       command_timeout: 0.1
       sdo_timeout: 0.3
       safe_ramp_speed: 5.0
+      max_speed: 20.0               # rad/s, fastest shaft or drum: a target moves at most
+                                    # max_speed x sync_period per cycle; feedback faster is a
+                                    # fault
       drum_velocity_window: 5       # samples of the drum encoder behind d theta_w / dt
       winches: [winch_1]
       winch_1:

@@ -1,7 +1,9 @@
 # CANopen bridge of one bus: four CiA 402 winch drives in cyclic synchronous position mode.
 # Load together with the rig file (it gives rig.safe_pretension, rig.<winch>.spring_stiffness
 # and rig.<winch>.spring_offset, used for safe pretension: theta_c = theta_w + f_safe /
-# k_theta_r + theta_0, J-3 eq. (7)). Keys: reathm_winch_driver/canopen_bridge/config.py.
+# k_theta_r + theta_0, J-3 eq. (7); and rig.force_min / rig.force_max, which bound every
+# target sent: k_theta_r (theta_c - theta_w - theta_0) in [f_min, f_max], J-3 eq. (5)).
+# Keys: reathm_winch_driver/canopen_bridge/config.py.
 # The drives here are the emulated ones of reathm_sim (EDS shipped with that package); on the
 # rig, point 'eds' at each vendor's EDS and the drum/force entries at the objects that carry
 # the drum encoder and the load cell (on the drive or on another node, with its own EDS).
@@ -22,6 +24,9 @@
       command_timeout: 0.1          # s, older commands -> safe pretension
       sdo_timeout: 0.3              # s
       safe_ramp_speed: 5.0          # rad/s, shaft slew rate towards safe pretension
+      max_speed: 20.0               # rad/s, fastest shaft or drum: a target moves at most
+                                    # max_speed x sync_period per cycle; feedback faster is a
+                                    # fault (per winch: <winch>.max_speed)
       winches: [winch_1, winch_2, winch_3, winch_4]
       winch_1:
         node_id: 1

@@ -48,8 +48,12 @@ pulled inside the bounds). It is strictly inside the bounds, and every accepted 
 progress (a damped step reduces the KKT residual norm, or the slacked objective; a full step
 reduces the Newton decrement quadratically). The solution then says converged=False and names
 the reason in ``status`` ("iteration_limit", "stalled", "singular"); ``feasible`` says whether
-that iterate still meets W f = w_ref within ``load_tolerance``. Whatever the (finite) input,
-the returned forces never leave [f_min, f_max].
+that iterate still meets W f = w_ref within ``load_tolerance`` (relative to the wrench's scale
+for wrenches too large for an absolute tolerance, see AllocationSolution). A converged claim is
+checked the same way: a full step that misses its constraint (rounding beyond use, as with
+huge finite W) is reported "singular". Whatever the (finite) input, the returned forces lie
+strictly inside (f_min, f_max): the bounds must be at least MIN_RELATIVE_FORCE_RANGE x
+max(|f_min|, |f_max|) apart, so that the interior is representable.
 
 One allocator holds scratch buffers: use one instance per thread.
 """
@@ -70,6 +74,9 @@ __all__ = [
     "AllocationSolution",
     "ForceAllocator",
     "kkt_residual",
+    "minimum_force_range",
+    "MIN_RELATIVE_FORCE_RANGE",
+    "RELATIVE_LOAD_TOLERANCE",
     "STATUS_CONVERGED",
     "STATUS_ITERATION_LIMIT",
     "STATUS_STALLED",
@@ -83,8 +90,9 @@ STATUS_ITERATION_LIMIT = "iteration_limit"
 #: No step length reduced the KKT residual (typically an infeasible w_ref in the standard
 #: version); the last iterate is returned.
 STATUS_STALLED = "stalled"
-#: W H^-1 W^T is not positive definite (W rank deficient) or a step was not finite; the last
-#: iterate is returned.
+#: W H^-1 W^T is not positive definite (W rank deficient), a step was not finite, or a full
+#: step missed its constraint beyond the load tolerance (the Schur solve lost its accuracy, as
+#: for huge finite W); the last iterate is returned.
 STATUS_SINGULAR = "singular"
 
 _FAST_DECREMENT = 0.25          # full step without line search below this scaled decrement
@@ -98,6 +106,20 @@ _SLACK_SHARP_WIDTHS = 10.0         # slacks beyond this many sqrt(eps) may not j
 
 
 _HUGE_INPUT = 1e200                # sum of squares of W and w_ref beyond which overflow may occur
+#: Relative load tolerance: a solution is feasible when every |W f - w_ref|_j is within
+#: max(load_tolerance, this x (sum_i |W_ji f_i| + |w_ref_j|)), the wrench's own scale. It only
+#: matters for wrenches beyond load_tolerance / 1e-9 (1e6 N or N m by default), where rounding
+#: alone exceeds an absolute tolerance.
+RELATIVE_LOAD_TOLERANCE = 1e-9
+#: The narrowest force range f_max - f_min the allocator accepts, relative to max(|f_min|,
+#: |f_max|): the strict interior it returns (at least 1e-9 of the range from either bound)
+#: must be representable in floating point, i.e. above the spacing of doubles near the bounds.
+MIN_RELATIVE_FORCE_RANGE = 1e-6
+
+
+def minimum_force_range(force_min, force_max) -> np.ndarray:
+    """The narrowest allowed f_max - f_min (N) for these bounds (MIN_RELATIVE_FORCE_RANGE)."""
+    return MIN_RELATIVE_FORCE_RANGE * np.maximum(np.abs(force_min), np.abs(force_max))
 
 
 def _step_decrement_limit(tolerance: float) -> float:
@@ -121,8 +143,11 @@ class AllocationSolution:
     load_error: W f - w_ref, shape (m,) (-s at a converged slacked solution, ~0 standard).
     iterations: Newton steps taken.
     converged: the last step was a full Newton step whose decrement delta certifies the
-        returned point: (delta / (1 - delta))^2 <= tolerance.
-    feasible: max |load_error| <= load_tolerance (the reference wrench is achieved).
+        returned point: (delta / (1 - delta))^2 <= tolerance, and the point meets its
+        constraint (W f + s = w_ref) within the tolerance of ``feasible`` (else "singular").
+    feasible: every |load_error_j| <= max(load_tolerance, RELATIVE_LOAD_TOLERANCE x
+        (sum_i |W_ji f_i| + |w_ref_j|)): the reference wrench is achieved, to the absolute
+        tolerance or, for a wrench too large for that, relative to its scale.
     slack_active: slacked version and the reference is not achieved (feasible is False).
     status: "converged", "iteration_limit", "stalled" or "singular" (fallbacks: module docstring).
     newton_decrement: scaled Newton decrement of the last step computed.
@@ -205,8 +230,12 @@ class _CableParameters:
         self.barrier_floor = float(min(self.barrier_min.min(), self.barrier_max.min()))
         span = self.force_max - self.force_min
         margin = 1e-9 * span
-        self.interior_min = self.force_min + margin
-        self.interior_max = self.force_max - margin
+        # At least one float step inside either bound, so that no returned force equals one
+        # (the allocator refuses ranges too narrow for this to leave an interior).
+        self.interior_min = np.maximum(self.force_min + margin,
+                                       np.nextafter(self.force_min, np.inf))
+        self.interior_max = np.minimum(self.force_max - margin,
+                                       np.nextafter(self.force_max, -np.inf))
         # Cold start: f_pref pulled at least 1 % of the range inside the bounds.
         self.start_min = self.force_min + 0.01 * span
         self.start_max = self.force_max - 0.01 * span
@@ -273,6 +302,12 @@ class ForceAllocator:
         if np.any(self._force_min >= self._force_max):
             raise AllocationInputError(
                 f"f_min must be < f_max, got f_min={self._force_min.tolist()}, f_max={self._force_max.tolist()}")
+        narrowest = minimum_force_range(self._force_min, self._force_max)
+        if np.any(self._force_max - self._force_min < narrowest):
+            raise AllocationInputError(
+                f"f_max - f_min must be at least {MIN_RELATIVE_FORCE_RANGE:g} x max(|f_min|, "
+                f"|f_max|) (here {np.max(narrowest):.3g} N) for a strict interior in floating "
+                f"point, got f_min={self._force_min.tolist()}, f_max={self._force_max.tolist()}")
         if np.any(self._force_preferred < self._force_min) or np.any(self._force_preferred > self._force_max):
             raise AllocationInputError(
                 f"f_pref must lie within [f_min, f_max], got {self._force_preferred.tolist()}")
@@ -477,17 +512,32 @@ class ForceAllocator:
         forces = np.minimum(np.maximum(forces, cables.start_min), cables.start_max)
         return forces, multipliers.copy(), slack.copy()
 
+    def _within_tolerance(self, error, W, w_ref, forces) -> bool:
+        """Every |error_j| within max(load_tolerance, RELATIVE_LOAD_TOLERANCE x (sum_i
+        |W_ji f_i| + |w_ref_j|)), the wrench's scale; False if not finite."""
+        tolerance = self.load_tolerance
+        if error.dot(error) <= tolerance * tolerance:        # |e|_max <= |e|_2: cheap, sufficient
+            return True
+        # Scaled before summing, so that the scale of a huge (finite) wrench cannot overflow.
+        allowed = np.dot(np.abs(W) * RELATIVE_LOAD_TOLERANCE, np.abs(forces))
+        allowed += RELATIVE_LOAD_TOLERANCE * np.abs(w_ref)
+        np.maximum(allowed, self.load_tolerance, out=allowed)
+        return bool(np.all(np.abs(error) <= allowed))
+
     def _finish(self, W, w_ref, cables: _CableParameters, forces, multipliers, slack, iterations, status,
                 decrement_sq, slacked: bool) -> AllocationSolution:
         # Every accepted iterate is strictly inside; the clamp only absorbs rounding.
         forces = np.minimum(np.maximum(forces, cables.interior_min), cables.interior_max)
         load_error = np.dot(W, forces)
         load_error -= w_ref
+        feasible = self._within_tolerance(load_error, W, w_ref, forces)
+        # A converged step satisfies its constraint (W f + s = w_ref) to rounding; if it does
+        # not, the Schur solve lost its accuracy (W H^-1 W^T numerically singular): no claim.
+        if status == STATUS_CONVERGED and not (
+                self._within_tolerance(load_error + slack, W, w_ref, forces) if slacked
+                else feasible):
+            status = STATUS_SINGULAR
         converged = status == STATUS_CONVERGED
-        if converged and not slacked:
-            feasible = True   # a full Newton step makes W f = w_ref up to rounding
-        else:
-            feasible = bool(np.abs(load_error).max() <= self.load_tolerance)
         return AllocationSolution(
             forces, multipliers, slack, load_error, iterations, converged, feasible,
             slacked and not feasible, status, math.sqrt(max(decrement_sq, 0.0) / cables.barrier_floor), self)

@@ -7,6 +7,11 @@ stamps (each stage's age when the recorder received it); the min/max of the comm
 simulated cable forces against the rig's [f_min, f_max]. When the run applied f_c through winch
 controllers: the force tracking of every winch (J-3 eq. 6 MAE* per controller phase, and the
 CANopen bridge's facts; reathm_bringup.tracking). Writes ``summary.json`` and PNG plots.
+
+Exit status 0, or 2 with one line on stderr when the bag cannot be read (not a rosbag2
+folder, corrupt metadata or data) or ``--out`` cannot be written (checked before the bag is
+read). The plots and ``summary.json`` are written to temporary files beside their targets and
+renamed into place together once all are complete, so a failed write keeps the previous report.
 """
 from __future__ import annotations
 
@@ -18,16 +23,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from rosbags.highlevel import AnyReaderError
+from rosbags.rosbag2 import ReaderError
 
 from reathm_bringup.bagdata import RunRecord, Series, read_run
 from reathm_bringup.decay import DecayAnalysisError, analyse_decay, relative_difference
 from reathm_bringup.tracking import (
     analyse_tracking, tracking_headline, tracking_plot, tracking_winches,
 )
+from reathm_common.output import OutputPathError, StagedOutputs, check_output_directory
 from reathm_common.params import ParameterError, get_float_array
 from reathm_common.rig import rig_from_params
 
-__all__ = ["LATENCY_STAGES", "summarise_run", "write_report", "main"]
+__all__ = ["LATENCY_STAGES", "BagReadError", "summarise_run", "write_report", "main"]
+
+
+class BagReadError(ValueError):
+    """The bag cannot be read (missing, corrupt metadata or messages); the message names it."""
 
 #: Stages of the chain whose age (recorder receive time - header stamp) is reported.
 LATENCY_STAGES = {
@@ -76,7 +89,12 @@ def _winch_topics(record: RunRecord, kind: str) -> list[str]:
 def summarise_run(record: RunRecord) -> dict[str, Any]:
     """Every figure of the report, as a JSON-ready dict."""
     params = record.parameters
-    summary: dict[str, Any] = {"message_counts": record.message_counts}
+    summary: dict[str, Any] = {"transport": record.transport,
+                               "message_counts": record.message_counts}
+    if record.transport == "in-process":  # no DDS ran: the loop assumed these transport delays
+        summary["in_process_delays"] = {
+            key: params[f"in_process.{key}"] for key in ("pipeline_delay", "command_delay")
+            if f"in_process.{key}" in params}
     rig = rig_from_params(params)
     f_min, f_max = float(np.min(rig.force_min)), float(np.max(rig.force_max))
     summary["rig"] = {"name": rig.name, "cables": list(rig.cable_names),
@@ -155,7 +173,8 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
     return summary
 
 
-def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
+def _plots(record: RunRecord, summary: dict[str, Any], out: Path,
+           outputs: StagedOutputs) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -178,7 +197,7 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
         axis.grid(True)
         axis.legend()
         figure.tight_layout()
-        figure.savefig(out / "decay.png", dpi=110)
+        figure.savefig(outputs.stage(out / "decay.png"), dpi=110)
         plt.close(figure)
         written.append("decay.png")
     if "/reathm/cables/target" in record.topics:
@@ -199,7 +218,7 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
         axis.grid(True)
         axis.legend(ncol=4, fontsize=7)
         figure.tight_layout()
-        figure.savefig(out / "cable_forces.png", dpi=110)
+        figure.savefig(outputs.stage(out / "cable_forces.png"), dpi=110)
         plt.close(figure)
         written.append("cable_forces.png")
     commands = _winch_topics(record, "command")
@@ -213,27 +232,51 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path) -> list[str]:
                  title="Latency along the chain (from header stamps)")
         axis.legend()
         figure.tight_layout()
-        figure.savefig(out / "latency.png", dpi=110)
+        figure.savefig(outputs.stage(out / "latency.png"), dpi=110)
         plt.close(figure)
         written.append("latency.png")
     if "tracking" in summary:
-        written += tracking_plot(record, summary["tracking"], out)
+        written += tracking_plot(record, summary["tracking"], out, outputs)
     return written
 
 
+def _read_bag(bag: Path) -> RunRecord:
+    if not (Path(bag) / "metadata.yaml").is_file():
+        raise BagReadError(f"{bag} is not a rosbag2 folder (no metadata.yaml)")
+    try:
+        return read_run(bag)
+    except (AnyReaderError, ReaderError, yaml.YAMLError, KeyError, TypeError, ValueError,
+            OSError) as error:
+        detail = " ".join(str(error).split()) or type(error).__name__
+        raise BagReadError(f"cannot read the bag {bag}: {detail}") from None
+
+
 def write_report(bag: Path, out: Path) -> dict[str, Any]:
-    """Read the bag, write summary.json and the plots into ``out``; return the summary."""
-    record = read_run(bag)
+    """Read the bag, write summary.json and the plots into ``out``; return the summary.
+
+    Raises OutputPathError (``out`` unusable, before reading), BagReadError, ParameterError or
+    KeyError (the run's parameters or topics), OSError (a failed write: the previous files of
+    ``out`` stay as they were)."""
+    out = check_output_directory(out)
+    record = _read_bag(Path(bag))
     summary = summarise_run(record)
     out.mkdir(parents=True, exist_ok=True)
-    summary["plots"] = _plots(record, summary, out)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    with StagedOutputs() as outputs:
+        summary["plots"] = _plots(record, summary, out, outputs)
+        outputs.write_text(out / "summary.json", json.dumps(summary, indent=2, sort_keys=True))
     return summary
 
 
 def headline(summary: dict[str, Any]) -> list[str]:
     """The few lines a person reads first, with the issue's acceptance checks."""
     lines = []
+    if summary.get("transport") == "in-process":
+        delays = summary.get("in_process_delays", {})
+        lines.append("transport: in-process (no DDS graph ran; assumed transport delays: "
+                     + ", ".join(f"{key} {value * 1e3:.2f} ms" for key, value in delays.items())
+                     + ")")
+    else:
+        lines.append("transport: dds (the node graph, one process per node)")
     decay = summary.get("decay", {})
     if "period_relative_difference" in decay:
         difference = decay["period_relative_difference"]
@@ -277,8 +320,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         summary = write_report(args.bag, args.out)
-    except (ParameterError, KeyError) as error:
+    except (ParameterError, OutputPathError, BagReadError) as error:
         print(f"reathm-report: {error}", file=sys.stderr)
+        return 2
+    except KeyError as error:
+        print(f"reathm-report: the run in {args.bag} lacks {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"reathm-report: cannot write into {args.out}: {error.strerror or error}",
+              file=sys.stderr)
         return 2
     for line in headline(summary):
         print(line)

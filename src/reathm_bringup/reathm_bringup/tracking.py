@@ -331,9 +331,11 @@ def tracking_headline(tracking: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def tracking_plot(record: RunRecord, tracking: Mapping[str, Any], out) -> list[str]:
+def tracking_plot(record: RunRecord, tracking: Mapping[str, Any], out, outputs=None) -> list[str]:
     """tracking.png: per winch f_c and f' against time since the start of the run, and the
-    error f' - f_c with the controller phases. Returns the file names written."""
+    error f' - f_c with the controller phases. Returns the file names written. With
+    ``outputs`` (a reathm_common.output.StagedOutputs) the file is staged there, to be renamed
+    into place with the rest of the report."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -376,6 +378,7 @@ def tracking_plot(record: RunRecord, tracking: Mapping[str, Any], out) -> list[s
         force_axis.legend(fontsize=7, loc="lower right")
     axes[-1, 0].set(xlabel="time since the start of the run [s]")
     figure.tight_layout()
-    figure.savefig(out / "tracking.png", dpi=110)
+    target = out / "tracking.png"
+    figure.savefig(target if outputs is None else outputs.stage(target), dpi=110)
     plt.close(figure)
     return ["tracking.png"]

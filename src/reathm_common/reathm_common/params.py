@@ -36,7 +36,17 @@ _MISSING = object()
 
 class _RosParameterLoader(yaml.SafeLoader):
     """YAML as rcl's parameter parser reads it: plain y/n/yes/no/on/off/true/false are booleans
-    (so ``[x, y, yaw]`` holds a boolean there too; quote such names: ``[x, "y", yaw]``)."""
+    (so ``[x, y, yaw]`` holds a boolean there too; quote such names: ``[x, "y", yaw]``), and
+    aliases (``*name``) are refused, as rcl refuses them (a recursive alias would otherwise
+    build a structure without end)."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.composer.ComposerError(
+                None, None, f"YAML aliases (*{event.anchor}) are not supported in ROS 2 "
+                "parameter files", event.start_mark)
+        return super().compose_node(parent, index)
 
 
 _ROS_BOOLEANS = {"y": True, "yes": True, "on": True, "true": True,
@@ -82,19 +92,57 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+#: The largest parameter file read, bytes: far above any real one (a few kB), so a wrong path
+#: (a log, a bag, a device) fails at once instead of filling the memory.
+MAX_PARAMETER_FILE_BYTES = 4 * 1024 * 1024
+
+
+def _read_document(path: Path) -> Any:
+    """The YAML document of ``path``; every way it can fail is a ParameterError naming it."""
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(MAX_PARAMETER_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise ParameterError(str(path), "parameter file not found") from None
+    except IsADirectoryError:
+        raise ParameterError(str(path), "is a directory, not a parameter file") from None
+    except OSError as error:
+        raise ParameterError(str(path), f"cannot be read: {error.strerror or error}") from None
+    if len(data) > MAX_PARAMETER_FILE_BYTES:
+        raise ParameterError(str(path), f"is larger than {MAX_PARAMETER_FILE_BYTES} bytes: "
+                                        "not a parameter file")
+    if b"\0" in data:
+        raise ParameterError(str(path), "is a binary file, not a YAML parameter file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ParameterError(str(path), f"is not UTF-8 text (byte {error.start}): "
+                                        "not a YAML parameter file") from None
+    try:
+        return yaml.load(text, Loader=_RosParameterLoader)  # noqa: S506
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        problem = getattr(error, "problem", None)
+        detail = (f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+                  if mark is not None and problem else " ".join(str(error).split()))
+        raise ParameterError(str(path), f"not valid YAML: {detail}") from None
+    except RecursionError:
+        raise ParameterError(str(path), "is nested too deeply to be a parameter file") from None
+
+
 def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
     """Read a ROS 2 parameter YAML file into a flat dict.
 
     Takes the ``/**`` section and, when ``node_name`` is given, that node's own section
     (which wins over ``/**``), exactly as ``--ros-args --params-file`` would.
+
+    Whatever the file holds, a problem is a :class:`ParameterError` whose key names the file
+    (and the section): a missing file, a directory, a binary or non-UTF-8 file, one larger than
+    ``MAX_PARAMETER_FILE_BYTES``, invalid YAML, YAML aliases (``*name``, which rcl refuses
+    too), a document or ``ros__parameters`` that is not a mapping, or arrays ROS 2 cannot hold.
     """
     path = Path(path)
-    try:
-        document = yaml.load(path.read_text(), Loader=_RosParameterLoader)  # noqa: S506
-    except FileNotFoundError:
-        raise ParameterError(str(path), "parameter file not found") from None
-    except yaml.YAMLError as error:
-        raise ParameterError(str(path), f"not valid YAML: {error}") from None
+    document = _read_document(path)
     if not isinstance(document, Mapping):
         raise ParameterError(str(path), "a parameter file must be a mapping of node names")
     sections = ["/**"]
@@ -108,9 +156,20 @@ def load_parameter_file(path: str | Path, node_name: str | None = None) -> dict[
             continue
         if not isinstance(body, Mapping) or "ros__parameters" not in body:
             raise ParameterError(f"{path}:{section}", "section has no 'ros__parameters'")
-        section_values = flatten(body["ros__parameters"] or {})
+        values = body["ros__parameters"]
+        if values is not None and not isinstance(values, Mapping):
+            raise ParameterError(f"{path}:{section}.ros__parameters",
+                                 f"must be a mapping of parameter names, got "
+                                 f"{type(values).__name__}")
+        try:
+            section_values = flatten(values or {})
+        except RecursionError:
+            raise ParameterError(f"{path}:{section}", "is nested too deeply") from None
         for key, value in section_values.items():
-            _check_ros_parameter_type(key, value)
+            try:
+                _check_ros_parameter_type(key, value)
+            except ParameterError as error:
+                raise ParameterError(key, f"{error.problem} (in {path})") from None
         flat.update(section_values)
         found = True
     if not found:

@@ -37,7 +37,7 @@ from reathm_common.params import (
     get_str_array,
 )
 
-__all__ = ["DOF_NAMES", "WinchGeometry", "Rig", "rig_from_params"]
+__all__ = ["DOF_NAMES", "WinchGeometry", "Rig", "rig_from_params", "check_force_in_bounds"]
 
 #: Names of the six pose / wrench components, in the order of eta = (p, Theta) and w.
 DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -123,7 +123,9 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
         raise ParameterError("rig.force_max", f"must exceed rig.force_min, got {force_max} vs {force_min}")
     pretension = get_float(params, "rig.safe_pretension")
     if np.any(pretension <= force_min) or np.any(pretension >= force_max):
-        raise ParameterError("rig.safe_pretension", "must lie strictly inside [force_min, force_max]")
+        raise ParameterError("rig.safe_pretension",
+                             f"{pretension:g} N must lie strictly inside [rig.force_min, "
+                             f"rig.force_max] = [{force_min.max():g}, {force_max.min():g}] N")
     winches = []
     for cable in cable_names:
         prefix = f"rig.{cable}."
@@ -141,3 +143,30 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
         ))
     return Rig(name=name, winches=tuple(winches), controlled_dofs=controlled,
                force_min=force_min, force_max=force_max, safe_pretension=pretension)
+
+
+def check_force_in_bounds(rig: Rig, key: str, force: float | tuple[float, float],
+                          cables: tuple[str, ...] | list[str] | None = None, *,
+                          strict: bool = False) -> None:
+    """Refuse a configured force (or a range of forces ``(lowest, highest)``) that leaves the
+    rig's [f_min, f_max] of any of ``cables`` (default: every cable); ``strict`` also refuses
+    the bounds themselves. Raises :class:`ParameterError` naming ``key``.
+
+    Cable forces never leave [f_min, f_max]: a pretension, initial tension or target force
+    configured outside would be clamped at run time and the run would not be what it says.
+    """
+    lowest, highest = (force, force) if isinstance(force, (int, float)) else force
+    names = rig.cable_names if cables is None else tuple(cables)
+    for cable in names:
+        if cable not in rig.cable_names:
+            raise ParameterError(key, f"names cable {cable!r}, not a cable of rig '{rig.name}' "
+                                      f"(has {list(rig.cable_names)})")
+        index = rig.cable_names.index(cable)
+        f_min, f_max = float(rig.force_min[index]), float(rig.force_max[index])
+        outside = (lowest <= f_min or highest >= f_max) if strict else \
+            (lowest < f_min or highest > f_max)
+        if outside or not (np.isfinite(lowest) and np.isfinite(highest)):
+            span = f"{lowest:g} N" if lowest == highest else f"[{lowest:g}, {highest:g}] N"
+            where = "strictly inside" if strict else "within"
+            raise ParameterError(key, f"{span} must lie {where} [f_min, f_max] = [{f_min:g}, "
+                                      f"{f_max:g}] N of {cable} (rig.force_min, rig.force_max)")

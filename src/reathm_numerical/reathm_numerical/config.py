@@ -21,6 +21,20 @@ Keys (ROS 2 dotted parameter names, e.g. from ``config/experiments/*.yaml``)::
       weight_scale: 0.02               # optional, s^2
 
 Every problem raises :class:`reathm_common.params.ParameterError` naming the dotted key.
+
+Limits, for values that would make the prediction meaningless or the node unable to run:
+
+* ``load_reference.order`` p in [0, ``MAX_ORDER``] = [0, 8], ``window`` N in [p + 1,
+  ``MAX_WINDOW``] = [p + 1, 10,000] samples;
+* ``load_reference.sample_period`` T in [``MIN_SAMPLE_PERIOD``, ``MAX_SAMPLE_PERIOD``] =
+  [0.1 ms, 0.1 s] (the loop runs at 5 ms);
+* ``load_reference.horizon`` tau_pred in [0, N T]: the polynomial of J-3 eq. (16) is not
+  extrapolated further ahead than the span of history it was fitted to;
+* ``load_reference.gap_factor`` in (1, N]: a gap longer than the window leaves no history;
+* ``load_reference.weight_offset`` >= 0, and weights that leave the fit determined (the
+  weighted design matrix of full rank);
+* ``numerical.excitation.frequency`` in (0, ``MAX_EXCITATION_FREQUENCY``] = (0, 10] Hz
+  (basin waves are well below 1 Hz; C-2 uses 0.2 Hz).
 """
 from __future__ import annotations
 
@@ -43,7 +57,14 @@ from reathm_numerical.mooring import LinearMooring
 from reathm_numerical.prediction import J3_WEIGHT_OFFSET, J3_WEIGHT_SCALE
 from reathm_numerical.substructure import NumericalSubstructure
 
-__all__ = ["substructure_from_params", "load_reference_from_params", "MOORING_MODELS"]
+__all__ = ["substructure_from_params", "load_reference_from_params", "MOORING_MODELS",
+           "MAX_ORDER", "MAX_WINDOW", "MIN_SAMPLE_PERIOD", "MAX_SAMPLE_PERIOD",
+           "MAX_EXCITATION_FREQUENCY"]
+
+MAX_ORDER = 8
+MAX_WINDOW = 10_000
+MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD = 1e-4, 0.1
+MAX_EXCITATION_FREQUENCY = 10.0
 
 #: Mooring models that ``numerical.mooring.model`` may name.
 MOORING_MODELS = ("linear",)
@@ -61,7 +82,7 @@ def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure
     excitation = None
     if get_bool(params, "numerical.excitation.enabled", False):
         excitation = HarmonicExcitation(
-            frequency=get_positive_float(params, "numerical.excitation.frequency"),
+            frequency=_frequency(params, "numerical.excitation.frequency"),
             amplitude=tuple(get_float_array(params, "numerical.excitation.amplitude", length=3)),
             phase=tuple(get_float_array(params, "numerical.excitation.phase", [0.0, 0.0, 0.0],
                                         length=3)),
@@ -69,17 +90,38 @@ def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure
     return NumericalSubstructure(mooring=mooring, excitation=excitation)
 
 
+def _frequency(params: Mapping[str, Any], key: str) -> float:
+    frequency = get_positive_float(params, key)
+    if frequency > MAX_EXCITATION_FREQUENCY:
+        raise ParameterError(key, f"must be <= {MAX_EXCITATION_FREQUENCY:g} Hz, got {frequency:g}")
+    return frequency
+
+
 def load_reference_from_params(params: Mapping[str, Any]) -> LoadReferencePredictor:
-    """The :class:`LoadReferencePredictor` of the ``load_reference.*`` keys."""
-    order = get_int(params, "load_reference.order", 3, minimum=0)
-    window = get_int(params, "load_reference.window", 23, minimum=order + 1)
-    sample_period = get_positive_float(params, "load_reference.sample_period")
+    """The :class:`LoadReferencePredictor` of the ``load_reference.*`` keys (limits: module
+    docstring)."""
+    order = get_int(params, "load_reference.order", 3, minimum=0, maximum=MAX_ORDER)
+    window = get_int(params, "load_reference.window", 23, minimum=order + 1, maximum=MAX_WINDOW)
+    sample_period = get_float(params, "load_reference.sample_period",
+                              minimum=MIN_SAMPLE_PERIOD, maximum=MAX_SAMPLE_PERIOD)
+    span = window * sample_period
     horizon = get_float(params, "load_reference.horizon", minimum=0.0)
+    if horizon > span:
+        raise ParameterError("load_reference.horizon",
+                             f"{horizon:g} s reaches beyond the fitted history: must be <= "
+                             f"window x sample_period = {span:g} s")
     gap_factor = get_float(params, "load_reference.gap_factor", 1.5)
-    if gap_factor <= 1.0:
-        raise ParameterError("load_reference.gap_factor", f"must be > 1, got {gap_factor}")
-    weight_offset = get_float(params, "load_reference.weight_offset", J3_WEIGHT_OFFSET)
+    if not 1.0 < gap_factor <= window:
+        raise ParameterError("load_reference.gap_factor",
+                             f"must lie in (1, window = {window}], got {gap_factor:g}")
+    weight_offset = get_float(params, "load_reference.weight_offset", J3_WEIGHT_OFFSET,
+                              minimum=0.0)
     weight_scale = get_positive_float(params, "load_reference.weight_scale", J3_WEIGHT_SCALE)
-    return LoadReferencePredictor(window=window, order=order, sample_period=sample_period,
-                                  horizon=horizon, gap_factor=gap_factor,
-                                  weight_offset=weight_offset, weight_scale=weight_scale)
+    try:
+        return LoadReferencePredictor(window=window, order=order, sample_period=sample_period,
+                                      horizon=horizon, gap_factor=gap_factor,
+                                      weight_offset=weight_offset, weight_scale=weight_scale)
+    except ValueError as error:
+        raise ParameterError("load_reference.weight_scale",
+                             f"{error} (with weight_offset = {weight_offset:g} s, weight_scale "
+                             f"= {weight_scale:g} s^2)") from None

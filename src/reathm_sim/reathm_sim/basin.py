@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reathm_allocation.kinematics import MINIMUM_CABLE_LENGTH, KinematicsError, cable_vectors
-from reathm_common.rig import Rig
+from reathm_common.rig import Rig, check_force_in_bounds
 from reathm_sim.platform import PlatformModel, PlatformParameters
 from reathm_sim.sensors import (
     Encoder,
@@ -134,9 +134,14 @@ class BasinSimulation:
         config: the simulator configuration.
         rig: the rig (exit points, anchors, nominal winch parameters, cable names).
         ideal_load: the numerical substructure's load, applied to the twin; None = no load.
+
+    Raises ParameterError (``sim.initial_pretension``) when the initial pretension lies
+    outside the rig's [f_min, f_max] of a cable.
     """
 
     def __init__(self, config: BasinConfig, rig: Rig, ideal_load: IdealLoad | None = None):
+        if config.initial_pretension is not None:
+            check_force_in_bounds(rig, "sim.initial_pretension", config.initial_pretension)
         self.config = config
         self.rig = rig
         self._ideal_load = ideal_load

@@ -31,6 +31,20 @@ Keys (ROS 2 dotted names; see ``config/experiments/barge_surge_decay.yaml``)::
 
 All keys but the platform's mass, yaw_inertia and initial_pose have the defaults shown.
 Every problem raises :class:`reathm_common.params.ParameterError` naming the dotted key.
+
+Limits (beyond finite numbers of the right sign), for values that would make a run
+meaningless or exhaust the memory:
+
+* ``step`` in [``MIN_STEP``, ``MAX_STEP``] = [1 us, 1 ms];
+* ``publish_rate`` and ``mocap.rate`` in [``MIN_RATE``, 1 / step] = [1 Hz, 1 kHz at 1 ms]:
+  no faster than the simulation advances, and fast enough to close a loop at all;
+* ``mocap.delay`` and ``winch.servo_delay`` at most ``MAX_DELAY`` = 1 s (J-3: tau_cs ~15 ms,
+  the barge's mocap 10 ms); a longer delay queues commands or samples that never act;
+* ``winch.spring_stiffness_scale`` and ``winch.drum_radius_scale`` (true / nominal) in
+  [``MIN_SCALE``, ``MAX_SCALE``] = [0.1, 10];
+* ``initial_pretension`` within the rig's [f_min, f_max] of every cable, when the rig is in
+  the same parameters (``rig.*``, as on the basin_sim node) or given as ``rig``;
+  :class:`reathm_sim.basin.BasinSimulation` checks it against its rig as well.
 """
 from __future__ import annotations
 
@@ -44,13 +58,24 @@ from reathm_common.params import (
     get_int,
     get_positive_float,
 )
+from reathm_common.rig import Rig, check_force_in_bounds, rig_from_params
 
 from reathm_sim.basin import MAX_STEP, BasinConfig
 from reathm_sim.platform import PlatformParameters
 from reathm_sim.sensors import LoadCellParameters, MotionCaptureParameters
 from reathm_sim.winch_plant import WinchPlantErrors
 
-__all__ = ["basin_config_from_params", "platform_from_params", "winch_errors_from_params"]
+__all__ = ["basin_config_from_params", "platform_from_params", "winch_errors_from_params",
+           "MIN_STEP", "MIN_RATE", "MAX_DELAY", "MIN_SCALE", "MAX_SCALE"]
+
+#: Shortest integration step, s.
+MIN_STEP = 1e-6
+#: Slowest publication or motion-capture rate, Hz.
+MIN_RATE = 1.0
+#: Longest servo or motion-capture delay, s.
+MAX_DELAY = 1.0
+#: Range of the true / nominal scales of the winch plant.
+MIN_SCALE, MAX_SCALE = 0.1, 10.0
 
 
 def _nonnegative(params: Mapping[str, Any], key: str, default: Any) -> float:
@@ -83,8 +108,10 @@ def winch_errors_from_params(params: Mapping[str, Any], prefix: str = "sim.winch
 
     scale_key = key("spring_stiffness_scale")
     radius_key = key("drum_radius_scale")
+    for scale in (scale_key, radius_key):
+        get_float(params, scale, 1.0, minimum=MIN_SCALE, maximum=MAX_SCALE)
     errors = WinchPlantErrors(
-        servo_delay=_nonnegative(params, key("servo_delay"), 0.015),
+        servo_delay=get_float(params, key("servo_delay"), 0.015, minimum=0.0, maximum=MAX_DELAY),
         drum_inertia=_nonnegative(params, key("drum_inertia"), 0.0),
         viscous_damping=_nonnegative(params, key("viscous_damping"), 0.0),
         coulomb_damping=_nonnegative(params, key("coulomb_damping"), 0.0),
@@ -99,21 +126,34 @@ def winch_errors_from_params(params: Mapping[str, Any], prefix: str = "sim.winch
     return errors
 
 
-def basin_config_from_params(params: Mapping[str, Any]) -> BasinConfig:
-    """The :class:`BasinConfig` of the ``sim.*`` keys (module docstring)."""
+def _rate(params: Mapping[str, Any], key: str, default: float, step: float) -> float:
+    rate = get_positive_float(params, key, default)
+    if not MIN_RATE <= rate <= 1.0 / step * (1.0 + 1e-9):
+        raise ParameterError(key, f"must lie in [{MIN_RATE:g}, 1 / sim.step = {1.0 / step:g}] Hz, "
+                                  f"got {rate:g}")
+    return rate
+
+
+def basin_config_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> BasinConfig:
+    """The :class:`BasinConfig` of the ``sim.*`` keys (module docstring); ``rig`` (default:
+    the ``rig.*`` keys of ``params`` when present) bounds the initial pretension."""
     step = get_float(params, "sim.step", MAX_STEP)
-    if step <= 0.0 or step > MAX_STEP:
-        raise ParameterError("sim.step", f"must be in (0, {MAX_STEP}] s, got {step}")
+    if step < MIN_STEP or step > MAX_STEP:
+        raise ParameterError("sim.step", f"must be in [{MIN_STEP:g}, {MAX_STEP}] s, got {step}")
     pretension = None
     if "sim.initial_pretension" in params:
         pretension = get_positive_float(params, "sim.initial_pretension")
+        if rig is None and "rig.cable_names" in params:
+            rig = rig_from_params(params)
+        if rig is not None:
+            check_force_in_bounds(rig, "sim.initial_pretension", pretension)
     scale_error = get_float(params, "sim.load_cell.scale_error", 0.0)
     if scale_error <= -1.0:
         raise ParameterError("sim.load_cell.scale_error", f"must be > -1, got {scale_error}")
     return BasinConfig(
         platform=platform_from_params(params),
         step=step,
-        publish_rate=get_positive_float(params, "sim.publish_rate", 200.0),
+        publish_rate=_rate(params, "sim.publish_rate", 200.0, step),
         seed=get_int(params, "sim.seed", 0, minimum=0),
         initial_pose=tuple(get_float_array(params, "sim.initial_pose", length=3)),
         initial_pretension=pretension,
@@ -125,8 +165,8 @@ def basin_config_from_params(params: Mapping[str, Any]) -> BasinConfig:
             bias_rate=get_float(params, "sim.load_cell.bias_rate", 0.0),
         ),
         mocap=MotionCaptureParameters(
-            rate=get_positive_float(params, "sim.mocap.rate", 200.0),
-            delay=_nonnegative(params, "sim.mocap.delay", 0.01),
+            rate=_rate(params, "sim.mocap.rate", 200.0, step),
+            delay=get_float(params, "sim.mocap.delay", 0.01, minimum=0.0, maximum=MAX_DELAY),
             position_noise=_nonnegative(params, "sim.mocap.position_noise", 0.0),
             angle_noise=_nonnegative(params, "sim.mocap.angle_noise", 0.0),
         ),

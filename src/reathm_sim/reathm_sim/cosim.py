@@ -20,6 +20,17 @@ tracking error MAE* of J-3 eq. (6), with f' the measured force low-passed at 10 
 sweep; the prediction horizon against the plant's delay; the spring estimates against the
 true (drifting) spring; the Remark 1 delay check; and ``checks`` comparing these with the
 claims of J-3 section V.
+
+Exit status: 0 when every check passed, 1 when a J-3 claim failed, 2 for bad input (a
+parameter file that cannot be read or holds a value out of its documented range, or an
+``--out`` that cannot be written; checked before the simulation runs), one line on stderr.
+The JSON goes to a temporary file beside ``--out`` and is renamed over it once complete.
+
+Limits on top of those of the loaders (:mod:`reathm_sim.scenarios` and the others): at most
+``MAX_SAMPLES_PER_RUN`` = 2,000,000 control cycles a run (2.8 h at 5 ms; a few minutes of
+computing and some 300 MB of log), a control period below 1 / (2 x 10 Hz) = 50 ms (the MAE*
+low-pass must lie below the Nyquist frequency), and the MAE* windows of
+:func:`reathm_sim.scenarios.check_metric_windows`.
 """
 from __future__ import annotations
 
@@ -34,20 +45,30 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from reathm_common.output import OutputPathError, atomic_write_text, check_output_file
 from reathm_common.params import ParameterError, get_float, get_str, load_parameter_file, load_parameter_files
 from reathm_common.rig import Rig, rig_from_params
 from scipy.signal import butter, filtfilt
 
 from reathm_sim.one_dof_rig import OneDofRig, OneDofRigParameters, one_dof_rig_parameters_from_params
-from reathm_sim.scenarios import RunPlan, Scenario, scenario_from_params
+from reathm_sim.scenarios import (
+    MAX_RUN_DURATION,
+    RunPlan,
+    Scenario,
+    check_metric_windows,
+    check_target_force,
+    scenario_from_params,
+)
 from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig, controller_config_from_params
 from reathm_winch_driver.controllers import WinchForceController
 
 __all__ = ["RunLog", "load_scenario_parameters", "simulate_run", "analyse_run", "run_scenario",
-           "mae_star", "lowpass", "main"]
+           "check_run_inputs", "mae_star", "lowpass", "main", "MAX_SAMPLES_PER_RUN"]
 
 #: Post-processing low-pass of J-3 eq. (6), Hz.
 MAE_FILTER_CUTOFF = 10.0
+#: Most control cycles simulated in one run.
+MAX_SAMPLES_PER_RUN = 2_000_000
 
 
 def mae_star(errors: np.ndarray) -> float:
@@ -98,8 +119,9 @@ def load_scenario_parameters(path: str | Path) -> dict[str, Any]:
     scenario = load_parameter_file(path)
     rig_file = get_str(scenario, "cosim.rig_file")
     rig_path = (path.parent / rig_file) if not Path(rig_file).is_absolute() else Path(rig_file)
-    if not rig_path.exists():
-        raise ParameterError("cosim.rig_file", f"file not found: {rig_path}")
+    if not rig_path.is_file():
+        problem = "is not a file" if rig_path.exists() else "file not found"
+        raise ParameterError("cosim.rig_file", f"{problem}: {rig_path} (in {path})")
     return load_parameter_files([rig_path, path])
 
 
@@ -423,18 +445,49 @@ def _drift_recovery(run: dict[str, Any], rig_parameters: OneDofRigParameters) ->
             "limit": limit, "peak_mae": peak, "recovery_time": recovered}
 
 
+def check_run_inputs(scenario: Scenario, plans: Sequence[RunPlan], rig: Rig, winch: str,
+                     control_period: float, settle_time: float) -> None:
+    """Everything that would make the simulation of ``plans`` meaningless or endless, checked
+    before it starts (ParameterError naming the key): f_c outside the winch's [f_min, f_max],
+    a control period too long for the 10 Hz MAE* low-pass, more than ``MAX_SAMPLES_PER_RUN``
+    cycles in a run, MAE* windows too short (:func:`check_metric_windows`)."""
+    check_target_force(scenario, rig, [winch])
+    nyquist_period = 0.5 / MAE_FILTER_CUTOFF
+    if control_period >= nyquist_period:
+        raise ParameterError("winch_controller.control_period",
+                             f"{control_period:g} s: the {MAE_FILTER_CUTOFF:g} Hz MAE* low-pass "
+                             f"(J-3 eq. (6)) needs samples faster than every {nyquist_period:g} s")
+    for plan in plans:
+        cycles = plan.duration / control_period
+        if cycles > MAX_SAMPLES_PER_RUN:
+            raise ParameterError(f"cosim.{plan.name}.phase_durations",
+                                 f"run '{plan.name}' of {plan.duration:g} s is {cycles:.3g} "
+                                 f"control cycles of {control_period:g} s, more than "
+                                 f"{MAX_SAMPLES_PER_RUN:,} (shorten the run)")
+    check_metric_windows(scenario, plans, settle_time)
+
+
 def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = None) -> dict[str, Any]:
     """Simulate and analyse every run of the scenario in ``params``; the JSON-ready result."""
     scenario = scenario_from_params(params)
     rig = rig_from_params(params)
     rig_parameters = one_dof_rig_parameters_from_params(params)
     winch = get_str(params, "cosim.winch", rig.cable_names[0])
-    settle_time = get_float(params, "cosim.settle_time", 10.0, minimum=0.0)
+    if winch not in rig.cable_names:
+        raise ParameterError("cosim.winch", f"{winch!r} is not a cable of rig '{rig.name}' "
+                                            f"(has {list(rig.cable_names)})")
+    settle_time = get_float(params, "cosim.settle_time", 10.0, minimum=0.0,
+                            maximum=MAX_RUN_DURATION)
     plans = [plan for plan in scenario.runs if run_names is None or plan.name in run_names]
     if not plans:
         raise ParameterError("cosim.runs", f"none of {list(run_names or [])} is a run of the scenario")
-    runs = []
     config = controller_config_from_params(params, winch)
+    check_run_inputs(scenario, plans, rig, winch, config.control_period, settle_time)
+    # Built once here so that a bad initial force fails before any run is simulated.
+    OneDofRig(rig_parameters, rig, np.random.default_rng(0),
+              winch_names=(winch, next((name for name in rig.cable_names if name != winch),
+                                       winch)))
+    runs = []
     for plan in plans:
         log = simulate_run(params, scenario, plan, rig, rig_parameters, winch)
         analysed = analyse_run(log, scenario, rig_parameters, settle_time,
@@ -481,12 +534,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--runs", help="comma-separated run names (default: every run)")
     arguments = parser.parse_args(argv)
     try:
+        out = check_output_file(arguments.out)
         params = load_scenario_parameters(arguments.scenario)
         result = run_scenario(params, arguments.runs.split(",") if arguments.runs else None)
-    except (ParameterError, ValueError) as error:
+    except (ParameterError, OutputPathError, ValueError) as error:
         print(f"reathm-cosim: {error}", file=sys.stderr)
         return 2
-    Path(arguments.out).write_text(json.dumps(_json_ready(result), indent=1) + "\n")
+    try:
+        atomic_write_text(out, json.dumps(_json_ready(result), indent=1) + "\n")
+    except OSError as error:
+        print(f"reathm-cosim: cannot write {out}: {error.strerror or error}", file=sys.stderr)
+        return 2
     summary = {"scenario": result["scenario"],
                "mae_star": {run["name"]: [[phase["controller"], phase["mae_star"]] for phase in run["phases"]]
                             for run in result["runs"]},

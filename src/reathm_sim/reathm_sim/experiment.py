@@ -4,6 +4,11 @@ release it, run for the planned duration, finish.
 The loop counts as closed when every winch has been receiving normal (not safe-mode)
 commands, none older than ``command_timeout``, for ``settle_time`` without a break. This is
 an event the simulator observes, not a guessed start-up delay.
+
+Limits: ``duration`` at most ``MAX_DURATION`` = 12 h; ``start_timeout`` at most
+``MAX_START_TIMEOUT`` = 1 h; ``settle_time`` shorter than ``start_timeout`` (else the loop can
+never count as closed in time and every run fails); ``command_timeout`` at most
+``settle_time`` (a command older than the settling time cannot show a closed loop).
 """
 from __future__ import annotations
 
@@ -15,7 +20,13 @@ from typing import Any
 
 from reathm_common.params import ParameterError, get_float
 
-__all__ = ["Phase", "ExperimentPlan", "ExperimentSequencer", "experiment_plan_from_params"]
+__all__ = ["Phase", "ExperimentPlan", "ExperimentSequencer", "experiment_plan_from_params",
+           "MAX_DURATION", "MAX_START_TIMEOUT"]
+
+#: Longest run after release, s.
+MAX_DURATION = 12 * 3600.0
+#: Longest wait for the loop to close, s.
+MAX_START_TIMEOUT = 3600.0
 
 
 class Phase(enum.Enum):
@@ -37,6 +48,26 @@ class ExperimentPlan:
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number of seconds, got {value}")
+        problem = _plan_problem(self.duration, self.settle_time, self.start_timeout,
+                                self.command_timeout)
+        if problem is not None:
+            raise ValueError(f"{problem[0]} {problem[1]}")
+
+
+def _plan_problem(duration: float, settle_time: float, start_timeout: float,
+                  command_timeout: float) -> tuple[str, str] | None:
+    """(name, problem) of the first value out of its limit (module docstring), or None."""
+    if duration > MAX_DURATION:
+        return "duration", f"must be <= {MAX_DURATION:g} s (12 h), got {duration:g}"
+    if start_timeout > MAX_START_TIMEOUT:
+        return "start_timeout", f"must be <= {MAX_START_TIMEOUT:g} s, got {start_timeout:g}"
+    if settle_time >= start_timeout:
+        return "settle_time", (f"must be shorter than start_timeout ({start_timeout:g} s), "
+                               f"got {settle_time:g}: the loop could never close in time")
+    if command_timeout > settle_time:
+        return "command_timeout", (f"must be <= settle_time ({settle_time:g} s), "
+                                   f"got {command_timeout:g}")
+    return None
 
 
 def experiment_plan_from_params(params: Mapping[str, Any]) -> ExperimentPlan:
@@ -49,6 +80,9 @@ def experiment_plan_from_params(params: Mapping[str, Any]) -> ExperimentPlan:
     for name, value in values.items():
         if value <= 0.0:
             raise ParameterError(f"experiment.{name}", f"must be > 0 s, got {value}")
+    problem = _plan_problem(**values)
+    if problem is not None:
+        raise ParameterError(f"experiment.{problem[0]}", problem[1])
     return ExperimentPlan(**values)
 
 

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 from reathm_common.params import ParameterError, get_float, get_int, get_positive_float
-from reathm_common.rig import Rig
+from reathm_common.rig import Rig, check_force_in_bounds
 
 from reathm_sim.config import winch_errors_from_params
 from reathm_sim.sensors import Encoder, LoadCell, LoadCellParameters
@@ -187,6 +187,9 @@ class OneDofRig:
         rig: the rig description (nominal drum and spring values of ``winch_names``).
         winch_names: (actuator 1, actuator 2) cable names in ``rig``.
         rng: the random stream of the load cell.
+
+    Raises ParameterError (naming ``one_dof_rig.initial_force`` or ``.actuator_2_force``) when
+    an initial cable force lies outside [f_min, f_max] of its cable.
     """
 
     def __init__(self, parameters: OneDofRigParameters, rig: Rig, rng: np.random.Generator,
@@ -195,6 +198,11 @@ class OneDofRig:
         names = winch_names or (rig.cable_names[0], rig.cable_names[1] if rig.cable_count > 1
                                 else rig.cable_names[0])
         self.winch_names = names
+        check_force_in_bounds(rig, "one_dof_rig.initial_force", parameters.initial_force,
+                              [names[0]])
+        if parameters.configuration == 2:
+            check_force_in_bounds(rig, "one_dof_rig.actuator_2_force",
+                                  parameters.actuator_2_force, [names[1]])
         plants = []
         for name, errors, drift in ((names[0], parameters.actuator_1, parameters.drift),
                                     (names[1], parameters.actuator_2, SpringDrift())):

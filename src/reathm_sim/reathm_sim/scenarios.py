@@ -37,11 +37,31 @@ A scenario file (``config/scenarios/*.yaml``, ROS 2 parameter form) holds ``cosi
 A trajectory with ``steps`` > 1 sweeps T from periods[0] to periods[-1] in linear or geometric
 steps (two values given) or through the listed values (``steps`` equal to their number), ``cycles_per_period``
 periods each; the phase is accumulated so the signal stays continuous across a change of period.
+
+Limits (a value outside makes the run meaningless or endless; each raises ParameterError
+naming the key):
+
+* every period of a sweep in [``MIN_SIGNAL_PERIOD``, ``MAX_RUN_DURATION``] = [0.2 s, 12 h]
+  (a faster signal is what the 10 Hz low-pass of MAE*, J-3 eq. (6), removes); at most
+  ``MAX_SWEEP_STEPS`` = 10,000 steps and ``MAX_CYCLES_PER_PERIOD`` = 100,000 cycles a step;
+* ``trajectory.amplitude`` <= ``MAX_TRAJECTORY_AMPLITUDE`` = 100 rad (J-3 Table 2: 2 pi / 3);
+* start and ramp times, ``warmup`` and every run (the sum of its ``phase_durations``, or the
+  trajectory sweep when omitted) at most ``MAX_RUN_DURATION`` = 12 h (the J-3 sweep of
+  Tests 6/10/11 runs 69 min); at most ``MAX_PHASES`` = 1,000 phases a run, ``MAX_RUNS`` = 100
+  runs and ``MAX_DELAY_STEPS`` = 10,000 added-delay steps;
+* ``added_delay_values`` in [0, ``MAX_ADDED_DELAY``] = [0, 1] s (J-3 Test 5 adds 5-10 ms);
+* f_c = mean +- amplitude within [f_min, f_max] of every force-controlled cable
+  (:func:`check_target_force`, run by reathm-cosim and the force_profile node's
+  :class:`~reathm_sim.scenario_player.ScenarioPlayer` once the rig is known): the supervisor
+  would clamp a target outside and MAE* would measure the clamp, not the controller.
+
+What the MAE* analysis of reathm-cosim needs on top (a warm-up shorter than the run, every
+phase long enough after warm-up and settling) is :func:`check_metric_windows`.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,9 +75,31 @@ from reathm_common.params import (
     get_str,
     get_str_array,
 )
+from reathm_common.rig import Rig, check_force_in_bounds
 from reathm_winch_driver.config import CONTROLLER_NAMES, ESTIMATOR_MODES
 
-__all__ = ["PeriodicSweep", "Trajectory", "TargetForce", "RunPlan", "Scenario", "scenario_from_params"]
+__all__ = ["PeriodicSweep", "Trajectory", "TargetForce", "RunPlan", "Scenario",
+           "scenario_from_params", "check_target_force", "check_metric_windows",
+           "MAX_RUN_DURATION", "MIN_SIGNAL_PERIOD", "MIN_METRIC_WINDOW"]
+
+#: Longest run, start time, ramp or warm-up, s (12 h; the J-3 sweep runs 69 min).
+MAX_RUN_DURATION = 12 * 3600.0
+#: Shortest period of a trajectory or target-force sweep, s: twice the period of the 10 Hz
+#: MAE* low-pass (J-3 eq. (6)); a faster signal would be filtered out of the metric.
+MIN_SIGNAL_PERIOD = 0.2
+#: Most steps of a sweep, cycles per step, phases per run, runs, added-delay steps.
+MAX_SWEEP_STEPS = 10_000
+MAX_CYCLES_PER_PERIOD = 100_000
+MAX_PHASES = 1_000
+MAX_RUNS = 100
+MAX_DELAY_STEPS = 10_000
+#: Largest artificial control delay tau_add, s (J-3 Test 5 adds 5 and 10 ms).
+MAX_ADDED_DELAY = 1.0
+#: Largest trajectory amplitude Delta_theta_c2, rad (J-3 Table 2: 2 pi / 3).
+MAX_TRAJECTORY_AMPLITUDE = 100.0
+#: Shortest stretch of a phase that MAE* is computed over, s, after the warm-up and the
+#: settling time: ten periods of the 10 Hz low-pass of J-3 eq. (6).
+MIN_METRIC_WINDOW = 1.0
 
 
 @dataclass(frozen=True)
@@ -187,9 +229,15 @@ class Scenario:
 
 def _sweep(params: Mapping[str, Any], prefix: str, default_period: float) -> PeriodicSweep:
     periods = get_float_array(params, f"{prefix}.periods", [default_period], min_length=1)
-    if any(period <= 0.0 for period in periods):
-        raise ParameterError(f"{prefix}.periods", f"must be > 0, got {periods}")
-    steps = get_int(params, f"{prefix}.steps", len(periods), minimum=1)
+    if len(periods) > MAX_SWEEP_STEPS:
+        raise ParameterError(f"{prefix}.periods", f"at most {MAX_SWEEP_STEPS} values, "
+                                                  f"got {len(periods)}")
+    if any(not MIN_SIGNAL_PERIOD <= period <= MAX_RUN_DURATION for period in periods):
+        raise ParameterError(f"{prefix}.periods",
+                             f"every period must lie in [{MIN_SIGNAL_PERIOD}, "
+                             f"{MAX_RUN_DURATION:g}] s (a faster signal is removed by the "
+                             f"10 Hz MAE* low-pass), got {periods}")
+    steps = get_int(params, f"{prefix}.steps", len(periods), minimum=1, maximum=MAX_SWEEP_STEPS)
     if steps != len(periods):
         if len(periods) != 2:
             raise ParameterError(f"{prefix}.steps", "give either every period or [first, last] to sweep")
@@ -199,23 +247,65 @@ def _sweep(params: Mapping[str, Any], prefix: str, default_period: float) -> Per
         space = np.linspace if spacing == "linear" else np.geomspace
         periods = list(space(periods[0], periods[1], steps)) if steps > 1 else [periods[0]]
     return PeriodicSweep(periods=tuple(float(p) for p in periods),
-                         cycles_per_period=get_int(params, f"{prefix}.cycles_per_period", 1, minimum=1),
-                         start_time=get_float(params, f"{prefix}.start_time", 0.0, minimum=0.0),
+                         cycles_per_period=get_int(params, f"{prefix}.cycles_per_period", 1,
+                                                   minimum=1, maximum=MAX_CYCLES_PER_PERIOD),
+                         start_time=get_float(params, f"{prefix}.start_time", 0.0, minimum=0.0,
+                                              maximum=MAX_RUN_DURATION),
                          repeat=get_bool(params, f"{prefix}.repeat", False))
+
+
+def check_target_force(scenario: Scenario, rig: Rig, cables: Sequence[str]) -> None:
+    """Refuse a target force f_c = mean +- amplitude (J-3 Table 2b) that leaves [f_min, f_max]
+    of any of ``cables``, naming the key (ParameterError)."""
+    target = scenario.target_force
+    check_force_in_bounds(rig, "cosim.target_force.mean", target.mean, list(cables))
+    check_force_in_bounds(rig, "cosim.target_force.amplitude",
+                          (target.mean - target.amplitude, target.mean + target.amplitude),
+                          list(cables))
+
+
+def check_metric_windows(scenario: Scenario, plans: Sequence[RunPlan], settle_time: float) -> None:
+    """Refuse runs whose MAE* (J-3 eq. (6)) would be computed over nothing: a warm-up
+    (``cosim.warmup``) not shorter than the run, or a phase that leaves less than
+    ``MIN_METRIC_WINDOW`` s after the warm-up and ``settle_time`` (``cosim.settle_time``, from
+    the phase's start). Raises ParameterError naming the key."""
+    for plan in plans:
+        if scenario.warmup >= plan.duration:
+            raise ParameterError("cosim.warmup",
+                                 f"{scenario.warmup:g} s must be shorter than run "
+                                 f"'{plan.name}' ({plan.duration:g} s)")
+        start = 0.0
+        for index, (controller, duration) in enumerate(zip(plan.phase_controllers,
+                                                           plan.phase_durations)):
+            begin = max(start + settle_time, scenario.warmup)
+            window = start + duration - begin
+            if window < MIN_METRIC_WINDOW:
+                raise ParameterError(
+                    f"cosim.{plan.name}.phase_durations[{index}]",
+                    f"phase {index} ({controller}, {duration:g} s from {start:g} s) leaves "
+                    f"{max(window, 0.0):g} s for MAE* after cosim.warmup = {scenario.warmup:g} s "
+                    f"and cosim.settle_time = {settle_time:g} s; the 10 Hz low-pass of J-3 "
+                    f"eq. (6) needs at least {MIN_METRIC_WINDOW:g} s")
+            start += duration
 
 
 def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
     """Build the scenario from flat ``cosim.*`` keys (errors name the key)."""
     trajectory_sweep = _sweep(params, "cosim.trajectory", 4.0)
     trajectory = Trajectory(
-        amplitude=get_float(params, "cosim.trajectory.amplitude", 0.0, minimum=0.0),
+        amplitude=get_float(params, "cosim.trajectory.amplitude", 0.0, minimum=0.0,
+                            maximum=MAX_TRAJECTORY_AMPLITUDE),
         sweep=trajectory_sweep,
-        ramp_time=get_float(params, "cosim.trajectory.ramp_time", 0.0, minimum=0.0))
+        ramp_time=get_float(params, "cosim.trajectory.ramp_time", 0.0, minimum=0.0,
+                            maximum=MAX_RUN_DURATION))
     target = TargetForce(
         mean=get_float(params, "cosim.target_force.mean", 8.0),
         amplitude=get_float(params, "cosim.target_force.amplitude", 0.0, minimum=0.0),
         sweep=_sweep(params, "cosim.target_force", 10.0))
     delay_times = get_float_array(params, "cosim.added_delay_times", [0.0], min_length=1)
+    if len(delay_times) > MAX_DELAY_STEPS:
+        raise ParameterError("cosim.added_delay_times", f"at most {MAX_DELAY_STEPS} values, "
+                                                        f"got {len(delay_times)}")
     delay_values = get_float_array(params, "cosim.added_delay_values", [0.0],
                                    length=len(delay_times))
     if any(b < a for a, b in zip(delay_times, delay_times[1:])):
@@ -223,10 +313,19 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
     if any(b < a for a, b in zip(delay_values, delay_values[1:])) or min(delay_values) < 0.0:
         raise ParameterError("cosim.added_delay_values",
                              "must be >= 0 and non-decreasing (a command cannot overtake another)")
+    if max(delay_values) > MAX_ADDED_DELAY:
+        raise ParameterError("cosim.added_delay_values",
+                             f"must be <= {MAX_ADDED_DELAY} s, got {max(delay_values):g}")
     runs = []
-    for run_name in get_str_array(params, "cosim.runs", ["main"], min_length=1):
+    run_names = get_str_array(params, "cosim.runs", ["main"], min_length=1)
+    if len(run_names) > MAX_RUNS:
+        raise ParameterError("cosim.runs", f"at most {MAX_RUNS} runs, got {len(run_names)}")
+    for run_name in run_names:
         prefix = f"cosim.{run_name}"
         controllers = get_str_array(params, f"{prefix}.phase_controllers", min_length=1, unique=False)
+        if len(controllers) > MAX_PHASES:
+            raise ParameterError(f"{prefix}.phase_controllers",
+                                 f"at most {MAX_PHASES} phases, got {len(controllers)}")
         for index, controller in enumerate(controllers):
             if controller not in CONTROLLER_NAMES:
                 raise ParameterError(f"{prefix}.phase_controllers[{index}]",
@@ -239,6 +338,11 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
                                     length=len(controllers))
         if any(duration <= 0.0 for duration in durations):
             raise ParameterError(f"{prefix}.phase_durations", f"must be > 0, got {durations}")
+        if sum(durations) > MAX_RUN_DURATION:
+            raise ParameterError(durations_key if durations_key in params else
+                                 "cosim.trajectory.periods",
+                                 f"the run '{run_name}' would last {sum(durations):g} s, more "
+                                 f"than {MAX_RUN_DURATION:g} s (12 h)")
         adaptive_key = f"{prefix}.phase_adaptive"
         if adaptive_key in params:
             value = params[adaptive_key]
@@ -258,7 +362,7 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         runs.append(RunPlan(name=run_name, phase_controllers=tuple(controllers),
                             phase_durations=tuple(durations), phase_adaptive=adaptive,
                             spring_estimator_mode=modes[0], model_estimator_mode=modes[1]))
-    return Scenario(
+    scenario = Scenario(
         name=get_str(params, "cosim.name"),
         description=params.get("cosim.description", "") if isinstance(
             params.get("cosim.description", ""), str) else "",
@@ -267,7 +371,8 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         target_force=target,
         added_delay_times=tuple(delay_times),
         added_delay_values=tuple(delay_values),
-        warmup=get_float(params, "cosim.warmup", 2.0, minimum=0.0),
+        warmup=get_float(params, "cosim.warmup", 2.0, minimum=0.0, maximum=MAX_RUN_DURATION),
         runs=tuple(runs),
     )
+    return scenario
 

@@ -10,9 +10,10 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
 
     winch_controller:
       controller: model_correcting        # feedforward (7) | predictive (17) | model_correcting (21)
-      control_period: 0.005               # s, T_d
+      control_period: 0.005               # s, T_d, in [1e-4, 0.1] (J-3: 5 ms)
       velocity_saturation: 0.1            # rad/s, mu of sat(theta_w_dot / mu) in x_m (21)
-      max_drum_speed: 20.0                # rad/s, bounds the predicted drum displacement
+      max_drum_speed: 20.0                # rad/s, bounds the predicted drum displacement; a
+                                          # reported drum angle moving faster is implausible
       prediction:                         # J-3 III-4 and IV-A2
         window: 23                        # N
         order: 3                          # p
@@ -57,6 +58,8 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
         state_timeout: 0.05               # s, winch state older than this is stale
         target_timeout: 0.5               # s, f_c older than this is stale
         recovery_time: 0.05               # s, inputs must stay good this long to leave safe mode
+        future_stamp_tolerance: 0.05      # s, in (0, 1]: input stamped further ahead of its
+                                          # receipt time is rejected (safe mode, reported)
 """
 from __future__ import annotations
 
@@ -79,6 +82,10 @@ from reathm_common.rig import rig_from_params
 __all__ = [
     "CONTROLLER_NAMES",
     "ESTIMATOR_MODES",
+    "CONTROL_PERIOD_RANGE",
+    "MAX_BUFFER_SIZE",
+    "MAX_PREDICTION_WINDOW",
+    "FUTURE_STAMP_TOLERANCE_MAX",
     "PredictionConfig",
     "SpringEstimatorConfig",
     "ModelEstimatorConfig",
@@ -92,6 +99,15 @@ __all__ = [
 CONTROLLER_NAMES = ("feedforward", "predictive", "model_correcting")
 #: The three modes of J-3 IV-D c: 1) adapt, 2) freeze while monitoring, 3) offline values.
 ESTIMATOR_MODES = ("adapt", "freeze", "offline")
+#: s, the accepted control period T_d (J-3 runs the loop at 5 ms): from 10 kHz to 10 Hz.
+CONTROL_PERIOD_RANGE = (1e-4, 0.1)
+#: Largest estimator buffer K (J-3: 1000) and prediction window N (J-3: 23), samples; the
+#: prediction order p is at most 8 and the horizon bound tau_max at most 1 s.
+MAX_BUFFER_SIZE = 100_000
+MAX_PREDICTION_WINDOW = 1_000
+#: s, the largest ``safety.future_stamp_tolerance``: a stamp may lead its receipt by at most
+#: this much (clock offsets between hosts), so that a future stamp cannot hide a stale input.
+FUTURE_STAMP_TOLERANCE_MAX = 1.0
 
 
 def _check(condition: bool, key: str, problem: str) -> None:
@@ -222,6 +238,7 @@ class SafetyConfig:
     state_timeout: float = 0.05               # s
     target_timeout: float = 0.5               # s
     recovery_time: float = 0.05               # s
+    future_stamp_tolerance: float = 0.05      # s, largest accepted lead of a stamp on its receipt
 
     def __post_init__(self) -> None:
         key = "winch_controller.safety."
@@ -233,6 +250,10 @@ class SafetyConfig:
         for name in ("state_timeout", "target_timeout"):
             _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
         _check(self.recovery_time >= 0.0, key + "recovery_time", "must be >= 0")
+        _check(0.0 < self.future_stamp_tolerance <= FUTURE_STAMP_TOLERANCE_MAX,
+               key + "future_stamp_tolerance",
+               f"must lie in (0, {FUTURE_STAMP_TOLERANCE_MAX:g}] s, "
+               f"got {self.future_stamp_tolerance}")
 
 
 @dataclass(frozen=True)
@@ -263,6 +284,9 @@ class WinchControllerConfig:
         for name in ("control_period", "velocity_saturation", "max_drum_speed", "drum_radius"):
             value = getattr(self, name)
             _check(math.isfinite(value) and value > 0.0, key + name, f"must be > 0, got {value}")
+        lowest, highest = CONTROL_PERIOD_RANGE
+        _check(lowest <= self.control_period <= highest, key + "control_period",
+               f"must lie in [{lowest:g}, {highest:g}] s, got {self.control_period:g}")
         lower, upper = self.spring_estimator.stiffness_bounds
         _check(lower <= self.spring_stiffness <= upper, key + "spring_estimator.stiffness_bounds",
                f"must contain the nominal stiffness {self.spring_stiffness}, got {(lower, upper)}")
@@ -292,8 +316,9 @@ class _WinchKeys:
     def positive(self, name: str, default: float) -> float:
         return get_positive_float(self.params, self.key(name), default)
 
-    def int(self, name: str, default: int, *, minimum: int | None = None) -> int:
-        return get_int(self.params, self.key(name), default, minimum=minimum)
+    def int(self, name: str, default: int, *, minimum: int | None = None,
+            maximum: int | None = None) -> int:
+        return get_int(self.params, self.key(name), default, minimum=minimum, maximum=maximum)
 
     def bool(self, name: str, default: bool) -> bool:
         return get_bool(self.params, self.key(name), default)
@@ -343,18 +368,20 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         state_timeout=keys.positive("safety.state_timeout", 0.05),
         target_timeout=keys.positive("safety.target_timeout", 0.5),
         recovery_time=keys.float("safety.recovery_time", 0.05, minimum=0.0),
+        future_stamp_tolerance=keys.positive("safety.future_stamp_tolerance", 0.05),
     )
-    control_period = keys.positive("control_period", 0.005)
+    control_period = keys.float("control_period", 0.005, minimum=CONTROL_PERIOD_RANGE[0],
+                                maximum=CONTROL_PERIOD_RANGE[1])
     prediction = PredictionConfig(
-        window=keys.int("prediction.window", 23, minimum=2),
-        order=keys.int("prediction.order", 3, minimum=1),
+        window=keys.int("prediction.window", 23, minimum=2, maximum=MAX_PREDICTION_WINDOW),
+        order=keys.int("prediction.order", 3, minimum=1, maximum=8),
         weight_offset=keys.float("prediction.weight_offset", 0.015, minimum=0.0),
         weight_scale=keys.positive("prediction.weight_scale", 0.02),
         horizon=keys.float("prediction.horizon", 0.0225, minimum=0.0),
         adaptive=keys.bool("prediction.adaptive", False),
         adaptation_gain=keys.positive("prediction.adaptation_gain", 2.0e-3),
         velocity_truncation=keys.float("prediction.velocity_truncation", 0.05, minimum=0.0),
-        horizon_max=keys.positive("prediction.horizon_max", 0.05),
+        horizon_max=keys.float("prediction.horizon_max", 0.05, minimum=0.0, maximum=1.0),
         horizon_filter_time_constant=keys.positive("prediction.horizon_filter_time_constant", 2.0),
         horizon_rate_limit=keys.positive("prediction.horizon_rate_limit", 0.005),
         adaptation_removes_model=keys.bool("prediction.adaptation_removes_model", True),
@@ -363,7 +390,8 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
     offset = winch.spring_offset
     spring = SpringEstimatorConfig(
         mode=keys.choice("spring_estimator.mode", ESTIMATOR_MODES, "adapt"),
-        buffer_size=keys.int("spring_estimator.buffer_size", 1000, minimum=3),
+        buffer_size=keys.int("spring_estimator.buffer_size", 1000, minimum=3,
+                             maximum=MAX_BUFFER_SIZE),
         sample_interval=keys.positive("spring_estimator.sample_interval", 0.04),
         update_interval=keys.positive("spring_estimator.update_interval", 0.2),
         min_samples=keys.int("spring_estimator.min_samples", 200, minimum=2),
@@ -378,7 +406,8 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
                if keys.has("model_estimator.offline_coefficients") else (0.0, 0.0, 0.0, 0.0))
     model = ModelEstimatorConfig(
         mode=keys.choice("model_estimator.mode", ESTIMATOR_MODES, "adapt"),
-        buffer_size=keys.int("model_estimator.buffer_size", 1000, minimum=6),
+        buffer_size=keys.int("model_estimator.buffer_size", 1000, minimum=6,
+                             maximum=MAX_BUFFER_SIZE),
         sample_interval=keys.positive("model_estimator.sample_interval", 0.02),
         update_interval=keys.positive("model_estimator.update_interval", 0.2),
         min_samples=keys.int("model_estimator.min_samples", 200, minimum=6),
@@ -388,7 +417,8 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         offline_coefficients=offline,  # type: ignore[arg-type]
     )
     delay = DelayEstimatorConfig(
-        buffer_size=keys.int("delay_estimator.buffer_size", 1000, minimum=4),
+        buffer_size=keys.int("delay_estimator.buffer_size", 1000, minimum=4,
+                             maximum=MAX_BUFFER_SIZE),
         sample_interval=keys.positive("delay_estimator.sample_interval", 0.01),
         update_interval=keys.positive("delay_estimator.update_interval", 0.5),
         min_samples=keys.int("delay_estimator.min_samples", 200, minimum=4),

@@ -22,9 +22,17 @@ replaces it by the safe pretension on stale, non-finite or e-stopped input.
 Usage, one object per winch::
 
     controller = WinchForceController(config)
-    controller.observe(time, drum_angle, shaft_angle, measured_force)   # every winch state
+    controller.observe(time, drum_angle, shaft_angle, measured_force, receipt_time)  # every state
     output = controller.command(time, target_force, target_time)        # every control cycle
     controller.select("predictive")
+
+``time`` of :meth:`~WinchForceController.command` is the receiver's clock; ``receipt_time`` of
+:meth:`~WinchForceController.observe` is that clock when the winch state arrived (default: its
+stamp, for callers whose stamps are their clock). Stamps further ahead of their receipt than
+``safety.future_stamp_tolerance`` are rejected, and freshness is judged by receipt time as well
+as by stamp. A winch state whose drum angle jumps further than ``max_drum_speed`` allows is a
+feedback fault (see :class:`~reathm_winch_driver.supervisor.SafetySupervisor`): it never enters
+the command, the estimators or the prediction.
 
 The prediction horizon is counted from the acquisition time of the newest drum-angle sample,
 so tau_pred covers every delay from drum sampling to the resulting shaft angle (tau_ws).
@@ -137,10 +145,16 @@ class _UniformHistory:
         self.count = min(self.count + 1, self._size)
 
     def push(self, time: float, value: float) -> None:
+        """Add the sample ``value`` at ``time`` (finite; a NaN time is ignored)."""
+        if math.isnan(time):
+            return
         if self.count == 0:
             self._write(value)
         else:
-            steps = round((time - self.last_time) / self._period)
+            ratio = (time - self.last_time) / self._period
+            # A gap too long to count in grid steps (or an overflowing one) restarts.
+            steps = round(ratio) if -1.0 <= ratio <= self._size + 1.0 else (
+                0 if ratio < 0.0 else self._size + 1)
             if steps <= 0:
                 self._buffer[self._position] = value
                 self._buffer[self._position + self._size] = value
@@ -154,6 +168,21 @@ class _UniformHistory:
                 self._write(value)
         self.last_time = time
         self.last_value = value
+
+
+def _widest_deflection_change(config: WinchControllerConfig) -> float:
+    """rad, the most the shaft angle can move beyond the drum's own motion under bounded
+    commands: theta_c - theta_w lies within theta_0 + [f_min, f_max] / k_theta_r (J-3 eq. (5),
+    static term) and the predicted drum angle within max_drum_speed * tau_max of theta_w, for
+    every k_theta_r and theta_0 the estimator bounds allow (infinite if they are unbounded)."""
+    stiffness_low, stiffness_high = config.spring_estimator.stiffness_bounds
+    offset_low, offset_high = config.spring_estimator.offset_bounds
+    safety = config.safety
+    if not stiffness_low > 0.0:
+        return math.inf
+    return (safety.force_max / stiffness_low - safety.force_min / stiffness_high
+            + (offset_high - offset_low)
+            + 2.0 * config.max_drum_speed * config.prediction.horizon_max)
 
 
 class WinchForceController:
@@ -177,7 +206,10 @@ class WinchForceController:
         self._command_beta = np.zeros(predictor.order + 1)
         self._drum_history = _UniformHistory(predictor.window, config.control_period)
         self._command_history = _UniformHistory(predictor.window, config.control_period)
-        self.supervisor = SafetySupervisor(config.safety)
+        self.supervisor = SafetySupervisor(
+            config.safety, max_drum_speed=config.max_drum_speed,
+            max_shaft_deflection_change=_widest_deflection_change(config),
+            sample_period=config.control_period)
         self.spring = SpringEstimator(config.spring_estimator, config.spring_stiffness,
                                       config.spring_offset)
         self.model = ModelEstimator(config.model_estimator, config.velocity_saturation)
@@ -193,6 +225,8 @@ class WinchForceController:
         self._last_command = math.nan
         self._command_rate = math.nan
         self._safe_mode = True
+        self._target_key: tuple[float, float] | None = None   # (stamp, f_c) last given
+        self._target_receipt = math.nan                          # when it was first given
 
     # ---------------------------------------------------------------- switches
     @property
@@ -248,12 +282,16 @@ class WinchForceController:
         return self.model.model_force(drum_angle, drum_velocity)
 
     # ---------------------------------------------------------------- inputs
-    def observe(self, time: float, drum_angle: float, shaft_angle: float, measured_force: float) -> None:
-        """Feed one winch state sample (acquisition time, theta_w, theta_s, measured f).
+    def observe(self, time: float, drum_angle: float, shaft_angle: float, measured_force: float,
+                receipt_time: float | None = None) -> None:
+        """Feed one winch state sample (acquisition time, theta_w, theta_s, measured f), received
+        at ``receipt_time`` on the clock of :meth:`command` (default ``time``).
 
-        Non-finite or backward-in-time samples are rejected (and reported by the next command).
+        Non-finite, backward-in-time, future-stamped or implausible samples (a drum angle
+        jumping faster than ``max_drum_speed``) are rejected and reported by the next command.
         """
-        if not self.supervisor.note_state(time, drum_angle, shaft_angle, measured_force):
+        if not self.supervisor.note_state(time, drum_angle, shaft_angle, measured_force,
+                                          receipt_time):
             return
         elapsed = time - self._state_time if math.isfinite(self._state_time) else 0.0
         history = self._drum_history
@@ -286,11 +324,26 @@ class WinchForceController:
             self.horizon.update(elapsed, corrected_error, velocity)
 
     # ---------------------------------------------------------------- the control law
-    def command(self, time: float, target_force: float, target_time: float | None = None
-                ) -> WinchControllerOutput:
-        """Compute theta_c for the target force f_c (stamped ``target_time``, default ``time``)."""
+    def command(self, time: float, target_force: float, target_time: float | None = None,
+                target_receipt_time: float | None = None) -> WinchControllerOutput:
+        """Compute theta_c at ``time`` (the receiver's clock) for the target force f_c stamped
+        ``target_time`` (default ``time``) and received at ``target_receipt_time``.
+
+        Without ``target_receipt_time`` the receipt time is the time of the call that first
+        gave this (stamp, f_c): a caller repeating the last f_c it holds does not refresh it.
+        Any input, finite or not, ends in a command bounded as J-3 eq. (5) requires, or in
+        the safe pretension with the reasons reported (NaN only before any good winch state).
+        """
         supervisor = self.supervisor
-        if supervisor.note_target(time if target_time is None else target_time, target_force):
+        stamp = time if target_time is None else target_time
+        receipt = target_receipt_time
+        if receipt is None:
+            key = (stamp, target_force)
+            if key != self._target_key:
+                self._target_key = key
+                self._target_receipt = time
+            receipt = self._target_receipt
+        if supervisor.note_target(stamp, target_force, receipt):
             self._target = target_force
         status = supervisor.evaluate(time)
         stiffness = self.spring.stiffness
@@ -331,7 +384,7 @@ class WinchForceController:
             reasons = tuple(notes)
         self._safe_mode = status.safe_mode
 
-        if math.isfinite(command):
+        if math.isfinite(command) and math.isfinite(time):
             history = self._command_history
             history.push(time, command)
             if history.full:

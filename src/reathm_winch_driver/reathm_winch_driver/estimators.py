@@ -119,11 +119,17 @@ class WindowedLeastSquares:
         self._count = min(self._count + 1, self._capacity)
 
     def solve(self) -> np.ndarray | None:
-        """beta minimising sum_k (x_k beta - y_k)^2, or None if rank deficient or too few samples."""
+        """beta minimising sum_k (x_k beta - y_k)^2, or None if rank deficient, too few
+        samples or not finite (a huge but finite reading can overflow the solve)."""
         count = self._count
         columns = self._regressors.shape[1]
         if count < columns + 2:
             return None
+        # Huge readings may overflow on the way; the result is then rejected as not finite.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._solve(count, columns)
+
+    def _solve(self, count: int, columns: int) -> np.ndarray | None:
         regressors = self._regressors[:count]
         response = self._response[:count]
         means = regressors.mean(axis=0)
@@ -131,7 +137,10 @@ class WindowedLeastSquares:
         scale = np.sqrt((centred * centred).mean(axis=0))
         if not np.all(scale > 0.0) or not np.all(np.isfinite(scale)):
             return None
-        slopes, _, rank, singular = np.linalg.lstsq(centred / scale, response - response.mean(),
+        centred_response = response - response.mean()
+        if not np.all(np.isfinite(centred_response)):
+            return None                   # overflowed: the SVD would not converge
+        slopes, _, rank, singular = np.linalg.lstsq(centred / scale, centred_response,
                                                     rcond=None)
         if rank < columns or singular[-1] < 1e-9 * math.sqrt(count):
             return None
@@ -139,6 +148,8 @@ class WindowedLeastSquares:
         beta = np.empty(columns + 1)
         beta[0] = response.mean() - float(means @ slopes)
         beta[1:] = slopes
+        if not np.all(np.isfinite(beta)):
+            return None
         return beta
 
 
@@ -171,8 +182,12 @@ class LimitedParameters:
         return self._target.copy()
 
     def set_target(self, target: Sequence[float]) -> None:
-        """New target, saturated to [lower, upper]."""
-        np.clip(np.asarray(target, dtype=float), self._lower, self._upper, out=self._target)
+        """New target, saturated to [lower, upper]; a non-finite target is ignored (the
+        values in use stay bounded and finite whatever the estimate)."""
+        target = np.asarray(target, dtype=float)
+        if not np.all(np.isfinite(target)):
+            return
+        np.clip(target, self._lower, self._upper, out=self._target)
 
     def step(self, elapsed: float) -> None:
         """Move the values toward the target by at most rate_limit * elapsed."""

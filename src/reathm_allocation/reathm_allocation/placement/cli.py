@@ -10,6 +10,11 @@ prioritisation, the cost curve over l_pa and the feasibility margins, and PNGs b
 
 Exit status: 0 on success, 2 for a bad specification or arguments, 3 when no placement meets the
 requirements (the JSON is still written, with the reasons). Errors are one line on stderr.
+
+``--out`` is checked before the search starts (not a directory; its directory exists or can be
+created). The PNGs and the JSON are written to temporary files beside their targets and renamed
+into place together once all are complete, the JSON last: a write that fails leaves neither a
+truncated JSON nor new PNGs, and the previous results stay as they were.
 """
 from __future__ import annotations
 
@@ -24,6 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reathm_common.output import (
+    OutputPathError,
+    StagedOutputs,
+    check_output_directory,
+    check_output_file,
+)
 from reathm_common.params import ParameterError
 
 from reathm_allocation.placement.feasibility import FeasibilityMap, feasibility_map, pose_feasibility, structure_matrices
@@ -189,7 +200,9 @@ def _cost_map_job(problem: PlacementProblem, exit_points: np.ndarray):
     return points, weighted_terms(terms, problem.prioritisations[0])
 
 
-def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, workers: int) -> list[str]:
+def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, workers: int,
+             outputs: StagedOutputs) -> list[str]:
+    """Draw the plots into ``outputs`` (staged beside ``out``); the names they will have."""
     from reathm_allocation.placement import plots
 
     stem = out.with_suffix("")
@@ -211,16 +224,21 @@ def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, 
     else:
         maps = [_map_job(problem, points) for _, points in jobs_map]
         cost_maps = [_cost_map_job(problem, points) for _, points in references]
-    written.append(str(plots.plot_feasibility_maps(
-        Path(f"{stem}_wrench_feasible_workspace.png"), problem,
-        [(name, points, feasibility) for (name, points), feasibility in zip(jobs_map, maps)])))
+    def staged(suffix: str) -> Path:
+        target = Path(f"{stem}_{suffix}.png")
+        written.append(str(target))
+        return outputs.stage(target)
+
+    plots.plot_feasibility_maps(
+        staged("wrench_feasible_workspace"), problem,
+        [(name, points, feasibility) for (name, points), feasibility in zip(jobs_map, maps)])
     usable = [(name, points, xy, weighted) for (name, points), (xy, weighted) in zip(references, cost_maps)
               if weighted is not None]
     if usable:
-        written.append(str(plots.plot_cost_maps(Path(f"{stem}_cost_maps.png"), problem, usable)))
+        plots.plot_cost_maps(staged("cost_maps"), problem, usable)
     if result is not None:
-        written.append(str(plots.plot_cost_curve(Path(f"{stem}_cost_curve.png"), problem, result)))
-        written.append(str(plots.plot_geometry(Path(f"{stem}_geometry.png"), problem, result)))
+        plots.plot_cost_curve(staged("cost_curve"), problem, result)
+        plots.plot_geometry(staged("geometry"), problem, result)
     return written
 
 
@@ -230,6 +248,7 @@ def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, 
 def run(spec: Path, out: Path, workers: int = 1, plots: bool = True, progress: bool = True) -> int:
     """The tool without argument parsing; returns the exit status."""
     started = time.perf_counter()
+    _check_out(out)
     problem = load_problem(spec)
     grid = WorkspaceGrid.of(problem)
     document: dict = {
@@ -269,18 +288,28 @@ def run(spec: Path, out: Path, workers: int = 1, plots: bool = True, progress: b
         document["prioritisations"] = [_prioritisation(problem, item) for item in result.prioritisations]
         document["cost_curve"] = _curve(problem, result.evaluations)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if plots and problem.plots.enabled:
-        mark = time.perf_counter()
-        document["plots"] = _figures(problem, result, out, workers)
-        timings["plots_s"] = time.perf_counter() - mark
-    timings["total_s"] = time.perf_counter() - started
-    document["timing"] = timings
-    out.write_text(json.dumps(document, indent=1, allow_nan=False))
+    with StagedOutputs() as outputs:
+        if plots and problem.plots.enabled:
+            mark = time.perf_counter()
+            document["plots"] = _figures(problem, result, out, workers, outputs)
+            timings["plots_s"] = time.perf_counter() - mark
+        timings["total_s"] = time.perf_counter() - started
+        document["timing"] = timings
+        outputs.write_text(out, json.dumps(document, indent=1, allow_nan=False))
     if progress:
         _summary(document, out)
     if status == EXIT_NO_PLACEMENT:
         print(f"reathm-placement: {document['error']}", file=sys.stderr)
     return status
+
+
+def _check_out(out: Path) -> None:
+    """``out`` must be a file path whose directory exists or can be created (OutputPathError)."""
+    check_output_directory(out.parent)
+    if out.parent.exists():
+        check_output_file(out)
+    elif out.name in ("", ".", ".."):
+        raise OutputPathError(f"{out} does not name a file")
 
 
 def _summary(document: dict, out: Path) -> None:
@@ -322,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reathm-placement: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as error:
-        print(f"reathm-placement: error: {error}", file=sys.stderr)
+        print(f"reathm-placement: error: {error.filename or arguments.out}: "
+              f"{error.strerror or error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

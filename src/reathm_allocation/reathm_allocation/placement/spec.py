@@ -67,6 +67,23 @@ exit_height.
 
 Every problem raises :class:`PlacementSpecError` (a reathm_common.params.ParameterError, so a
 ValueError) naming the dotted key.
+
+Size limits, so that a resolution set too fine fails at once instead of exhausting the memory
+or running for hours (the J-2 case needs K = 1,231 cells, 1,705 check poses and 226 coarse
+placements, about two minutes on one core):
+
+* the (x, y) grid of ``workspace.grid.spacing`` at most ``MAX_XY_CELLS`` = 100,000 cells and
+  K (with ``yaw_spacing_deg``) at most ``MAX_CELLS`` = 100,000; ``boundary_points`` at most
+  ``MAX_BOUNDARY_POINTS`` = 10,000;
+* at most ``MAX_PLACEMENTS`` = 10,000 coarse placements (total wall length /
+  ``search.parameter_step``) and as many fine ones per class optimum (2 ``refine_window`` + 1
+  coarse steps / ``search.refine_step``);
+* the search's pose evaluations (check poses x placements, coarse and fine for each class of
+  each prioritisation) at most ``MAX_POSE_EVALUATIONS`` = 5,000,000;
+* each wrench-feasible workspace map (``plots.map_spacing`` over the basin,
+  ``map_yaw_step_deg`` up to ``map_yaw_max_deg`` <= 180) at most ``MAX_MAP_POSES`` =
+  2,000,000 poses;
+* ``search.allocation_tolerance`` at most 1e-3 (as ``allocation.tolerance``).
 """
 from __future__ import annotations
 
@@ -111,6 +128,14 @@ __all__ = [
 ]
 
 ROOT = "placement_problem"
+
+MAX_XY_CELLS = 100_000
+MAX_CELLS = 100_000
+MAX_BOUNDARY_POINTS = 10_000
+MAX_PLACEMENTS = 10_000
+MAX_POSE_EVALUATIONS = 5_000_000
+MAX_MAP_POSES = 2_000_000
+MAX_ALLOCATION_TOLERANCE = 1e-3
 
 #: The planar pose coordinates (x, y, yaw) and their indices in the 6-DOF pose eta.
 PLANAR_DOFS = ("x", "y", "yaw")
@@ -545,9 +570,26 @@ def _read_workspace(params) -> WorkspaceRequirement:
                                  "the workspace requirement N_req is empty")
     spacing = _wrap(get_positive_float, params, "workspace.grid.spacing")
     yaw_spacing = math.radians(_wrap(get_positive_float, params, "workspace.grid.yaw_spacing_deg"))
-    boundary = _wrap(get_int, params, "workspace.grid.boundary_points", 48, minimum=0)
+    boundary = _wrap(get_int, params, "workspace.grid.boundary_points", 48, minimum=0,
+                     maximum=MAX_BOUNDARY_POINTS)
+    half = np.sqrt(bound / quadratic)
+    xy_count = float(np.prod(2.0 * np.floor(half / spacing) + 1.0))
+    if xy_count > MAX_XY_CELLS:
+        raise PlacementSpecError(
+            _key("workspace.grid.spacing"),
+            f"{spacing:g} m gives {xy_count:.3g} (x, y) cells over the semi-axes "
+            f"{np.round(half, 4).tolist()} m, more than {MAX_XY_CELLS:,}")
     workspace = WorkspaceRequirement(centre, quadratic, bound, yaw_lower, yaw_upper, spacing,
                                      yaw_spacing, boundary)
+    xy = workspace.xy_cells()
+    low, high = workspace.yaw_limits(workspace.normalised_radius(xy[:, 0], xy[:, 1]))
+    yaw_counts = (np.floor(high / yaw_spacing + 1e-9) - np.ceil(low / yaw_spacing - 1e-9) + 1.0)
+    cell_count = float(np.clip(yaw_counts, 0.0, None).sum())
+    if cell_count > MAX_CELLS:
+        raise PlacementSpecError(
+            _key("workspace.grid.yaw_spacing_deg"),
+            f"{math.degrees(yaw_spacing):g} deg with spacing {spacing:g} m gives "
+            f"K = {cell_count:.3g} cells, more than {MAX_CELLS:,}")
     if workspace.cells().shape[0] == 0:
         raise PlacementSpecError(
             _key("workspace.grid"),
@@ -683,8 +725,52 @@ def _read_search(params) -> SearchSettings:
     refine = _wrap(get_positive_float, params, "search.refine_step", step)
     if refine > step:
         raise PlacementSpecError(_key("search.refine_step"), f"must be <= search.parameter_step = {step}")
+    tolerance = _wrap(get_positive_float, params, "search.allocation_tolerance", 1e-6)
+    if tolerance > MAX_ALLOCATION_TOLERANCE:
+        raise PlacementSpecError(_key("search.allocation_tolerance"),
+                                 f"must be <= {MAX_ALLOCATION_TOLERANCE:g}, got {tolerance:g}")
     return SearchSettings(step, refine, _wrap(get_int, params, "search.refine_window", 1, minimum=0),
-                          _wrap(get_positive_float, params, "search.allocation_tolerance", 1e-6))
+                          tolerance)
+
+
+def _check_sizes(problem: PlacementProblem) -> None:
+    """The size limits of the module docstring (search and plots)."""
+    search, plots = problem.search, problem.plots
+    total = problem.placement.total_length
+    coarse = math.floor(total / search.parameter_step) + 1
+    if coarse > MAX_PLACEMENTS:
+        raise PlacementSpecError(
+            _key("search.parameter_step"),
+            f"{search.parameter_step:g} m gives {coarse:.3g} placements over the {total:g} m "
+            f"of walls, more than {MAX_PLACEMENTS:,}")
+    fine = 0
+    if search.refine_step < search.parameter_step:
+        span = (2 * search.refine_window + 1) * search.parameter_step
+        fine = math.floor(span / search.refine_step) + 1
+        if fine > MAX_PLACEMENTS:
+            raise PlacementSpecError(
+                _key("search.refine_step"),
+                f"{search.refine_step:g} m gives {fine:.3g} fine placements around each "
+                f"optimum, more than {MAX_PLACEMENTS:,}")
+    poses = problem.workspace.check_poses().shape[0]
+    evaluations = poses * (coarse + 2 * len(problem.prioritisations) * fine)
+    if evaluations > MAX_POSE_EVALUATIONS:
+        raise PlacementSpecError(
+            _key("search.parameter_step"),
+            f"the search would evaluate {evaluations:.3g} poses ({poses} check poses x "
+            f"{coarse} coarse and {fine} fine placements per optimum), more than "
+            f"{MAX_POSE_EVALUATIONS:,}: coarsen the grid or the steps")
+    if plots.enabled:
+        corners = [problem.placement.walls.reshape(-1, 2)]
+        corners += [reference.exit_points[:, :2] for reference in problem.references]
+        reach = np.abs(np.vstack(corners)).max(axis=0)
+        cells = np.prod(np.floor(2.0 * reach / plots.map_spacing) + 1.0)
+        levels = 2.0 * math.floor(plots.map_yaw_max / plots.map_yaw_step + 1e-9) + 1.0
+        if cells * levels > MAX_MAP_POSES:
+            raise PlacementSpecError(_key("plots.map_spacing"),
+                                     f"a workspace map at {plots.map_spacing:g} m and "
+                                     f"{math.degrees(plots.map_yaw_step):g} deg would check "
+                                     f"{cells * levels:.3g} poses, more than {MAX_MAP_POSES:,}")
 
 
 def _read_references(params, count: int):
@@ -727,8 +813,9 @@ def problem_from_params(params: Mapping[str, Any]) -> PlacementProblem:
         _wrap(get_bool, params, "plots.enabled", True),
         _wrap(get_positive_float, params, "plots.map_spacing", 0.2),
         math.radians(_wrap(get_positive_float, params, "plots.map_yaw_step_deg", 2.0)),
-        math.radians(_wrap(get_positive_float, params, "plots.map_yaw_max_deg", 30.0)))
-    return PlacementProblem(
+        math.radians(_wrap(get_float, params, "plots.map_yaw_max_deg", 30.0, minimum=0.0,
+                           maximum=180.0)))
+    problem = PlacementProblem(
         name=name,
         controlled_dofs=tuple(dofs),
         cable_names=tuple(cable_names),
@@ -744,6 +831,8 @@ def problem_from_params(params: Mapping[str, Any]) -> PlacementProblem:
         reference_poses=reference_poses,
         plots=plots,
     )
+    _check_sizes(problem)
+    return problem
 
 
 def load_problem(path: str | Path) -> PlacementProblem:

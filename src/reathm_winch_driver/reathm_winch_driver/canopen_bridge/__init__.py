@@ -1,4 +1,4 @@
-"""The CANopen edge of the winches of one bus (issue 4, item 7), ROS-free.
+"""The CANopen edge of the winches of one bus, ROS-free.
 
 ``CanopenBridge(bus, params)``: start(), command({winch: shaft_angle}), states(), stop(), and
 the services init(), halt(), recover(). See :mod:`.bridge` for the protocol and the safe
@@ -9,7 +9,7 @@ from .cia402 import Cia402State
 from .config import BridgeConfig, ObjectSource, WinchConfig, bridge_config_from_params
 from .diagnostics import DiagnosticEvent, DiagnosticLevel
 from .drive import WinchDriveState
-from .errors import BridgeError, BridgeStateError, BringUpError, CommandError
+from .errors import BridgeError, BridgeStateError, BringUpCancelled, BringUpError, CommandError
 
 __all__ = [
     "CanopenBridge",
@@ -27,5 +27,6 @@ __all__ = [
     "BridgeError",
     "BridgeStateError",
     "BringUpError",
+    "BringUpCancelled",
     "CommandError",
 ]

@@ -40,8 +40,41 @@ that the shaft does not jump. It is held on every winch when
   winch has a fresh command newer than the bad one, commands are followed again;
 * no command has arrived yet after start() or recover().
 
-A drive in FAULT or QUICK STOP ACTIVE is sent its own actual position, so that it resumes from
-where it is. ``halt()`` sends every drive to QUICK STOP ACTIVE (the shaft holds its position);
+Bounded targets. Whatever arrives on the bus, every target the cycle sends is bounded twice:
+
+* force window: the static clockspring term of J-3 eq. (5), k_theta_r (theta_c - theta_w -
+  theta_0), lies in [f_min, f_max] at the last plausible drum angle theta_w (a command outside
+  is clamped and counted; safe pretension lies strictly inside);
+* rate: a target moves at most ``max_speed`` x ``sync_period`` (``safe_ramp_speed`` towards
+  safe pretension) from the last target sent, in every mode.
+
+A target that starts outside the window (a slack cable at bring-up, where the first target is
+the drive's own position so that enabling does not jump) only moves towards it. A drive that
+the bridge had enabled and that reports another state (FAULT, QUICK STOP ACTIVE: it may not
+act on the target, or may still) is sent a target that moves, rate-limited, towards its
+plausible actual position clamped into the window, so that it resumes near where it is; while
+the bridge brings a drive up, the target follows its plausible actual position (bumpless).
+
+Plausible feedback. A shaft position or drum angle that moved further from the last plausible
+one than ``max_speed`` allows in the time between (at least one SYNC period, at most
+``can.feedback_timeout``) is refused: the reference keeps the last plausible value, the fault
+is latched ("implausible ... angle"), and recover() is refused while the latest sample is still
+implausible. A frame whose length is not what its COB-ID carries (TPDO: the mapped length;
+heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any frame on a COB-ID that only this
+bridge sends (its RPDOs) is rejected before the CANopen library sees it, counted in
+``status().rejected_frames`` and reported (WARN). 29-bit frames are not CANopen's: ignored.
+
+Diagnostics. The first report of every latched fault is kept apart (``latched_faults``,
+cleared by recover() and start()) and comes first out of ``drain_diagnostics()``, so that no
+flood of events pushes it out. An event identical to one reported within the last second
+(level, winch, message, code) is not reported again; the repeats are reported once with their
+number (``DiagnosticEvent.count``) when that second is over.
+
+stop() wins: called from another thread while start() or recover() runs, it makes them give
+up before their next step or wait (BringUpCancelled, naming no drive as the cause), waits until
+they have, and then shuts down.
+
+``halt()`` sends every drive to QUICK STOP ACTIVE (the shaft holds its position);
 ``recover()`` brings them back (transition 16).
 """
 from __future__ import annotations
@@ -67,7 +100,7 @@ from . import cia402
 from .config import BridgeConfig, bridge_config_from_params
 from .diagnostics import DiagnosticEvent, DiagnosticLevel
 from .drive import NMT_OPERATIONAL, NodeLink, WinchDrive, WinchDriveState
-from .errors import BridgeError, BridgeStateError, BringUpError, CommandError
+from .errors import BridgeError, BridgeStateError, BringUpCancelled, BringUpError, CommandError
 
 __all__ = ["CanopenBridge", "BridgePhase", "BridgeStatus", "open_bus"]
 
@@ -75,6 +108,13 @@ logger = logging.getLogger(__name__)
 
 _INT32_MIN, _INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 _MAX_TRANSITIONS = 8
+_REPEAT_WINDOW = 1.0         # s, an identical event within this time is counted, not reported
+_MAX_REPEAT_KEYS = 2000      # distinct events tracked for repeats (older ones are summarised)
+_MAX_LATCHED_REPORTS = 64    # first reports of latched faults kept apart from the buffers
+_EVENT_BUFFER = 1000
+# Data length of the frames of a node's CANopen services (CiA 301), by COB-ID base.
+_SERVICE_LENGTHS = ((0x700, 1, "heartbeat"), (0x080, 8, "EMCY"), (0x580, 8, "SDO response"))
+_NMT_LENGTH = 2
 
 
 class BridgePhase(enum.Enum):
@@ -94,6 +134,10 @@ class BridgeStatus:
     bus_error: str                 # current bus error, "" when the bus works
     cycles: int                    # SYNC cycles sent since start()
     overruns: int                  # cycles that started late by more than one period
+    rejected_frames: int = 0       # frames of the wrong length or on the bridge's own COB-IDs
+    implausible_samples: int = 0   # shaft / drum samples refused as faster than max_speed
+    limited_commands: int = 0      # commands clamped into the force window or rate-limited
+    latched_faults: tuple[str, ...] = ()   # first report of each latched fault, oldest first
 
 
 def open_bus(params: Mapping[str, Any] | BridgeConfig) -> can.BusABC:
@@ -105,16 +149,27 @@ def open_bus(params: Mapping[str, Any] | BridgeConfig) -> can.BusABC:
 
 
 class _BusListener(can.Listener):
-    """Reports error frames and receive errors; keeps a failing receiver from spinning."""
+    """The only receiver of the bridge's bus: reports error frames and receive errors (keeps a
+    failing receiver from spinning), screens every frame (:meth:`CanopenBridge._screen`) and
+    hands the good ones to the CANopen library."""
 
     def __init__(self, bridge: CanopenBridge):
         self._bridge = bridge
 
     def on_message_received(self, msg: can.Message) -> None:
+        bridge = self._bridge
         if msg.is_error_frame:
-            self._bridge._error_frame(msg)
-        else:
-            self._bridge._receive_ok()
+            bridge._error_frame(msg)
+            return
+        bridge._receive_ok()
+        if msg.is_remote_frame or msg.is_extended_id:
+            return   # CANopen uses 11-bit data frames; RTR is the producer's business
+        if not bridge._screen(msg):
+            return
+        try:
+            bridge._network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+        except Exception as error:   # a callback failed on this frame: report, go on
+            bridge._frame_failed(msg, error)
 
     def on_error(self, exc: Exception) -> None:
         # Handled here, so that the notifier keeps trying (the bus may come back) and the
@@ -137,14 +192,22 @@ class CanopenBridge:
         self._bus = bus
         self._network = canopen.Network(bus)
         self._network.NOTIFIER_CYCLE = 0.05   # receive timeout: bounds how long stop() waits
-        self._network.listeners.append(_BusListener(self))
+        # Every frame passes the bridge's screening first (it forwards to the library).
+        self._network.listeners = [_BusListener(self)]
         self._lock = threading.RLock()
         self._changed = threading.Condition(self._lock)
+        self._stop_requested = threading.Event()
+        self._bringing_up = 0            # start() / recover() calls in progress
         self._links: dict[int, NodeLink] = {
             node.node_id: NodeLink(self._network, node, self.config.object_dictionaries[node.node_id],
                                    self.config.sdo_timeout, self._on_heartbeat, self._on_emcy,
-                                   self._on_tpdo)
+                                   self._on_tpdo, self._on_bad_tpdo, self._cancel_reason)
             for node in self.config.nodes}
+        # COB-ID -> (expected data length, None: never accepted; what it is)
+        self._frame_rules: dict[int, tuple[int | None, str]] = {0: (_NMT_LENGTH, "NMT command")}
+        for link in self._links.values():
+            for base, length, what in _SERVICE_LENGTHS:
+                self._frame_rules[base + link.node_id] = (length, f"{what} of {link.label}")
         self._drives: dict[str, WinchDrive] = {
             winch.name: WinchDrive(winch, self._links[winch.node_id],
                                    self._links[winch.drum_angle.node_id],
@@ -155,8 +218,15 @@ class CanopenBridge:
             for node_id in (winch.node_id, winch.drum_angle.node_id, winch.force.node_id):
                 if winch.name not in self._winches_of_node[node_id]:
                     self._winches_of_node[node_id].append(winch.name)
-        self._events: deque[DiagnosticEvent] = deque(maxlen=1000)
-        self._undrained: deque[DiagnosticEvent] = deque(maxlen=1000)
+        self._events: deque[DiagnosticEvent] = deque(maxlen=_EVENT_BUFFER)
+        self._undrained: deque[DiagnosticEvent] = deque(maxlen=_EVENT_BUFFER)
+        self._latched_reports: list[DiagnosticEvent] = []
+        self._undrained_latched: list[DiagnosticEvent] = []
+        self._repeats: dict[tuple, list] = {}   # key -> [reported at, repeats, event]
+        self._next_repeat_flush = -math.inf
+        self._rejected_frames = 0
+        self._implausible_samples = 0
+        self._limited_commands = 0
         self._diagnostics_callbacks: list[Callable[[DiagnosticEvent], None]] = []
         self._cycle_callbacks: list[Callable[[int], None]] = []
         self._phase = BridgePhase.IDLE
@@ -188,37 +258,51 @@ class CanopenBridge:
         """Bring every node up and every drive to OPERATION ENABLED (the ~/init service).
 
         Raises BringUpError naming the drive (or node) and the step that failed; the bridge is
-        then stopped, with every drive it had enabled shut down again.
+        then stopped, with every drive it had enabled shut down again. Raises BringUpCancelled
+        when stop() is called meanwhile (stop() then shuts down and returns once this has).
         """
         with self._lock:
             if self._phase in (BridgePhase.STARTING, BridgePhase.RUNNING, BridgePhase.HALTED):
                 raise BridgeStateError(f"start(): the bridge is already {self._phase.value}")
             self._phase = BridgePhase.STARTING
+            self._stop_requested.clear()
             self._reset_session()
+            self._bringing_up += 1
         try:
-            if self._network.notifier is None:
-                self._network.connect()
-            for link in self._links.values():
-                self._configure(link)
-            for drive in self._drives.values():
-                self._prepare_outputs(drive)
-            self._start_cycle_thread()
-            self._start_nodes(list(self._links.values()))
-            for drive in self._drives.values():
-                self._enable(drive)
-        except BaseException as error:
-            if isinstance(error, BringUpError):
-                self._report(DiagnosticLevel.ERROR, error.winch, str(error))
-            self._shutdown(reason="bring-up failed")
-            raise
-        with self._lock:
-            self._phase = BridgePhase.RUNNING
-            self._accepting = not self._latched_reason   # a fault during bring-up stays latched
-            self._supervising = True
-            self._report(DiagnosticLevel.OK, None,
-                         f"{len(self._drives)} drives OPERATION ENABLED, SYNC every "
-                         f"{self.config.sync_period * 1000:.1f} ms; holding safe pretension "
-                         "until commands arrive")
+            try:
+                if self._network.notifier is None:
+                    self._network.connect()
+                for link in self._links.values():
+                    self._configure(link)
+                for drive in self._drives.values():
+                    self._prepare_outputs(drive)
+                self._check_cancel()
+                self._start_cycle_thread()
+                self._start_nodes(list(self._links.values()))
+                for drive in self._drives.values():
+                    self._enable(drive)
+                with self._lock:
+                    self._check_cancel()     # under the lock: stop() cannot come in between
+                    self._phase = BridgePhase.RUNNING
+                    self._accepting = not self._latched_reason   # a bring-up fault stays latched
+                    self._supervising = True
+                    self._report(DiagnosticLevel.OK, None,
+                                 f"{len(self._drives)} drives OPERATION ENABLED, SYNC every "
+                                 f"{self.config.sync_period * 1000:.1f} ms; holding safe "
+                                 "pretension until commands arrive")
+            except BaseException as error:
+                if self._stop_requested.is_set():   # stop() shuts down once we are out
+                    if isinstance(error, BringUpCancelled):
+                        raise
+                    raise BringUpCancelled("stop() was called") from error
+                if isinstance(error, BringUpError):
+                    self._report(DiagnosticLevel.ERROR, error.winch, str(error))
+                self._shutdown(reason="bring-up failed")
+                raise
+        finally:
+            with self._lock:
+                self._bringing_up -= 1
+                self._changed.notify_all()
 
     def init(self) -> None:
         """The ~/init service: same as start()."""
@@ -280,7 +364,12 @@ class CanopenBridge:
             return BridgeStatus(phase=self._phase, following_commands=self._following,
                                 accepting_commands=self._accepting,
                                 safe_pretension_reason=reason, bus_error=self._bus_error,
-                                cycles=self._cycle_count, overruns=self._overruns)
+                                cycles=self._cycle_count, overruns=self._overruns,
+                                rejected_frames=self._rejected_frames,
+                                implausible_samples=self._implausible_samples,
+                                limited_commands=self._limited_commands,
+                                latched_faults=tuple(event.message
+                                                     for event in self._latched_reports))
 
     def halt(self) -> None:
         """The ~/halt service: every enabled drive to QUICK STOP ACTIVE (shaft held where it
@@ -317,7 +406,9 @@ class CanopenBridge:
         their NMT state, re-enable every drive; then hold safe pretension until fresh commands.
 
         Raises BridgeError while the bus still fails, BringUpError naming the drive and step
-        that did not recover.
+        that did not recover (step "check feedback" while a shaft or drum reading is still
+        implausible: stop() and start() to take it as the new reference), BringUpCancelled
+        when stop() is called meanwhile.
         """
         with self._lock:
             if self._phase not in (BridgePhase.RUNNING, BridgePhase.HALTED):
@@ -325,8 +416,27 @@ class CanopenBridge:
                                        "use start()")
             if self._bus_error:
                 raise BridgeError(f"recover(): the bus still fails ({self._bus_error})")
+            for drive in self._drives.values():
+                for signal, why in drive.implausible.items():
+                    error = BringUpError(drive.name, drive.link.node_id, "check feedback",
+                                         f"the {signal} is still implausible ({why}); stop() "
+                                         "and start() to take it as the new reference")
+                    self._report(DiagnosticLevel.ERROR, drive.name, str(error))
+                    raise error
+            self._bringing_up += 1
+        try:
+            self._recover()
+        finally:
+            with self._lock:
+                self._bringing_up -= 1
+                self._changed.notify_all()
+
+    def _recover(self) -> None:
+        with self._lock:
+            self._check_cancel()
             self._accepting = False
             self._latched_reason = ""
+            self._latched_reports.clear()
             for drive in self._drives.values():
                 drive.fault = ""
                 drive.fault_kinds.clear()
@@ -344,12 +454,17 @@ class CanopenBridge:
                 self._start_nodes(restart)
             for drive in self._drives.values():
                 self._enable(drive)
+        except BringUpCancelled:
+            raise
         except BringUpError as error:
+            if self._stop_requested.is_set():
+                raise BringUpCancelled("stop() was called") from error
             with self._lock:
                 self._latch(f"recovery failed: {error}")
             self._report(DiagnosticLevel.ERROR, error.winch, str(error))
             raise
         with self._lock:
+            self._check_cancel()
             if self._latched_reason:
                 raise BridgeError(f"recover(): a new fault arrived meanwhile: {self._latched_reason}")
             self._phase = BridgePhase.RUNNING
@@ -362,10 +477,22 @@ class CanopenBridge:
     def stop(self) -> None:
         """Shut every drive down (controlword shutdown -> READY TO SWITCH ON), stop the drives'
         watch on the bridge, NMT pre-operational, stop SYNC. Safe in any phase, any number of
-        times. The bus is the caller's: it is left open."""
+        times. The bus is the caller's: it is left open.
+
+        Called while start() or recover() runs in another thread, it wins: they give up before
+        their next step or wait (raising BringUpCancelled), this waits until they have (at
+        most one SDO or NMT step, bounded by the SDO and transition timeouts) and then shuts
+        down; when it returns, nothing of the bring-up runs on."""
         with self._lock:
             if self._phase in (BridgePhase.IDLE, BridgePhase.STOPPED):
                 return
+            self._stop_requested.set()
+            self._changed.notify_all()
+            limit = self.config.sdo_timeout + self.config.transition_timeout + 1.0
+            if not self.wait_until(lambda: self._bringing_up == 0, limit):
+                logger.warning("stop(): bring-up still busy after %.1f s; shutting down", limit)
+            if self._phase in (BridgePhase.IDLE, BridgePhase.STOPPED):
+                return   # a failed bring-up shut down already
         self._shutdown(reason="stopped")
 
     def add_diagnostics_callback(self, callback: Callable[[DiagnosticEvent], None]) -> None:
@@ -375,17 +502,30 @@ class CanopenBridge:
         self._diagnostics_callbacks.append(callback)
 
     def drain_diagnostics(self) -> list[DiagnosticEvent]:
-        """The events since the previous drain (at most the last 1000)."""
+        """The events since the previous drain (at most the last 1000), the first report of
+        every latched fault since then first (it survives any flood of other events)."""
         with self._lock:
-            events = list(self._undrained)
+            latched = list(self._undrained_latched)
+            kept = {id(event) for event in latched}
+            events = latched + [event for event in self._undrained if id(event) not in kept]
             self._undrained.clear()
+            self._undrained_latched.clear()
             return events
 
     @property
     def diagnostics(self) -> tuple[DiagnosticEvent, ...]:
-        """The last 1000 events."""
+        """The last 1000 events, after the first report of every latched fault that has
+        already left them."""
         with self._lock:
-            return tuple(self._events)
+            recent = {id(event) for event in self._events}
+            return tuple([event for event in self._latched_reports if id(event) not in recent]
+                         + list(self._events))
+
+    @property
+    def latched_faults(self) -> tuple[DiagnosticEvent, ...]:
+        """The first report of each fault latched since start() or recover(), oldest first."""
+        with self._lock:
+            return tuple(self._latched_reports)
 
     def add_cycle_callback(self, callback: Callable[[int], None]) -> None:
         """Call ``callback(cycle_index)`` in the cycle thread right after each SYNC is sent
@@ -419,6 +559,25 @@ class CanopenBridge:
         self._following = False
         self._bus_error = ""
         self._stop_cycle.clear()
+        self._latched_reports.clear()
+        self._rejected_frames = 0
+        self._implausible_samples = 0
+        self._limited_commands = 0
+
+    def _cancel_reason(self) -> str:
+        """Why a bring-up step must not start now ("" when it may)."""
+        return "stop() was called" if self._stop_requested.is_set() else ""
+
+    def _check_cancel(self) -> None:
+        reason = self._cancel_reason()
+        if reason:
+            raise BringUpCancelled(reason)
+
+    def _bring_up_wait(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """wait_until() for a bring-up step: gives up at once (BringUpCancelled) on stop()."""
+        reached = self.wait_until(lambda: predicate() or self._stop_requested.is_set(), timeout)
+        self._check_cancel()
+        return reached
 
     def _configure(self, link: NodeLink) -> None:
         """The SDO part of a node's bring-up; the cycle leaves its RPDO alone meanwhile."""
@@ -428,8 +587,12 @@ class CanopenBridge:
                 drive.outputs_ready = False
         for warning in link.configure(self.config, self.config.winches):
             self._report(DiagnosticLevel.WARN, link.config.drive_of, warning)
-        if drive is not None:
-            with self._lock:
+        with self._lock:
+            for cob_id, (length, what) in link.transmit_frame_lengths().items():
+                self._frame_rules[cob_id] = (length, what)
+            for cob_id, what in link.receive_cob_ids().items():
+                self._frame_rules[cob_id] = (None, f"{what}, sent by this bridge only")
+            if drive is not None:
                 drive.outputs_ready = True
 
     def _prepare_outputs(self, drive: WinchDrive) -> None:
@@ -446,6 +609,8 @@ class CanopenBridge:
         }
         with self._lock:
             drive.target_counts = int(counts)
+            drive.shaft_reference = int(counts)
+            drive.shaft_reference_time = time.monotonic()
             drive.controlword = holding.get(state, cia402.CW_DISABLE_VOLTAGE)
 
     def _start_nodes(self, links: list[NodeLink]) -> None:
@@ -457,7 +622,7 @@ class CanopenBridge:
                 link.heartbeat_state = None
             link.send_nmt("OPERATIONAL")
         timeout = self.config.transition_timeout + 2.0 * self.config.heartbeat_period
-        self.wait_until(lambda: all(link.heartbeat_state == NMT_OPERATIONAL
+        self._bring_up_wait(lambda: all(link.heartbeat_state == NMT_OPERATIONAL
                                     and (link.heartbeat_time or 0.0) >= started
                                     for link in links), timeout)
         for link in links:
@@ -476,8 +641,8 @@ class CanopenBridge:
                      "force")):
                 if link in links:
                     wanted.append((link, key, what))
-        self.wait_until(lambda: all(key in link.values for link, key, _ in wanted),
-                        self.config.transition_timeout)
+        self._bring_up_wait(lambda: all(key in link.values for link, key, _ in wanted),
+                            self.config.transition_timeout)
         for link, key, what in wanted:
             if key not in link.values:
                 raise BringUpError(link.config.drive_of, link.node_id, "first TPDO",
@@ -492,8 +657,8 @@ class CanopenBridge:
             drive.supervised = False
             asked = time.monotonic()
         # Decide from a statusword sent after this call, never from an old TPDO.
-        if not self.wait_until(lambda: drive.link.value_time.get(statusword_key, -math.inf)
-                               > asked, timeout):
+        if not self._bring_up_wait(lambda: drive.link.value_time.get(statusword_key, -math.inf)
+                                   > asked, timeout):
             raise BringUpError(drive.name, drive.link.node_id, "read statusword",
                                f"no TPDO with the statusword within {timeout} s")
         for _ in range(_MAX_TRANSITIONS):
@@ -518,9 +683,9 @@ class CanopenBridge:
                 drive.controlword = transition.controlword
             target = transition.target
             # Done when the target is reached; given up early when the drive faults on the way.
-            self.wait_until(lambda: drive.cia402_state is target
-                            or (drive.cia402_state.is_fault and not state.is_fault
-                                and not target.is_fault), timeout)
+            self._bring_up_wait(lambda: drive.cia402_state is target
+                                or (drive.cia402_state.is_fault and not state.is_fault
+                                    and not target.is_fault), timeout)
             reached = drive.cia402_state
             if reached is not target:
                 emcy = drive.link.last_emcy
@@ -536,8 +701,8 @@ class CanopenBridge:
     def _wait_cycles(self, cycles: int) -> None:
         with self._lock:
             target = self._cycle_count + cycles
-        self.wait_until(lambda: self._cycle_count >= target,
-                        cycles * self.config.sync_period * 20.0 + 0.5)
+        self._bring_up_wait(lambda: self._cycle_count >= target,
+                            cycles * self.config.sync_period * 20.0 + 0.5)
 
     # ================================================================ shutdown
     def _shutdown(self, reason: str) -> None:
@@ -565,8 +730,9 @@ class CanopenBridge:
                 break
             try:
                 if 0x1016 in link.dictionary and self.config.drive_heartbeat_timeout > 0.0:
-                    link.sdo_write(0x1016, 1, 0, "consumer heartbeat time off")
-                link.send_nmt("PRE-OPERATIONAL")
+                    link.sdo_write(0x1016, 1, 0, "consumer heartbeat time off",
+                                   cancellable=False)
+                link.send_nmt("PRE-OPERATIONAL", cancellable=False)
             except BringUpError as error:
                 self._report(DiagnosticLevel.WARN, link.config.drive_of, f"shutdown: {error}")
         self._stop_cycle.set()
@@ -581,6 +747,7 @@ class CanopenBridge:
         with self._lock:
             self._phase = BridgePhase.STOPPED
             self._following = False
+            self._flush_repeats(time.monotonic(), everything=True)
             self._report(DiagnosticLevel.OK if reason == "stopped" else DiagnosticLevel.WARN,
                          None, f"bridge {reason}: SYNC stopped")
 
@@ -623,16 +790,22 @@ class CanopenBridge:
             if self._supervising:
                 self._supervise(now)
             following = self._update_following(now)
-            sending = []
+            sending: list[tuple[int, bytes]] = []
             for drive in self._drives.values():
                 self._compute_output(drive, following)
-                if drive.write_outputs():
-                    sending.append(drive.receive_pdo)
+                try:
+                    frame = drive.output_frame()
+                except RuntimeError as error:
+                    self._internal_error(error)
+                    continue
+                if frame is not None:
+                    sending.append(frame)
+            self._flush_repeats(now)
             index = self._cycle_count
             heartbeat_due = heartbeat_every and index % heartbeat_every == 0
         try:
-            for pdo_map in sending:
-                pdo_map.transmit()
+            for cob_id, data in sending:
+                self._network.send_message(cob_id, data)
             self._network.sync.transmit()
             if heartbeat_due:
                 self._network.send_message(0x700 + self.config.master_node_id, [NMT_OPERATIONAL])
@@ -675,30 +848,46 @@ class CanopenBridge:
         for drive in self._drives.values():
             if (drive.command_time is None or drive.command_time <= self._input_fault_time
                     or now - drive.command_time > self.config.command_timeout
-                    or not drive.enabled):
+                    or not drive.enabled or not math.isfinite(drive.drum_reference)):
                 return False
         return True
 
     def _compute_output(self, drive: WinchDrive, following: bool) -> None:
-        state = drive.cia402_state
-        if state is not cia402.Cia402State.OPERATION_ENABLED:
-            if drive.position_counts is not None:
-                drive.target_counts = int(drive.position_counts)   # resume from where it is
-            return
-        if drive.target_counts is None:
-            drive.target_counts = int(drive.position_counts or 0)
+        """This cycle's target of one drive, bounded whatever the feedback says (module
+        docstring): the desired target is clamped into the force window at the last plausible
+        drum angle (J-3 eq. (5), static term), and the target moves towards it from the last
+        target sent by at most one rate-limited step."""
+        last = drive.target_counts
+        if last is None:
+            return   # nothing is sent before the drive's position was read (_prepare_outputs)
         config = drive.config
-        if following:
-            drive.target_counts = config.counts_from_shaft_angle(drive.command_angle)
-            return
-        current = config.shaft_angle_from_counts(drive.target_counts)
-        drum = drive.drum_angle
-        if math.isfinite(drum) and drive.drum_age(time.monotonic()) <= self.config.feedback_timeout:
-            drive.safe_angle = config.safe_shaft_angle(drum)
-        desired = drive.safe_angle if math.isfinite(drive.safe_angle) else current
-        step = self.config.safe_ramp_speed * self.config.sync_period
-        drive.target_counts = config.counts_from_shaft_angle(
-            current + min(step, max(-step, desired - current)))
+        period = self.config.sync_period
+        drum = drive.drum_reference
+        window = config.target_window_counts(drum) if math.isfinite(drum) else None
+        step = config.counts_step(config.max_speed, period)
+        if drive.cia402_state is not cia402.Cia402State.OPERATION_ENABLED:
+            # Resume from where the drive is (bumpless enable), as far as it plausibly is; a
+            # drive the bridge had enabled may still act on the target: keep it in the window.
+            desired = drive.shaft_reference if drive.shaft_reference is not None else last
+            if drive.supervised and window is not None:
+                desired = min(max(desired, window[0]), window[1])
+        elif window is None:
+            desired = last            # no plausible drum angle yet: hold
+        elif following:
+            desired = config.counts_from_shaft_angle(drive.command_angle)
+            clamped = min(max(desired, window[0]), window[1])
+            if clamped != desired or abs(clamped - last) > step:
+                self._limited_commands += 1
+                self._report(DiagnosticLevel.WARN, drive.name,
+                             f"command of {drive.name} limited: its target moves at most "
+                             f"{config.max_speed:g} rad/s and stays in the force window "
+                             f"[{config.force_min:g}, {config.force_max:g}] N at the drum angle")
+            desired = clamped
+        else:
+            desired = min(max(config.counts_from_shaft_angle(config.safe_shaft_angle(drum)),
+                              window[0]), window[1])
+            step = config.counts_step(self.config.safe_ramp_speed, period)
+        drive.target_counts = last + min(step, max(-step, desired - last))
 
     # ================================================================ supervision
     def _supervise(self, now: float) -> None:
@@ -733,7 +922,10 @@ class CanopenBridge:
         drive.fault_kinds.add(kind)
         if not drive.fault:
             drive.fault = message
-        self._report(DiagnosticLevel.ERROR, winch, message, code)
+        event = self._report(DiagnosticLevel.ERROR, winch, message, code, repeatable=False)
+        if len(self._latched_reports) < _MAX_LATCHED_REPORTS:
+            self._latched_reports.append(event)
+            self._undrained_latched.append(event)
         self._latch(f"{winch}: {message}")
 
     def _stop_following(self) -> None:
@@ -750,7 +942,7 @@ class CanopenBridge:
         self._latched_reason = reason
         targets = []
         for drive in self._drives.values():
-            drum = drive.drum_angle
+            drum = drive.drum_reference
             if math.isfinite(drum):
                 targets.append(f"{drive.name} -> {drive.config.safe_shaft_angle(drum):.4f} rad")
         self._report(DiagnosticLevel.WARN, None,
@@ -832,8 +1024,10 @@ class CanopenBridge:
                                 error.code)
             self._changed.notify_all()
 
-    def _on_tpdo(self, link: NodeLink, pdo_map: PdoMap) -> None:
+    def _on_tpdo(self, link: NodeLink, pdo_map: PdoMap, keys: frozenset, now: float) -> None:
         with self._lock:
+            for name in self._winches_of_node[link.node_id]:
+                self._check_plausible(self._drives[name], link, keys, now)
             name = link.config.drive_of
             drive = self._drives[name] if name is not None else None
             if drive is not None and self._supervising and drive.supervised:
@@ -849,11 +1043,131 @@ class CanopenBridge:
                                                 f" (statusword 0x{drive.statusword:04X})")
             self._changed.notify_all()
 
+    def _check_plausible(self, drive: WinchDrive, link: NodeLink, keys: frozenset,
+                         now: float) -> None:
+        """Shaft position and drum angle of one TPDO against the last plausible ones: none
+        may have moved further than max_speed allows since (at least one SYNC period, at most
+        the feedback timeout). All plausible: they become the reference; else the reference
+        stays, the fault is latched (module docstring)."""
+        config = drive.config
+        # (signal, value, reference, reference time, resolution, rad per unit, unit -> rad)
+        samples = []
+        if link is drive.link and (cia402.POSITION_ACTUAL, 0) in keys:
+            samples.append(("shaft angle", drive.position_counts, drive.shaft_reference,
+                            drive.shaft_reference_time, 2, abs(config.position_scale),
+                            config.shaft_angle_from_counts))
+        source = config.drum_angle
+        if link is drive.drum_link and (source.index, source.subindex) in keys:
+            raw = drive.drum_link.values.get((source.index, source.subindex))
+            samples.append(("drum angle", source.to_si(raw), drive.drum_reference,
+                            drive.drum_reference_time, 2.0 * abs(source.scale), 1.0, float))
+        refused = {}
+        for signal, value, reference, since, resolution, scale, to_rad in samples:
+            if reference is None or not math.isfinite(reference):
+                continue   # the first sample is the reference
+            elapsed = min(max(now - since, self.config.sync_period), self.config.feedback_timeout)
+            reach = config.max_speed * elapsed / scale + resolution
+            if not math.isfinite(value) or abs(value - reference) > reach:
+                refused[signal] = (f"{to_rad(value):.6g} rad, {abs(value - reference) * scale:.4g}"
+                                   f" rad from the last plausible {to_rad(reference):.6g} rad, "
+                                   f"more than {config.max_speed:g} rad/s allows in "
+                                   f"{elapsed * 1e3:.1f} ms")
+        if not refused:
+            for signal, value, *_rest in samples:
+                if signal == "shaft angle":
+                    drive.shaft_reference, drive.shaft_reference_time = int(value), now
+                else:
+                    drive.drum_reference, drive.drum_reference_time = float(value), now
+                drive.implausible.pop(signal, None)
+            return
+        self._implausible_samples += 1
+        drive.implausible.update(refused)
+        for signal, why in refused.items():
+            self._report(DiagnosticLevel.WARN, drive.name,
+                         f"implausible {signal} of {drive.name} refused (faster than "
+                         f"{config.max_speed:g} rad/s)")
+            if self._phase in (BridgePhase.STARTING, BridgePhase.RUNNING, BridgePhase.HALTED):
+                self._fault(drive.name, f"implausible {signal}",
+                            f"feedback fault: implausible {signal} {why} ({link.label})")
+
+    def _screen(self, msg: can.Message) -> bool:
+        """Whether a received frame may reach the CANopen library: the data length its COB-ID
+        carries, and not a COB-ID that only this bridge sends. Rejections are counted."""
+        rule = self._frame_rules.get(msg.arbitration_id)
+        if rule is None:
+            return True
+        length, what = rule
+        if length is not None and msg.dlc == length and len(msg.data) == length:
+            return True
+        with self._lock:
+            self._rejected_frames += 1
+            if length is None:
+                problem = f"frame received on COB-ID 0x{msg.arbitration_id:03X} ({what})"
+            else:
+                problem = (f"{len(msg.data)}-byte frame on COB-ID 0x{msg.arbitration_id:03X} "
+                           f"({what}: {length} bytes)")
+            self._report(DiagnosticLevel.WARN, None, f"rejected {problem}")
+        return False
+
+    def _frame_failed(self, msg: can.Message, error: Exception) -> None:
+        with self._lock:
+            self._rejected_frames += 1
+            self._report(DiagnosticLevel.WARN, None,
+                         f"frame on COB-ID 0x{msg.arbitration_id:03X} not handled: "
+                         f"{type(error).__name__}: {error}")
+
+    def _on_bad_tpdo(self, link: NodeLink, pdo_map: PdoMap, error: Exception) -> None:
+        with self._lock:
+            self._rejected_frames += 1
+            self._report(DiagnosticLevel.WARN, link.config.drive_of,
+                         f"rejected TPDO 0x{pdo_map.cob_id:03X} of {link.label}: does not "
+                         f"decode ({type(error).__name__})")
+
     # ================================================================ reporting
     def _report(self, level: DiagnosticLevel, winch: str | None, message: str,
-                code: int | None = None) -> None:
-        event = DiagnosticEvent(level=level, winch=winch, message=message, stamp=time.time(),
-                                code=code)
+                code: int | None = None, *, repeatable: bool = True,
+                count: int = 1) -> DiagnosticEvent:
+        """Report one event; an identical one reported within _REPEAT_WINDOW is only counted
+        (reported later by _flush_repeats). The event (or the one it repeats) is returned."""
+        now = time.monotonic()
+        with self._lock:
+            key = (level, winch, message, code)
+            if repeatable:
+                seen = self._repeats.get(key)
+                if seen is not None and now - seen[0] < _REPEAT_WINDOW:
+                    seen[1] += 1
+                    return seen[2]
+            event = DiagnosticEvent(level=level, winch=winch, message=message,
+                                    stamp=time.time(), code=code, count=count)
+            if repeatable:
+                if len(self._repeats) >= _MAX_REPEAT_KEYS:
+                    self._flush_repeats(now, everything=True)
+                self._repeats[key] = [now, 0, event]
+            self._publish(event)
+            return event
+
+    def _flush_repeats(self, now: float, everything: bool = False) -> None:
+        """Report the repeats of every event whose window is over, once, with their number
+        (looked at every tenth of the window)."""
+        with self._lock:
+            if not everything and now < self._next_repeat_flush:
+                return
+            self._next_repeat_flush = now + 0.1 * _REPEAT_WINDOW
+            for key, (since, repeats, event) in list(self._repeats.items()):
+                if not everything and now - since < _REPEAT_WINDOW:
+                    continue
+                del self._repeats[key]
+                if repeats:
+                    summary = DiagnosticEvent(
+                        level=event.level, winch=event.winch,
+                        message=f"{key[2]} (repeated {repeats} times in {now - since:.1f} s)",
+                        stamp=time.time(), code=event.code, count=repeats)
+                    if not everything:   # its next repeats are counted from the summary on
+                        self._repeats[key] = [now, 0, summary]
+                    self._publish(summary)
+
+    def _publish(self, event: DiagnosticEvent) -> None:
+        level, winch, message = event.level, event.winch, event.message
         with self._lock:
             self._events.append(event)
             self._undrained.append(event)

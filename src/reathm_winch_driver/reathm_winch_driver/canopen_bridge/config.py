@@ -14,6 +14,8 @@ Keys (all below ``can.``; defaults in brackets)::
     can.command_timeout [0.1]          s, a command older than this is stale -> safe pretension
     can.sdo_timeout [0.3]              s, per SDO request
     can.safe_ramp_speed [5.0]          rad/s, shaft slew rate towards safe pretension
+                                       (at most the winch's max_speed)
+    can.max_speed [20.0]               rad/s, bus-wide default of can.<winch>.max_speed
     can.eds_dir ['']                   base directory of relative EDS paths
     can.winches                        list of winch names on this bus
     can.<winch>.node_id                CANopen node id of the winch's CiA 402 drive
@@ -24,9 +26,21 @@ Keys (all below ``can.``; defaults in brackets)::
     can.<winch>.drum_angle.{node_id [drive], eds [drive's], index, subindex [0],
                             scale, offset [0.0]}         rad = raw * scale + offset
     can.<winch>.force.{node_id, eds, index, subindex, scale, offset}   N = raw * scale + offset
-    can.<winch>.safe_pretension    [rig.safe_pretension]          N
+    can.<winch>.safe_pretension    [rig.safe_pretension]          N, strictly inside
+                                   (f_min, f_max)
     can.<winch>.spring_stiffness   [rig.<winch>.spring_stiffness] N/rad, k_theta_r (J-3 eq. 5)
     can.<winch>.spring_offset      [rig.<winch>.spring_offset, 0] rad, theta_0 (J-3 eq. 7)
+    can.<winch>.max_speed [can.max_speed]  rad/s, in (0, 2000]: the fastest the shaft or the
+                                   drum can turn. A target moves at most max_speed x
+                                   sync_period per cycle; a shaft or drum reading further than
+                                   that from the last plausible one is a feedback fault.
+    rig.force_min, rig.force_max   N, f_min and f_max (one value, or one per rig.cable_names);
+                                   the rig's own parsing (reathm_common.rig) when the rig file
+                                   is loaded (rig.name present)
+
+Every target shaft angle the bridge sends stays inside the force window of its winch: the
+static term of J-3 eq. (5), f = k_theta_r (theta_s - theta_w - theta_0), within [f_min, f_max]
+at the last plausible drum angle theta_w (:meth:`WinchConfig.target_window_counts`).
 
 Every EDS is loaded and every configured object is checked against it here, so that a wrong
 path or an unknown object fails at construction with the key, the node and the object named.
@@ -34,6 +48,7 @@ path or an unknown object fails at construction with the key, the node and the o
 from __future__ import annotations
 
 import importlib.util
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,11 +61,13 @@ from canopen.objectdictionary import ODArray, ODRecord, ODVariable, ObjectDictio
 from reathm_common.params import (
     ParameterError,
     get_float,
+    get_float_array,
     get_int,
     get_positive_float,
     get_str,
     get_str_array,
 )
+from reathm_common.rig import rig_from_params
 
 from . import cia402
 
@@ -60,15 +77,19 @@ __all__ = [
     "NodeConfig",
     "BridgeConfig",
     "bridge_config_from_params",
+    "rig_force_bounds",
     "resolve_eds_path",
     "load_object_dictionary",
     "plan_transmit_pdos",
     "transmit_objects",
     "find_variable",
     "MAX_PDO_BITS",
+    "MAX_SPEED_LIMIT",
 ]
 
 MAX_PDO_BITS = 64
+#: rad/s, the highest can.<winch>.max_speed accepted (about 19,000 rpm).
+MAX_SPEED_LIMIT = 2000.0
 
 # Objects a drive's EDS must have for cyclic synchronous position mode over PDOs.
 _REQUIRED_DRIVE_OBJECTS = {
@@ -82,6 +103,17 @@ _REQUIRED_DRIVE_OBJECTS = {
     cia402.STATUSWORD: "statusword",
     cia402.MODES_OF_OPERATION: "modes of operation",
     cia402.POSITION_ACTUAL: "position actual value",
+    cia402.TARGET_POSITION: "target position",
+}
+
+
+#: Objects of a drive the bridge itself writes or decodes as CiA 402 state: a drum-angle or
+#: force source pointed at one of them would read a command word or a mode as a measurement.
+_DRIVE_CONTROL_OBJECTS = {
+    cia402.CONTROLWORD: "controlword",
+    cia402.STATUSWORD: "statusword",
+    cia402.MODES_OF_OPERATION: "modes of operation",
+    cia402.MODES_OF_OPERATION_DISPLAY: "modes of operation display",
     cia402.TARGET_POSITION: "target position",
 }
 
@@ -120,6 +152,9 @@ class WinchConfig:
     safe_pretension: float    # N
     spring_stiffness: float   # k_theta_r, N/rad
     spring_offset: float      # theta_0, rad
+    force_min: float          # f_min, N
+    force_max: float          # f_max, N
+    max_speed: float          # rad/s, fastest shaft or drum motion
 
     def safe_shaft_angle(self, drum_angle: float) -> float:
         """Shaft angle that holds the safe pretension at the given drum angle.
@@ -127,7 +162,27 @@ class WinchConfig:
         J-3 eq. (7), theta_c = theta_w + f_c / k_theta_r + theta_0, with f_c the safe pretension:
         the clockspring deflection that gives that force by the static term of J-3 eq. (5).
         """
-        return drum_angle + self.safe_pretension / self.spring_stiffness + self.spring_offset
+        return self.shaft_angle_for_force(self.safe_pretension, drum_angle)
+
+    def shaft_angle_for_force(self, force: float, drum_angle: float) -> float:
+        """J-3 eq. (7): theta_s = theta_w + f / k_theta_r + theta_0."""
+        return drum_angle + force / self.spring_stiffness + self.spring_offset
+
+    def spring_force(self, shaft_angle: float, drum_angle: float) -> float:
+        """Static clockspring term of J-3 eq. (5): k_theta_r (theta_s - theta_w - theta_0), N."""
+        return self.spring_stiffness * (shaft_angle - drum_angle - self.spring_offset)
+
+    def target_window_counts(self, drum_angle: float) -> tuple[int, int]:
+        """The target positions (counts of 0x607A, lowest first) whose spring force at this
+        drum angle lies in [f_min, f_max] (J-3 eq. (5), static term), rounded inwards."""
+        ends = [(self.shaft_angle_for_force(force, drum_angle) - self.position_offset)
+                / self.position_scale for force in (self.force_min, self.force_max)]
+        low, high = min(ends), max(ends)
+        return math.ceil(low - 1e-9), math.floor(high + 1e-9)
+
+    def counts_step(self, speed: float, period: float) -> int:
+        """Counts a target may move in one period at ``speed`` (at least one count)."""
+        return max(1, int(math.floor(speed * period / abs(self.position_scale))))
 
     def counts_from_shaft_angle(self, shaft_angle: float) -> int:
         return int(round((shaft_angle - self.position_offset) / self.position_scale))
@@ -249,8 +304,12 @@ def _object_source(params: Mapping[str, Any], prefix: str, winch: str, drive_nod
     path = node_eds[node_id][0]
     index = get_int(params, f"{prefix}.index", minimum=0x1000, maximum=0xFFFF)
     subindex = get_int(params, f"{prefix}.subindex", 0, minimum=0, maximum=0xFF)
-    variable = find_variable(dictionary, index, subindex)
     where = f"object 0x{index:04X}:{subindex:02X} of node {node_id} ({winch})"
+    if node_id == drive_node_id and index in _DRIVE_CONTROL_OBJECTS:
+        raise ParameterError(f"{prefix}.index", f"{where} is the drive's "
+                                                f"{_DRIVE_CONTROL_OBJECTS[index]}, not a "
+                                                f"measurement")
+    variable = find_variable(dictionary, index, subindex)
     if variable is None:
         key = f"{prefix}.index" if index not in dictionary else f"{prefix}.subindex"
         raise ParameterError(key, f"{where} is not in the EDS {path}")
@@ -267,6 +326,55 @@ def _object_source(params: Mapping[str, Any], prefix: str, winch: str, drive_nod
     return ObjectSource(key=prefix, node_id=node_id, index=index, subindex=subindex, scale=scale,
                         offset=get_float(params, f"{prefix}.offset", 0.0),
                         bit_length=len(variable))
+
+
+def rig_force_bounds(params: Mapping[str, Any], names: list[str] | tuple[str, ...]
+                     ) -> dict[str, tuple[float, float]]:
+    """(f_min, f_max) of each winch, N, from ``rig.force_min`` and ``rig.force_max``.
+
+    With the rig file loaded (``rig.name`` present) the rig's own parsing reads and checks
+    them (:func:`reathm_common.rig.rig_from_params`); otherwise each is one number or one per
+    ``rig.cable_names``. Either way 0 < f_min < f_max, and every winch must be a rig cable
+    when the bounds are given per cable.
+    """
+    if "rig.name" in params:
+        rig = rig_from_params(params)
+        bounds = {}
+        for name in names:
+            if name not in rig.cable_names:
+                raise ParameterError("can.winches", f"winch '{name}' is not a cable of rig "
+                                                    f"'{rig.name}' (has {list(rig.cable_names)})")
+            index = rig.cable_names.index(name)
+            bounds[name] = (float(rig.force_min[index]), float(rig.force_max[index]))
+        return bounds
+    per_key: dict[str, dict[str, float]] = {}
+    for key in ("rig.force_min", "rig.force_max"):
+        if key not in params:
+            raise ParameterError(key, "missing: every target the bridge sends is bounded by the "
+                                      "rig's force range (load the rig file)")
+        value = params[key]
+        if isinstance(value, (list, tuple)):
+            cables = get_str_array(params, "rig.cable_names", min_length=1)
+            values = get_float_array(params, key, length=len(cables))
+            for name in names:
+                if name not in cables:
+                    raise ParameterError(key, f"is given per cable, and winch '{name}' is not "
+                                              f"in rig.cable_names {list(cables)}")
+            per_key[key] = {name: values[cables.index(name)] for name in names}
+        else:
+            single = get_float(params, key)
+            per_key[key] = {name: single for name in names}
+    bounds = {}
+    for name in names:
+        force_min, force_max = per_key["rig.force_min"][name], per_key["rig.force_max"][name]
+        if force_min <= 0.0:
+            raise ParameterError("rig.force_min", f"must be > 0 (a cable can only pull), "
+                                                  f"got {force_min:g} N for {name}")
+        if force_max <= force_min:
+            raise ParameterError("rig.force_max", f"must exceed rig.force_min, got "
+                                                  f"{force_max:g} <= {force_min:g} N for {name}")
+        bounds[name] = (force_min, force_max)
+    return bounds
 
 
 def _first_present(params: Mapping[str, Any], keys: list[str]) -> str:
@@ -333,7 +441,9 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
         raise ParameterError("can.eds_dir", f"expected a directory path, got {eds_dir!r}")
     master_node_id = get_int(params, "can.master_node_id", 127, minimum=1, maximum=127)
 
+    safe_ramp_speed = get_positive_float(params, "can.safe_ramp_speed", 5.0)
     names = get_str_array(params, "can.winches", min_length=1)
+    force_bounds = rig_force_bounds(params, names)
     dictionaries: dict[int, ObjectDictionary] = {}
     node_eds: dict[int, tuple[Path, str]] = {}
     drive_nodes: dict[int, str] = {}
@@ -371,13 +481,42 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
         stiffness_key = _first_present(params, [f"{prefix}.spring_stiffness",
                                                 f"rig.{name}.spring_stiffness"])
         offset_key = _first_present(params, [f"{prefix}.spring_offset", f"rig.{name}.spring_offset"])
+        force_min, force_max = force_bounds[name]
+        safe_pretension = get_positive_float(params, pretension_key)
+        if not force_min < safe_pretension < force_max:
+            raise ParameterError(pretension_key,
+                                 f"{safe_pretension:g} N must lie strictly inside (f_min, f_max) "
+                                 f"= ({force_min:g}, {force_max:g}) N of {name} (rig.force_min, "
+                                 "rig.force_max): safe pretension is held inside the bounds")
+        spring_stiffness = get_positive_float(params, stiffness_key)
+        speed_key = _first_present(params, [f"{prefix}.max_speed", "can.max_speed"])
+        max_speed = get_float(params, speed_key, 20.0, minimum=0.0, maximum=MAX_SPEED_LIMIT)
+        if max_speed <= 0.0:
+            raise ParameterError(speed_key, f"must be > 0 rad/s, got {max_speed}")
+        if max_speed * sync_period < abs(position_scale):
+            raise ParameterError(speed_key, f"{max_speed} rad/s moves less than one count "
+                                            f"({abs(position_scale):g} rad) per SYNC period")
+        if safe_ramp_speed > max_speed:
+            raise ParameterError("can.safe_ramp_speed",
+                                 f"{safe_ramp_speed} rad/s exceeds {speed_key} = {max_speed} "
+                                 "rad/s, the fastest the drive moves")
+        if safe_ramp_speed * sync_period < abs(position_scale):
+            raise ParameterError("can.safe_ramp_speed",
+                                 f"{safe_ramp_speed} rad/s moves less than one count of {name} "
+                                 f"({abs(position_scale):g} rad) per SYNC period")
+        window = (force_max - force_min) / spring_stiffness
+        if window < 4.0 * abs(position_scale):
+            raise ParameterError(f"{prefix}.position_scale",
+                                 f"{abs(position_scale):g} rad per count is too coarse for the "
+                                 f"force window of {window:g} rad ((f_max - f_min) / k_theta_r)")
         winches.append(WinchConfig(
             name=name, node_id=node_id, eds_path=eds_path, position_scale=position_scale,
             position_offset=get_float(params, f"{prefix}.position_offset", 0.0),
             drum_angle=drum, force=force,
-            safe_pretension=get_positive_float(params, pretension_key),
-            spring_stiffness=get_positive_float(params, stiffness_key),
-            spring_offset=get_float(params, offset_key, 0.0)))
+            safe_pretension=safe_pretension,
+            spring_stiffness=spring_stiffness,
+            spring_offset=get_float(params, offset_key, 0.0),
+            force_min=force_min, force_max=force_max, max_speed=max_speed))
     for node_id, (_, key) in node_eds.items():
         if node_id == master_node_id:
             raise ParameterError("can.master_node_id",
@@ -405,7 +544,7 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
         feedback_timeout=feedback_timeout,
         command_timeout=command_timeout,
         sdo_timeout=get_positive_float(params, "can.sdo_timeout", 0.3),
-        safe_ramp_speed=get_positive_float(params, "can.safe_ramp_speed", 5.0),
+        safe_ramp_speed=safe_ramp_speed,
         winches=tuple(winches),
         nodes=nodes,
         object_dictionaries=dict(dictionaries),

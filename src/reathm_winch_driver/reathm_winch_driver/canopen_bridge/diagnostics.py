@@ -21,7 +21,9 @@ class DiagnosticEvent:
     """Something the bridge reports: a fault, a lost heartbeat, an EMCY, a recovery.
 
     ``winch`` is None for what concerns the bus or every winch; ``stamp`` is wall-clock time
-    (time.time()), ``code`` the EMCY or SDO abort code when there is one.
+    (time.time()), ``code`` the EMCY or SDO abort code when there is one. ``count`` > 1: the
+    same event (level, winch, message, code) happened that many times since it was last
+    reported (repeats are reported once with their count, see CanopenBridge).
     """
 
     level: DiagnosticLevel
@@ -29,3 +31,4 @@ class DiagnosticEvent:
     message: str
     stamp: float
     code: int | None = None
+    count: int = 1

@@ -25,7 +25,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from . import cia402
 from .config import BridgeConfig, NodeConfig, WinchConfig, plan_transmit_pdos, transmit_objects
-from .errors import BringUpError
+from .errors import BringUpCancelled, BringUpError
 
 __all__ = ["WinchDriveState", "NodeLink", "WinchDrive", "NMT_OPERATIONAL"]
 
@@ -48,6 +48,10 @@ class WinchDriveState:
     safe_pretension: bool       # True while held at safe pretension instead of the command
     target_shaft_angle: float   # rad, what the bridge sends in 0x607A
     stamp: float                # python-can timestamp of the last TPDO with statusword/position
+    #: rad, the last plausible drum angle: the one the bounds of the target refer to
+    reference_drum_angle: float = math.nan
+    #: N, spring force the target asks for at that drum angle (J-3 eq. (5), static term)
+    commanded_force: float = math.nan
 
     @property
     def faulted(self) -> bool:
@@ -69,7 +73,9 @@ class NodeLink:
                  sdo_timeout: float,
                  on_heartbeat: Callable[[NodeLink, int], None],
                  on_emcy: Callable[[NodeLink, EmcyError], None],
-                 on_tpdo: Callable[[NodeLink, PdoMap], None]):
+                 on_tpdo: Callable[[NodeLink, PdoMap, frozenset, float], None],
+                 on_bad_tpdo: Callable[[NodeLink, PdoMap, Exception], None],
+                 cancelled: Callable[[], str] = lambda: ""):
         self.config = config
         self.node_id = config.node_id
         self.dictionary = dictionary
@@ -79,6 +85,9 @@ class NodeLink:
         self._on_heartbeat = on_heartbeat
         self._on_emcy = on_emcy
         self._on_tpdo = on_tpdo
+        self._on_bad_tpdo = on_bad_tpdo
+        #: A bring-up step is not started while this returns a reason (stop() was called).
+        self.cancelled = cancelled
         self.node.nmt.add_heartbeat_callback(self._heartbeat_received)
         self.node.emcy.add_callback(self._emcy_received)
         for pdo_map in self.node.tpdo.map.values():
@@ -127,18 +136,40 @@ class NodeLink:
         self.last_emcy = error
         self._on_emcy(self, error)
 
+    def transmit_frame_lengths(self) -> dict[int, tuple[int, str]]:
+        """COB-ID -> (data length in bytes, name) of every enabled TPDO of the node."""
+        lengths = {}
+        for number, pdo_map in self.node.tpdo.map.items():
+            if pdo_map.enabled and pdo_map.cob_id:
+                bits = sum(var.length for var in pdo_map.map)
+                lengths[pdo_map.cob_id] = ((bits + 7) // 8, f"TPDO {number} of {self.label}")
+        return lengths
+
+    def receive_cob_ids(self) -> dict[int, str]:
+        """COB-ID -> name of every enabled RPDO of the node (frames only the bridge sends)."""
+        return {pdo_map.cob_id: f"RPDO {number} of {self.label}"
+                for number, pdo_map in self.node.rpdo.map.items()
+                if pdo_map.enabled and pdo_map.cob_id}
+
     def _tpdo_received(self, pdo_map: PdoMap) -> None:
+        """A TPDO of the mapped length (the bridge screens lengths before the library)."""
         now = time.monotonic()
-        for var in pdo_map.map:
-            if var.length:
-                key = (var.index, var.subindex)
-                self.values[key] = var.raw
-                self.value_time[key] = now
-                self.value_stamp[key] = pdo_map.timestamp or 0.0
-        self._on_tpdo(self, pdo_map)
+        try:
+            decoded = {(var.index, var.subindex): var.raw for var in pdo_map.map if var.length}
+        except Exception as error:   # struct / value errors: a frame that does not decode
+            self._on_bad_tpdo(self, pdo_map, error)
+            return
+        for key, raw in decoded.items():
+            self.values[key] = raw
+            self.value_time[key] = now
+            self.value_stamp[key] = pdo_map.timestamp or 0.0
+        self._on_tpdo(self, pdo_map, frozenset(decoded), now)
 
     # ---------------------------------------------------------------- bring-up steps
-    def _step(self, step: str, action: Callable[[], Any]) -> Any:
+    def _step(self, step: str, action: Callable[[], Any], cancellable: bool = True) -> Any:
+        reason = self.cancelled() if cancellable else ""
+        if reason:
+            raise BringUpCancelled(reason, self.config.drive_of, self.node_id, step)
         try:
             return action()
         except (SdoAbortedError, SdoCommunicationError, can.CanError, canopen.nmt.NmtError,
@@ -152,17 +183,18 @@ class NodeLink:
             return (entry[subindex] if subindex or not hasattr(entry, "raw") else entry).raw
         return self._step(f"SDO read 0x{index:04X}:{subindex:02X} {what}", read)
 
-    def sdo_write(self, index: int, subindex: int, value: Any, what: str) -> None:
+    def sdo_write(self, index: int, subindex: int, value: Any, what: str,
+                  cancellable: bool = True) -> None:
         def write() -> None:
             entry = self.node.sdo[index]
             target = entry[subindex] if subindex or not hasattr(entry, "raw") else entry
             target.raw = value
-        self._step(f"SDO write 0x{index:04X}:{subindex:02X} {what} = {value}", write)
+        self._step(f"SDO write 0x{index:04X}:{subindex:02X} {what} = {value}", write, cancellable)
 
-    def send_nmt(self, command: str) -> None:
+    def send_nmt(self, command: str, cancellable: bool = True) -> None:
         def send() -> None:
             self.node.nmt.state = command
-        self._step(f"NMT {command.lower()}", send)
+        self._step(f"NMT {command.lower()}", send, cancellable)
 
     def configure(self, config: BridgeConfig, winches: tuple[WinchConfig, ...]) -> list[str]:
         """Every SDO step of the bring-up of this node, in PRE-OPERATIONAL. Returns warnings."""
@@ -280,8 +312,14 @@ class WinchDrive:
         self.fault_kinds: set[str] = set()
         self.command_angle = math.nan
         self.command_time: float | None = None   # monotonic time of the last accepted command
-        self.safe_angle = math.nan
         self.holding_safe = True
+        # Plausibility of the feedback: the last shaft position (counts) and drum angle (rad)
+        # that moved no further than max_speed allows, with their monotonic receipt times.
+        self.shaft_reference: int | None = None
+        self.shaft_reference_time = -math.inf
+        self.drum_reference = math.nan
+        self.drum_reference_time = -math.inf
+        self.implausible: dict[str, str] = {}    # signal -> why its last sample was refused
 
     # ---------------------------------------------------------------- feedback
     @property
@@ -334,22 +372,31 @@ class WinchDrive:
     def receive_pdo(self) -> PdoMap:
         return self.link.node.rpdo[1]
 
-    def write_outputs(self) -> bool:
-        """Put controlword and target into RPDO 1 (sent by the cycle). False if not mapped."""
+    def output_frame(self) -> tuple[int, bytes] | None:
+        """(COB-ID, data) of RPDO 1 with controlword and target position, encoded now (the
+        cycle sends it); None while RPDO 1 is not mapped or no target is set."""
         pdo_map = self.receive_pdo
-        if not self.outputs_ready or self.target_counts is None:
-            return False
+        if not self.outputs_ready or self.target_counts is None or not pdo_map.cob_id:
+            return None
         pdo_map[cia402.CONTROLWORD].raw = self.controlword
         pdo_map[cia402.TARGET_POSITION].raw = self.target_counts
-        return True
+        data = bytes(pdo_map.data)
+        expected = (sum(var.length for var in pdo_map.map) + 7) // 8
+        if len(data) != expected:   # never send what the drive would decode differently
+            raise RuntimeError(f"RPDO 1 of {self.link.label} encodes to {len(data)} bytes, "
+                               f"its mapping has {expected}")
+        return pdo_map.cob_id, data
 
     def state(self, phase_running: bool) -> WinchDriveState:
         target = (math.nan if self.target_counts is None
                   else self.config.shaft_angle_from_counts(self.target_counts))
+        commanded = (self.config.spring_force(target, self.drum_reference)
+                     if math.isfinite(target) else math.nan)
         word = self.statusword
         return WinchDriveState(
             name=self.name, shaft_angle=self.shaft_angle, drum_angle=self.drum_angle,
             force=self.force, cia402_state=self.cia402_state.label,
             statusword=-1 if word is None else word, nmt_state=self.link.nmt_state_name,
             fault=self.fault, safe_pretension=self.holding_safe or not phase_running,
-            target_shaft_angle=target, stamp=self.feedback_stamp)
+            target_shaft_angle=target, stamp=self.feedback_stamp,
+            reference_drum_angle=self.drum_reference, commanded_force=commanded)

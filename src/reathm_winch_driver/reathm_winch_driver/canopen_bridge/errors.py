@@ -1,7 +1,8 @@
 """Errors of the CANopen bridge; each names the winch or node and the step that failed."""
 from __future__ import annotations
 
-__all__ = ["BridgeError", "BringUpError", "BridgeStateError", "CommandError"]
+__all__ = ["BridgeError", "BringUpError", "BringUpCancelled", "BridgeStateError",
+           "CommandError"]
 
 
 class BridgeError(RuntimeError):
@@ -22,6 +23,25 @@ class BringUpError(BridgeError):
         self.node_id = node_id
         self.step = step
         self.detail = detail
+
+
+class BringUpCancelled(BridgeError):
+    """start() or recover() gave up because stop() was called meanwhile: no drive is to blame.
+
+    ``winch``, ``node_id`` and ``step`` say where the bring-up was (None when between steps).
+    """
+
+    def __init__(self, reason: str, winch: str | None = None, node_id: int | None = None,
+                 step: str | None = None):
+        where = ""
+        if step is not None:
+            who = f"{winch} (node {node_id})" if winch else f"node {node_id}"
+            where = f" before step '{step}' of {who}"
+        super().__init__(f"bring-up stopped{where}: {reason}")
+        self.reason = reason
+        self.winch = winch
+        self.node_id = node_id
+        self.step = step
 
 
 class BridgeStateError(BridgeError):

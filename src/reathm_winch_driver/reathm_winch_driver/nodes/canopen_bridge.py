@@ -151,8 +151,10 @@ class CanopenBridgeNode(Node):
     def _forward_events(self) -> None:
         for event in self._bridge.drain_diagnostics():
             target = self._drive_diagnostics.get(event.winch, self._bus_diagnostics)
-            values = {"last_event_code": f"0x{event.code:X}"} if event.code is not None else None
-            target.report(int(event.level), event.message, values)
+            values = {"last_event_code": f"0x{event.code:X}"} if event.code is not None else {}
+            if event.count > 1:
+                values["repeat_count"] = event.count
+            target.report(int(event.level), event.message, values or None)
 
     def _update_status(self) -> None:
         status = self._bridge.status()
@@ -165,6 +167,10 @@ class CanopenBridgeNode(Node):
             "sync_period_ms": f"{self._sync_period * 1e3:.3f}",
             "sync_cycles": status.cycles,
             "sync_overruns": status.overruns,
+            "rejected_frames": status.rejected_frames,
+            "implausible_samples": status.implausible_samples,
+            "limited_commands": status.limited_commands,
+            "latched_faults": " | ".join(status.latched_faults),
             "winches": " ".join(self._names)})
         # The drives' own status once the bridge has them (else the bring-up's events stand).
         drives_known = status.phase in (BridgePhase.RUNNING, BridgePhase.HALTED)

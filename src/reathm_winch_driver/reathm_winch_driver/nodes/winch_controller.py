@@ -74,7 +74,7 @@ class WinchControllerNode(Node):
 
     def _on_state(self, message: WinchState) -> None:
         self._controller.observe(stamp_to_seconds(message.header.stamp), message.drum_angle,
-                                 message.shaft_angle, message.force)
+                                 message.shaft_angle, message.force, now_seconds(self))
         if now_seconds(self) - self._last_cycle > 1.5 * self._control_period:
             self._cycle()  # no f_c is driving the cycle: keep commanding on the drive's clock
 

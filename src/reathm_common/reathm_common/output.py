@@ -143,10 +143,7 @@ class StagedOutputs:
     def discard(self) -> None:
         """Remove the temporaries not yet renamed; the targets stay as they were."""
         for temporary, _ in self._staged:
-            try:
-                temporary.unlink()
-            except FileNotFoundError:
-                pass
+            temporary.unlink(missing_ok=True)   # a temporary never written is not an error
         self._staged = []
 
     def __enter__(self) -> StagedOutputs:

@@ -13,7 +13,7 @@ diagnostics; the mocap delay of the simulator is in it) and per stage from the b
 the allocation solve time in the graph, the CPU share of each node (percent of one core) and
 of the whole graph (percent of the machine), and the ratio of the loop period (5 ms) to the
 median processing latency (pose delivery -> theta_c at the drive), i.e. the room to spare.
-Run from the repository root (uses ROS_DOMAIN_ID 60/61, loopback only):
+Run from the repository root (ROS_DOMAIN_ID 44/45, apart from the tests' 50-101; loopback):
 
     .venv/bin/python bench/loop.py [--duration 20]
 """
@@ -68,7 +68,7 @@ else:
 
 
 def baseline_round_trip(seconds: float) -> dict:
-    environment = graph_environment(60)
+    environment = graph_environment(44)
     echo = subprocess.Popen([sys.executable, "-c", PING, "echo", str(seconds)], env=environment)
     try:
         time.sleep(1.0)  # let the echo process start: a one-off start-up, not a measurement
@@ -91,7 +91,7 @@ def run_graph(duration: float, workdir: Path) -> dict:
     short = workdir / "bench.yaml"
     short.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
     layout = load_graph(ROOT / "config/graphs/barge_surge_decay.yaml", [short])
-    processes = GraphProcesses(graph_environment(61), workdir / "logs")
+    processes = GraphProcesses(graph_environment(45), workdir / "logs")
     recorder = [resolve_executable("reathm_bringup", "reathm-record"), "--output",
                 str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder"]
     for path in layout.parameter_files:

@@ -19,7 +19,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 
 REPO = Path(__file__).resolve().parents[1]
-#: ROS_DOMAIN_IDs the tests draw from (ROS 2 allows 0-101 on Linux; the demos use 42/43).
+#: ROS_DOMAIN_IDs the tests draw from (ROS 2 allows 0-101 on Linux; the demos use 42/43, the
+#: loop benchmark 44/45).
 TEST_DOMAIN_IDS = tuple(range(50, 102))
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "reathm-test-domains"
 

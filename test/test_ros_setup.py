@@ -104,7 +104,8 @@ def test_every_pin_of_the_shipped_files_is_exact():
             text = line.split("#", 1)[0].strip()
             assert not text or "==" in text, f"{name}: {line!r} is not pinned"
     wheels = (REPO / "requirements-ros-wheels.txt").read_text()
-    assert "ros-jazzy-rclpy" in wheels and "ros-jazzy" not in (REPO / "requirements.txt").read_text()
+    assert "ros-jazzy-rclpy" in wheels
+    assert "ros-jazzy" not in (REPO / "requirements.txt").read_text()
 
 
 def _cli(*args, env):

@@ -170,7 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ros_setup.py", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     choose_parser = commands.add_parser("choose", help="print the mode of this environment")
-    choose_parser.add_argument("--venv", type=Path, help="remove this venv if made for another mode")
+    choose_parser.add_argument("--venv", type=Path,
+                               help="remove this venv if made for another mode")
     requirements_parser = commands.add_parser("requirements", help="print the pins of a mode")
     requirements_parser.add_argument("mode", choices=MODES)
     args = parser.parse_args(argv)

@@ -61,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="reathm-demo", description=__doc__.splitlines()[0])
     parser.add_argument("graph", type=Path, help="graph layout file (config/graphs/*.yaml)")
     parser.add_argument("--out", type=Path, required=True, help="run folder (replaced)")
-    parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "42")))
+    parser.add_argument("--domain-id", type=int,
+                        default=int(os.environ.get("ROS_DOMAIN_ID", "42")))
     parser.add_argument("--transport", choices=TRANSPORTS, default="auto",
                         help="dds: the node graph; in-process: the co-simulation of the same "
                              "cores; auto (default): dds where ROS 2 is set up")

@@ -67,7 +67,8 @@ class LoopObserver:
 
     def on_command(self, time: float, cable: int, stamp: float,
                    output: WinchControllerOutput, arrival: float) -> None:
-        """One winch controller cycle: theta_c computed at ``time``, at the drive at ``arrival``."""
+        """One winch controller cycle: theta_c computed at ``time``, at the drive at
+        ``arrival``."""
 
     def on_sample(self, time: float, twin_pose: np.ndarray, readings: Sequence[WinchReading],
                   true_forces: np.ndarray) -> None:
@@ -127,8 +128,9 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     dofs = list(rig.controlled_dofs)
     exit_points, anchors = rig.exit_points, rig.anchors
 
-    pending_targets: list[tuple[float, int, np.ndarray, float]] = []   # (arrival, seq, f_c, stamp)
-    pending_commands: list[tuple[float, int, int, float]] = []         # (arrival, seq, cable, theta_c)
+    # (arrival, sequence, f_c, stamp) and (arrival, sequence, cable, theta_c), earliest first
+    pending_targets: list[tuple[float, int, np.ndarray, float]] = []
+    pending_commands: list[tuple[float, int, int, float]] = []
     sequence = 0
     target = np.full(rig.cable_count, rig.safe_pretension)
     target_stamp = -np.inf

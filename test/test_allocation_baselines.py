@@ -21,9 +21,22 @@ def test_pseudoinverse_is_the_least_change_from_the_pretension_when_within_bound
     np.testing.assert_allclose(null_space @ (forces - 10.0), 0.0, atol=1e-12)
 
 
-def test_pseudoinverse_clips_to_the_bounds():
-    forces = pseudoinverse_allocation(W, np.array([60.0, 0.0, 0.0]), 10.0, 1.0, 50.0)
+def test_pseudoinverse_clips_to_the_bounds_and_then_misses_the_wrench():
+    w_ref = np.array([60.0, 0.0, 0.0])
+    forces = pseudoinverse_allocation(W, w_ref, 10.0, 1.0, 50.0)
+    # C-2's least change from the pretension, before clipping, meets w_ref but asks for less
+    # than f_min on some cable; clipping keeps the bounds and gives up the wrench.
+    unclipped = 10.0 + np.linalg.pinv(W) @ (w_ref - W @ np.full(4, 10.0))
+    np.testing.assert_allclose(W @ unclipped, w_ref, atol=1e-9)
+    assert unclipped.min() < 1.0
+    np.testing.assert_array_equal(forces, np.clip(unclipped, 1.0, 50.0))
     assert forces.min() == 1.0 and forces.max() <= 50.0
+    missed = W @ forces - w_ref
+    assert np.linalg.norm(missed) > 1.0
+    # The wrench itself is achievable inside the bounds (the QP finds such forces).
+    achieved = QuadraticProgramAllocator(1.0, 50.0, 10.0, tolerance=1e-10).solve(W, w_ref)
+    assert achieved.feasible
+    np.testing.assert_allclose(W @ achieved.forces, w_ref, atol=1e-6)
 
 
 def test_quadratic_program_meets_the_wrench_within_bounds_and_is_the_projection():

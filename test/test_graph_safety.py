@@ -196,8 +196,8 @@ def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files, d
 
         graph.spin_until(lambda: bool(forces), 20, "f_c for a finite w_ref",
                          during=publish_pose_and_reference)
-        before = len(forces)
-        graph.spin_until(lambda: any(s.fallback for s in statuses), 10,
+        before, statuses_before = len(forces), len(statuses)
+        graph.spin_until(lambda: any(s.fallback for s in statuses[statuses_before:]), 10,
                          "a fallback status for a NaN w_ref", during=lambda: publish_reference(math.inf))
         graph.spin_until(lambda: any("force_allocation" in e for e in errors), 10,
                          "a diagnostic for a NaN w_ref")

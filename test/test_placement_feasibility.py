@@ -4,6 +4,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import lsq_linear
 import pytest
 
 from reathm_allocation.kinematics import structure_matrix
@@ -49,14 +50,27 @@ def test_margin_is_the_force_clearance_of_the_best_allocation():
     assert margin <= (50.0 - 1.0) / 2.0 + 1e-9
 
 
-def test_more_cables_use_the_lp_path():
+def _box_meets_wrench(W, vertex, low, high):
+    """Whether some f with low <= f <= high gives W f = vertex: bounded least squares (an
+    independent solver from the margins' linear programs)."""
+    result = lsq_linear(W, vertex, bounds=(low, high), tol=1e-12, lsmr_tol="auto")
+    return np.linalg.norm(W @ result.x - vertex) <= 1e-6 * (1.0 + np.linalg.norm(vertex))
+
+
+def test_more_cables_margins_are_the_largest_clearance_that_still_meets_the_wrench():
     rng = np.random.default_rng(3)
     W = rng.normal(size=(6, 3, 6))
     vertices = rng.normal(scale=20.0, size=(6, 2, 3))
     margins = vertex_margins(W, vertices, [1.0] * 6, [50.0] * 6)
     for p in range(6):
         for v in range(2):
-            assert margins[p, v] == pytest.approx(lp_vertex_margin(W[p, :, :], vertices[p, v], 1.0, 50.0), abs=1e-9)
+            margin = margins[p, v]
+            assert -49.0 < margin < 24.5
+            # The margin is met with a clearance of margin - 1e-4 on every cable, but not with
+            # margin + 1e-4: it is the largest such clearance (module docstring).
+            assert _box_meets_wrench(W[p], vertices[p, v], 1.0 + margin - 1e-4, 50.0 - margin + 1e-4)
+            assert not _box_meets_wrench(W[p], vertices[p, v], 1.0 + margin + 1e-4,
+                                         50.0 - margin - 1e-4)
 
 
 def test_rank_deficient_structure_matrix():

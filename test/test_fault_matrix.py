@@ -5,71 +5,221 @@ In every row the cable forces stay within [f_min, f_max]; "safe pretension" is t
 hold at ``rig.safe_pretension`` from the last plausible drum angle, reached in rate-limited
 steps. The tests below check that each row's test exists, so the table cannot drift from them.
 
-====================================================  =============================================  ==============================================================================================
-fault                                                 expected reaction                              test
-====================================================  =============================================  ==============================================================================================
+Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that inject it.
+
 **CAN bus and drives (CanopenBridge)**
-forged TPDO: FAULT + position 100 rad, drive enabled  feedback fault latched; shaft stays at the     test_faults_canopen.py::test_forged_fault_frame_keeps_the_shaft_where_the_last_good_target_put_it
-                                                      last good target; safe pretension
-random frames on any COB-ID, lengths 0-8 (fuzz)       every target within [f_min, f_max] at the      test_faults_canopen_fuzz.py::test_fuzzed_frames_never_drive_a_cable_past_its_bounds
-                                                      last plausible drum; steps <= max_speed T
-PDO / heartbeat / EMCY / SDO / NMT of wrong length    rejected before decoding, counted, WARN        test_faults_canopen.py::test_frames_of_the_wrong_length_are_rejected_and_counted
-frame on the bridge's own RPDO COB-ID                 rejected, counted                              test_faults_canopen.py::test_frame_on_the_bridges_own_rpdo_cob_id_is_rejected
-drum encoder glitch +100 rad                          feedback fault latched; targets bounded        test_faults_canopen.py::test_drum_glitch_is_a_feedback_fault_and_bounds_the_targets
-drum reading that stays off                           recover() refused until stop()/start()         test_faults_canopen.py::test_drum_reading_that_stays_off_refuses_recover_until_restart
-command asking for 810 N (f_max 50 N)                 clamped into the force window, rate-limited    test_faults_canopen.py::test_command_outside_the_force_window_is_clamped_and_rate_limited
-flood of EMCY error resets after a real fault         first report of the latched fault survives;    test_faults_canopen.py::test_latched_fault_report_survives_a_flood_of_error_resets
-                                                      repeats reported once with a count
-stop() from another thread during start()             start() raises BringUpCancelled, stop() wins   test_faults_canopen.py::test_stop_during_start_wins
-drive FAULT / EMCY                                    every winch to safe pretension, reported       test_canopen_bridge.py::test_drive_fault_is_reported_and_sends_every_winch_to_safe_pretension
-lost heartbeat                                        detected within the timeout, safe pretension   test_canopen_bridge.py::test_lost_heartbeat_is_detected_within_the_timeout
-transmit / receive failure, bus shut down             reported, safe pretension, no crash            test_canopen_bridge.py::test_receive_failure_is_reported_and_answered_with_safe_pretension
-                                                                                                     test_canopen_bridge.py::test_transmit_failure_is_reported_and_survived
-                                                                                                     test_canopen_bridge.py::test_bus_shut_down_under_the_bridge_is_reported_without_crash
-non-finite command; stale commands                    rejected / safe pretension on every winch      test_canopen_bridge.py::test_non_finite_command_is_rejected_with_safe_pretension
-                                                                                                     test_canopen_bridge.py::test_stale_commands_send_every_winch_to_safe_pretension
-force or drum source on controlword/statusword        start-up error naming the key                  test_faults_canopen.py::test_a_signal_pointed_at_the_drives_control_or_state_objects_is_refused
-can.<winch>.safe_pretension 500 N (f_max 50 N)        start-up error naming the key                  test_faults_canopen.py::test_force_settings_outside_the_rig_bounds_name_their_key
+
+* forged TPDO: FAULT + position 100 rad, drive enabled
+  -> feedback fault latched; shaft stays at the last good target; safe pretension
+  -> test_faults_canopen.py
+     ::test_forged_fault_frame_keeps_the_shaft_where_the_last_good_target_put_it
+* random frames on any COB-ID, lengths 0-8 (fuzz)
+  -> every target within [f_min, f_max] at the last plausible drum; steps <= max_speed T
+  -> test_faults_canopen_fuzz.py
+     ::test_fuzzed_frames_never_drive_a_cable_past_its_bounds
+* PDO / heartbeat / EMCY / SDO / NMT of wrong length
+  -> rejected before decoding, counted, WARN
+  -> test_faults_canopen.py
+     ::test_frames_of_the_wrong_length_are_rejected_and_counted
+* frame on the bridge's own RPDO COB-ID
+  -> rejected, counted
+  -> test_faults_canopen.py
+     ::test_frame_on_the_bridges_own_rpdo_cob_id_is_rejected
+* drum encoder glitch +100 rad
+  -> feedback fault latched; targets bounded
+  -> test_faults_canopen.py
+     ::test_drum_glitch_is_a_feedback_fault_and_bounds_the_targets
+* drum reading that stays off
+  -> recover() refused until stop()/start()
+  -> test_faults_canopen.py
+     ::test_drum_reading_that_stays_off_refuses_recover_until_restart
+* burst of plausible-looking drum frames, back to back
+  -> motion credit once per SYNC: repeats dropped and counted, a walk beyond it latched; the
+     reference stays the true drum
+  -> test_faults_canopen.py
+     ::test_burst_of_plausible_drum_frames_cannot_walk_the_reference
+* drum TPDO forged before the drive is started
+  -> judged against the drum read by SDO at bring-up: refused, fault latched
+  -> test_faults_canopen.py
+     ::test_drum_tpdo_forged_before_nmt_start_is_not_the_reference
+* target beyond the INTEGER32 range of 0x607A
+  -> target saturates at the range end; cycle runs
+  -> test_faults_canopen.py
+     ::test_target_saturates_at_the_32_bit_range_of_the_target_position
+* command asking for 810 N (f_max 50 N)
+  -> clamped into the force window, rate-limited
+  -> test_faults_canopen.py
+     ::test_command_outside_the_force_window_is_clamped_and_rate_limited
+* flood of EMCY error resets after a real fault
+  -> first report of the latched fault survives; repeats reported once with a count
+  -> test_faults_canopen.py
+     ::test_latched_fault_report_survives_a_flood_of_error_resets
+* stop() from another thread during start()
+  -> start() raises BringUpCancelled, stop() wins
+  -> test_faults_canopen.py
+     ::test_stop_during_start_wins
+* drive FAULT / EMCY
+  -> every winch to safe pretension, reported
+  -> test_canopen_bridge.py
+     ::test_drive_fault_is_reported_and_sends_every_winch_to_safe_pretension
+* lost heartbeat
+  -> detected within the timeout, safe pretension
+  -> test_canopen_bridge.py
+     ::test_lost_heartbeat_is_detected_within_the_timeout
+* transmit / receive failure, bus shut down
+  -> reported, safe pretension, no crash
+  -> test_canopen_bridge.py
+     ::test_receive_failure_is_reported_and_answered_with_safe_pretension
+  -> test_canopen_bridge.py
+     ::test_transmit_failure_is_reported_and_survived
+  -> test_canopen_bridge.py
+     ::test_bus_shut_down_under_the_bridge_is_reported_without_crash
+* non-finite command; stale commands
+  -> rejected / safe pretension on every winch
+  -> test_canopen_bridge.py
+     ::test_non_finite_command_is_rejected_with_safe_pretension
+  -> test_canopen_bridge.py
+     ::test_stale_commands_send_every_winch_to_safe_pretension
+* force or drum source on controlword/statusword
+  -> start-up error naming the key
+  -> test_faults_canopen.py
+     ::test_a_signal_pointed_at_the_drives_control_or_state_objects_is_refused
+* can.<winch>.safe_pretension 500 N (f_max 50 N)
+  -> start-up error naming the key
+  -> test_faults_canopen.py
+     ::test_force_settings_outside_the_rig_bounds_name_their_key
+
 **Winch controller (WinchForceController, supervisor)**
-f_c stamped 1e6 s in the future                       rejected, safe pretension; staleness still     test_faults_controller.py::test_target_stamped_far_in_the_future_is_rejected_and_staleness_still_detected
-                                                      detected afterwards
-winch state stamped in the future                     rejected; later good states accepted           test_faults_controller.py::test_winch_state_stamped_in_the_future_is_rejected_and_later_states_are_accepted
-state fresh by stamp but received long ago            stale: safe pretension                         test_faults_controller.py::test_winch_state_freshness_is_judged_by_receipt_time
-command(nan / inf, ...)                               no exception; safe pretension, reported        test_faults_controller.py::test_command_with_a_bad_time_holds_the_safe_pretension_and_never_raises
-any non-finite input to observe()                     rejected, safe pretension, reported            test_faults_controller.py::test_observe_rejects_every_bad_input_without_raising
-single +100 rad drum glitch, force reads 8 N          feedback fault; hold from last plausible drum  test_faults_controller.py::test_single_drum_encoder_glitch_is_a_reported_feedback_fault
-fuzzed controller input (3000 cycles)                 never raises; every command in bounds          test_faults_controller.py::test_fuzzed_input_never_raises_and_every_command_is_bounded
-non-finite or stale state / f_c, e-stop               safe pretension until fresh and finite         test_winch_supervisor.py::test_non_finite_state_forces_safe_mode_until_fresh_and_finite
-                                                                                                     test_winch_supervisor.py::test_stale_state_and_stale_target_are_reported
-                                                                                                     test_winch_supervisor.py::test_non_finite_target_and_estop
+
+* f_c stamped 1e6 s in the future
+  -> rejected, safe pretension; staleness still detected afterwards
+  -> test_faults_controller.py
+     ::test_target_stamped_far_in_the_future_is_rejected_and_staleness_still_detected
+* winch state stamped in the future
+  -> rejected; later good states accepted
+  -> test_faults_controller.py
+     ::test_winch_state_stamped_in_the_future_is_rejected_and_later_states_are_accepted
+* state fresh by stamp but received long ago
+  -> stale: safe pretension
+  -> test_faults_controller.py
+     ::test_winch_state_freshness_is_judged_by_receipt_time
+* command(nan / inf, ...)
+  -> no exception; safe pretension, reported
+  -> test_faults_controller.py
+     ::test_command_with_a_bad_time_holds_the_safe_pretension_and_never_raises
+* any non-finite input to observe()
+  -> rejected, safe pretension, reported
+  -> test_faults_controller.py
+     ::test_observe_rejects_every_bad_input_without_raising
+* single +100 rad drum glitch, force reads 8 N
+  -> feedback fault; hold from last plausible drum
+  -> test_faults_controller.py
+     ::test_single_drum_encoder_glitch_is_a_reported_feedback_fault
+* fuzzed controller input (3000 cycles)
+  -> never raises; every command in bounds
+  -> test_faults_controller.py
+     ::test_fuzzed_input_never_raises_and_every_command_is_bounded
+* non-finite or stale state / f_c, e-stop
+  -> safe pretension until fresh and finite
+  -> test_winch_supervisor.py
+     ::test_non_finite_state_forces_safe_mode_until_fresh_and_finite
+  -> test_winch_supervisor.py
+     ::test_stale_state_and_stale_target_are_reported
+  -> test_winch_supervisor.py
+     ::test_non_finite_target_and_estop
+
 **Force allocation**
-W entries of 1e90-1e300                               never "feasible" / "converged" with a          test_faults_allocation.py::test_huge_structure_matrices_never_claim_a_wrench_they_miss
-                                                      residual beyond the wrench's scale
-force range narrower than float spacing allows        refused at start-up with the minimum width     test_faults_allocation.py::test_narrow_rig_bounds_fail_at_start_up_naming_the_key_and_the_minimum
-narrowest accepted range                              no force equals a bound                        test_faults_allocation.py::test_no_returned_force_ever_equals_a_bound_at_the_narrowest_range
-infeasible w_ref                                      slack: bounded forces, least weighted error    test_allocation_slack.py::test_infeasible_reference_gives_bounded_forces_and_the_smallest_weighted_error
+
+* W entries of 1e90-1e300
+  -> never "feasible" / "converged" with a residual beyond the wrench's scale
+  -> test_faults_allocation.py
+     ::test_huge_structure_matrices_never_claim_a_wrench_they_miss
+* force range narrower than float spacing allows
+  -> refused at start-up with the minimum width
+  -> test_faults_allocation.py
+     ::test_narrow_rig_bounds_fail_at_start_up_naming_the_key_and_the_minimum
+* narrowest accepted range
+  -> no force equals a bound
+  -> test_faults_allocation.py
+     ::test_no_returned_force_ever_equals_a_bound_at_the_narrowest_range
+* infeasible w_ref
+  -> slack: bounded forces, least weighted error
+  -> test_allocation_slack.py
+     ::test_infeasible_reference_gives_bounded_forces_and_the_smallest_weighted_error
+
 **Configuration and command-line tools**
-rig.safe_pretension 500 N (f_max 50 N)                start-up error naming the key                  test_faults_config.py::test_a_safe_pretension_above_f_max_is_refused
-sim.initial_pretension outside the bounds             start-up error naming the key                  test_faults_config.py::test_an_initial_pretension_outside_the_bounds_is_refused
-scenario target force outside the bounds              refused before the run (exit 2)                test_faults_cli.py::test_cosim_refuses_a_target_force_outside_the_bounds_instead_of_reporting_mae
-phase shorter than MAE* needs; warm-up > run          start-up error naming the key                  test_faults_config.py::test_a_phase_shorter_than_the_mae_filter_needs_is_refused
-                                                                                                     test_faults_config.py::test_a_warmup_longer_than_the_run_is_refused
-control_period 2.0                                    start-up error naming the key                  test_faults_config.py::test_a_control_period_outside_its_range_is_refused
-sizes that run for hours or exhaust memory            start-up error naming the key                  test_faults_config.py::test_scenario_sizes_that_would_run_for_hours_are_refused
-                                                                                                     test_faults_config.py::test_placement_sizes_that_would_run_for_hours_are_refused
-load_reference.horizon 1e9; allocation.tolerance      start-up error naming the key                  test_faults_config.py::test_load_reference_settings_out_of_range_are_refused
-1e300; sim.mocap.rate 1e-9                                                                           test_faults_config.py::test_allocation_settings_out_of_range_are_refused
-                                                                                                     test_faults_config.py::test_simulator_rates_and_delays_out_of_range_are_refused
-parameter file: a list, recursive alias, directory,   one line naming the file, exit 2               test_faults_cli.py::test_the_parameter_loader_names_the_file
-binary                                                                                               test_faults_cli.py::test_no_traceback_from_the_real_entry_points
-reathm-cosim --out missing / a directory              exit 2 before the simulation                   test_faults_cli.py::test_cosim_checks_out_before_the_simulation
-write fails part-way                                  previous result kept, no truncated file        test_faults_cli.py::test_cosim_keeps_the_previous_result_when_the_write_fails
-placement JSON cannot be written                      no PNGs left behind                            test_faults_cli.py::test_placement_leaves_no_plots_when_the_json_cannot_be_written
+
+* rig.safe_pretension 500 N (f_max 50 N)
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_a_safe_pretension_above_f_max_is_refused
+* sim.initial_pretension outside the bounds
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_an_initial_pretension_outside_the_bounds_is_refused
+* scenario target force outside the bounds
+  -> refused before the run (exit 2)
+  -> test_faults_cli.py
+     ::test_cosim_refuses_a_target_force_outside_the_bounds_instead_of_reporting_mae
+* phase shorter than MAE* needs; warm-up > run
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_a_phase_shorter_than_the_mae_filter_needs_is_refused
+  -> test_faults_config.py
+     ::test_a_warmup_longer_than_the_run_is_refused
+* control_period 2.0
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_a_control_period_outside_its_range_is_refused
+* sizes that run for hours or exhaust memory
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_scenario_sizes_that_would_run_for_hours_are_refused
+  -> test_faults_config.py
+     ::test_placement_sizes_that_would_run_for_hours_are_refused
+* load_reference.horizon 1e9; allocation.tolerance
+  -> start-up error naming the key
+  -> test_faults_config.py
+     ::test_load_reference_settings_out_of_range_are_refused
+* 1e300; sim.mocap.rate 1e-9
+  -> test_faults_config.py
+     ::test_allocation_settings_out_of_range_are_refused
+  -> test_faults_config.py
+     ::test_simulator_rates_and_delays_out_of_range_are_refused
+* parameter file: a list, recursive alias, directory,
+  -> one line naming the file, exit 2
+  -> test_faults_cli.py
+     ::test_the_parameter_loader_names_the_file
+* binary
+  -> test_faults_cli.py
+     ::test_no_traceback_from_the_real_entry_points
+* reathm-cosim --out missing / a directory
+  -> exit 2 before the simulation
+  -> test_faults_cli.py
+     ::test_cosim_checks_out_before_the_simulation
+* write fails part-way
+  -> previous result kept, no truncated file
+  -> test_faults_cli.py
+     ::test_cosim_keeps_the_previous_result_when_the_write_fails
+* placement JSON cannot be written
+  -> no PNGs left behind
+  -> test_faults_cli.py
+     ::test_placement_leaves_no_plots_when_the_json_cannot_be_written
+
 **The DDS graph (real nodes)**
-malformed config                                      node exits 2 at start-up naming the key        test_graph_safety.py::test_malformed_config_fails_at_start_up_naming_the_key
-bad or stale input to winch_controller                safe pretension, /diagnostics, recovery        test_graph_safety.py::test_winch_controller_holds_safe_pretension_on_bad_or_stale_input
-non-finite pose / wrench                              rejected, reported on /diagnostics             test_graph_safety.py::test_non_finite_pose_and_wrench_are_rejected_and_reported
-====================================================  =============================================  ==============================================================================================
+
+* malformed config
+  -> node exits 2 at start-up naming the key
+  -> test_graph_safety.py
+     ::test_malformed_config_fails_at_start_up_naming_the_key
+* bad or stale input to winch_controller
+  -> safe pretension, /diagnostics, recovery
+  -> test_graph_safety.py
+     ::test_winch_controller_holds_safe_pretension_on_bad_or_stale_input
+* non-finite pose / wrench
+  -> rejected, reported on /diagnostics
+  -> test_graph_safety.py
+     ::test_non_finite_pose_and_wrench_are_rejected_and_reported
 """
 from __future__ import annotations
 
@@ -80,7 +230,7 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
-REFERENCE = re.compile(r"(test_[a-z0-9_]+\.py)::(test_[a-z0-9_]+)")
+REFERENCE = re.compile(r"(test_[a-z0-9_]+\.py)\s*::(test_[a-z0-9_]+)")
 
 
 def _rows() -> list[tuple[str, str]]:

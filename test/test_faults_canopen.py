@@ -16,6 +16,11 @@ Fault -> expected reaction -> test:
   force window at the last plausible drum angle -> test_drum_glitch_is_a_feedback_fault_...
 * drum reading that stays far off -> recover() refused (step "check feedback"); stop() and
   start() take it as the new reference -> test_drum_reading_that_stays_off_...
+* drum TPDO forged before the drive is started -> judged against the drum angle read by SDO
+  at bring-up: refused, fault latched, safe pretension at the true drum
+  -> test_drum_tpdo_forged_before_nmt_start_is_not_the_reference
+* safe-pretension target beyond 0x607A's 32-bit range -> the target stops at the range end,
+  the cycle keeps running -> test_target_saturates_at_the_32_bit_range_of_the_target_position
 * PDO / heartbeat / EMCY of the wrong length -> rejected before decoding, counted in
   status().rejected_frames, reported once -> test_frames_of_the_wrong_length_...
 * frame on the bridge's own RPDO COB-ID -> rejected, counted -> test_frame_on_the_bridges_...
@@ -34,16 +39,18 @@ from __future__ import annotations
 import math
 import struct
 import threading
+import uuid
 
 import can
 import pytest
 
 from reathm_common.params import ParameterError, load_parameter_files
-from reathm_sim.cia402_emulator import DeviceState
+from reathm_sim.cia402_emulator import DeviceState, EmulatedDriveRack, InterruptibleBus
 from reathm_winch_driver.canopen_bridge import (
     BridgePhase,
     BringUpCancelled,
     BringUpError,
+    CanopenBridge,
     DiagnosticLevel,
     bridge_config_from_params,
 )
@@ -171,6 +178,37 @@ def test_drum_glitch_is_a_feedback_fault_and_bounds_the_targets(make_rig):
                     and abs(drive.force - wanted) < 0.01)
 
 
+def test_burst_of_plausible_drum_frames_cannot_walk_the_reference(make_rig):
+    """Each forged frame moves 0.09 rad, less than max_speed allows in one SYNC period (0.1
+    rad), but 50 of them arrive back to back: motion credit is given once per SYNC, so the
+    later ones are dropped and the reference moves no faster than the drum could."""
+    rig = make_rig(node_ids=(1,), params=bridge_params(names=NAMES[:1]), history=4000)
+    bridge, drive = rig.bridge, rig.drive(1)
+    wanted = 12.0   # N
+    follow(rig, {"winch_1": DRUM[1] + wanted / STIFFNESS + SPRING_OFFSET})
+    rejected_before = bridge.status().rejected_frames
+    sync_before = drive.sync_count
+    references = []
+    for k in range(1, 51):
+        counts = round((DRUM[1] + 0.09 * k) / MECHANICS.drum_scale)
+        forge(rig, 0x281, struct.pack("<ii", counts, round(wanted / MECHANICS.force_scale)))
+        references.append(bridge.states()["winch_1"].reference_drum_angle)
+    syncs = drive.sync_count - sync_before
+    # At most one step of credit per SYNC during the burst, plus the one in hand.
+    assert max(references) - DRUM[1] <= 0.1 * (syncs + 1) + 2 * MECHANICS.drum_scale, (
+        references, syncs)
+    assert max(references) - DRUM[1] < 4.6 / 2   # the unpaced walk reached 4.6 rad
+    assert rig.wait(lambda: bridge.status().rejected_frames > rejected_before
+                    and drive.sync_count > sync_before + 40)
+    # The burst was seen for what it is (a repeat dropped, then a feedback fault latched)
+    # and the reference is the true drum again; every target kept the force in bounds.
+    assert bridge.states()["winch_1"].reference_drum_angle == pytest.approx(
+        DRUM[1], abs=2 * MECHANICS.drum_scale)
+    records = [record for record in drive.history if record.sync_index > sync_before]
+    forces = [spring_force(record.target_position, DRUM[1]) for record in records]
+    assert records and max(forces) <= FORCE_MAX + FORCE_TOL
+
+
 def test_drum_reading_that_stays_off_refuses_recover_until_restart(make_rig):
     rig = make_rig(node_ids=(1,), params=bridge_params(names=NAMES[:1]))
     bridge = rig.bridge
@@ -192,6 +230,66 @@ def test_drum_reading_that_stays_off_refuses_recover_until_restart(make_rig):
     bridge.start()
     assert rig.wait(lambda: abs(drive.shaft_angle - (safe_angle(1) + 5.0)) < TOL, 2 * WAIT)
     assert not any(state.faulted for state in bridge.states().values())
+
+
+def test_drum_tpdo_forged_before_nmt_start_is_not_the_reference(make_rig):
+    """A TPDO with a drum angle 10 rad off, received just before the drive is started: the
+    bridge judges it against the drum angle it read by SDO at bring-up (not as the first
+    sample), so safe pretension is held at the true drum, not 80 N above it."""
+    forged_drum = DRUM[1] + 10.0
+    forged = {}
+
+    class ForgingBus(InterruptibleBus):
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            if msg.arbitration_id == 0 and bytes(msg.data) == b"\x01\x01" and not forged:
+                forged["frame"] = True      # NMT start of node 1: the forged TPDO goes first
+                forge(rig, 0x281, struct.pack("<ii", round(forged_drum / MECHANICS.drum_scale),
+                                              round(SAFE_PRETENSION / MECHANICS.force_scale)))
+            super().send(msg, timeout)
+
+    rig = make_rig(node_ids=(1,), params=bridge_params(names=NAMES[:1]), wrap_bus=ForgingBus,
+                   start=False, history=4000)
+    bridge = rig.bridge
+    drive = rig.drive(1)
+    bridge.start()
+    assert forged
+    assert rig.has_event(DiagnosticLevel.ERROR, "winch_1", "implausible drum angle")
+    state = bridge.states()["winch_1"]
+    assert state.reference_drum_angle == pytest.approx(DRUM[1], abs=MECHANICS.drum_scale)
+    # Long enough for the safe ramp (5 rad/s) to cover the 10 rad it would have gone.
+    cycles = bridge.status().cycles
+    assert rig.wait(lambda: bridge.status().cycles > cycles + 500, 4 * WAIT)
+    forces = [spring_force(record.position_actual, DRUM[1]) for record in drive.history]
+    assert max(forces) <= FORCE_MAX + FORCE_TOL
+    assert abs(drive.shaft_angle - safe_angle(1)) < TOL
+    bridge.recover()      # the forged sample was one: the drum reads plausibly again
+    assert rig.wait(lambda: not bridge.status().latched_faults)
+
+
+def test_target_saturates_at_the_32_bit_range_of_the_target_position():
+    """A drum near the end of the shaft encoder's 32-bit range: the safe-pretension target
+    lies beyond 0x607A's range; the target stops at its end, the cycle keeps running."""
+    limit = (2 ** 31 - 1) * SCALE                    # rad, the highest target position
+    drum = limit - 1.0                               # safe angle = limit + 0.3 rad
+    channel = f"bridge-{uuid.uuid4().hex}"
+    rack = EmulatedDriveRack.on_virtual_channel(
+        channel, (1,), mechanics=MECHANICS, drum_angles={1: drum},
+        shaft_angles={1: drum + 0.3 + SPRING_OFFSET})
+    bus = can.Bus(interface="virtual", channel=channel)
+    bridge = CanopenBridge(bus, bridge_params(names=NAMES[:1]))
+    try:
+        bridge.start()
+        assert bridge.wait_until(lambda: bridge.states()["winch_1"].target_shaft_angle
+                                 >= limit - SCALE / 2, WAIT)
+        cycles = bridge.status().cycles
+        assert bridge.wait_until(lambda: bridge.status().cycles > cycles + 20, WAIT)
+        assert bridge.states()["winch_1"].target_shaft_angle == pytest.approx(limit, abs=SCALE)
+        assert not any("internal error" in event.message for event in bridge.diagnostics)
+        assert bridge.wait_until(lambda: abs(rack[1].shaft_angle - limit) < TOL, WAIT)
+    finally:
+        bridge.stop()
+        bus.shutdown()
+        rack.close()
 
 
 # ====================================================================== malformed frames

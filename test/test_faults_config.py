@@ -85,14 +85,12 @@ def test_the_winch_controller_refuses_the_rig_safe_pretension_outside_its_bounds
 
 @pytest.mark.parametrize("pretension", [500.0, 50.5, 0.5])
 def test_an_initial_pretension_outside_the_bounds_is_refused(pretension):
+    """By the simulator, against its rig, when it is built at start-up."""
     params = barge(**{"sim.initial_pretension": pretension})
-    error = refused(basin_config_from_params, params, "sim.initial_pretension")
+    config = basin_config_from_params(params)
+    error = refused(lambda c: BasinSimulation(c, rig_from_params(params)), config,
+                    "sim.initial_pretension")
     assert "f_min, f_max" in str(error)
-    # The simulator itself refuses it too (a configuration built without the rig).
-    config = basin_config_from_params({k: v for k, v in params.items()
-                                       if not k.startswith("rig.")})
-    refused(lambda c: BasinSimulation(c, rig_from_params(params)), config,
-            "sim.initial_pretension")
 
 
 def test_an_initial_pretension_within_the_bounds_is_held():
@@ -148,7 +146,8 @@ def test_a_warmup_longer_than_the_run_is_refused():
                                  "winch_controller.winch_1.control_period"])
 @pytest.mark.parametrize("period", [2.0, 0.2, 1e-5, 0.0])
 def test_a_control_period_outside_its_range_is_refused(key, period):
-    refused(lambda p: controller_config_from_params(p, "winch_1"), scenario_09(**{key: period}), key)
+    refused(lambda p: controller_config_from_params(p, "winch_1"), scenario_09(**{key: period}),
+            key)
 
 
 def test_reathm_cosim_needs_a_control_period_below_the_mae_filter_nyquist_period():

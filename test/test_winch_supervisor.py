@@ -98,6 +98,9 @@ def test_command_limits_keep_the_asked_force_in_bounds():
         force = stiffness * (limited - drum - offset)
         assert 1.0 - 1e-12 <= force <= 20.0 + 1e-12
     assert supervisor.limit_command(5.5, drum, offset, stiffness) == 5.5
+    # A NaN command never passes the bound: it becomes the safe pretension's eq. (7) angle.
+    assert supervisor.limit_command(math.nan, drum, offset, stiffness) == pytest.approx(
+        drum + 3.0 / stiffness + offset)
     assert supervisor.clamp_target(50.0) == 20.0 and supervisor.clamp_target(-1.0) == 1.0
 
 

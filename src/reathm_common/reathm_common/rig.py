@@ -146,11 +146,10 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
 
 
 def check_force_in_bounds(rig: Rig, key: str, force: float | tuple[float, float],
-                          cables: tuple[str, ...] | list[str] | None = None, *,
-                          strict: bool = False) -> None:
+                          cables: tuple[str, ...] | list[str] | None = None) -> None:
     """Refuse a configured force (or a range of forces ``(lowest, highest)``) that leaves the
-    rig's [f_min, f_max] of any of ``cables`` (default: every cable); ``strict`` also refuses
-    the bounds themselves. Raises :class:`ParameterError` naming ``key``.
+    rig's [f_min, f_max] of any of ``cables`` (default: every cable). Raises
+    :class:`ParameterError` naming ``key``.
 
     Cable forces never leave [f_min, f_max]: a pretension, initial tension or target force
     configured outside would be clamped at run time and the run would not be what it says.
@@ -163,10 +162,7 @@ def check_force_in_bounds(rig: Rig, key: str, force: float | tuple[float, float]
                                       f"(has {list(rig.cable_names)})")
         index = rig.cable_names.index(cable)
         f_min, f_max = float(rig.force_min[index]), float(rig.force_max[index])
-        outside = (lowest <= f_min or highest >= f_max) if strict else \
-            (lowest < f_min or highest > f_max)
-        if outside or not (np.isfinite(lowest) and np.isfinite(highest)):
+        if not f_min <= lowest <= highest <= f_max:
             span = f"{lowest:g} N" if lowest == highest else f"[{lowest:g}, {highest:g}] N"
-            where = "strictly inside" if strict else "within"
-            raise ParameterError(key, f"{span} must lie {where} [f_min, f_max] = [{f_min:g}, "
+            raise ParameterError(key, f"{span} must lie within [f_min, f_max] = [{f_min:g}, "
                                       f"{f_max:g}] N of {cable} (rig.force_min, rig.force_max)")

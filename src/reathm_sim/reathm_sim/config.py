@@ -42,9 +42,8 @@ meaningless or exhaust the memory:
   the barge's mocap 10 ms); a longer delay queues commands or samples that never act;
 * ``winch.spring_stiffness_scale`` and ``winch.drum_radius_scale`` (true / nominal) in
   [``MIN_SCALE``, ``MAX_SCALE``] = [0.1, 10];
-* ``initial_pretension`` within the rig's [f_min, f_max] of every cable, when the rig is in
-  the same parameters (``rig.*``, as on the basin_sim node) or given as ``rig``;
-  :class:`reathm_sim.basin.BasinSimulation` checks it against its rig as well.
+* ``initial_pretension`` within the rig's [f_min, f_max] of every cable, checked by
+  :class:`reathm_sim.basin.BasinSimulation` against its rig when it is built.
 """
 from __future__ import annotations
 
@@ -58,7 +57,6 @@ from reathm_common.params import (
     get_int,
     get_positive_float,
 )
-from reathm_common.rig import Rig, check_force_in_bounds, rig_from_params
 
 from reathm_sim.basin import MAX_STEP, BasinConfig
 from reathm_sim.platform import PlatformParameters
@@ -106,21 +104,20 @@ def winch_errors_from_params(params: Mapping[str, Any], prefix: str = "sim.winch
     def key(name: str) -> str:
         return f"{prefix}.{name}"
 
-    scale_key = key("spring_stiffness_scale")
-    radius_key = key("drum_radius_scale")
-    for scale in (scale_key, radius_key):
-        get_float(params, scale, 1.0, minimum=MIN_SCALE, maximum=MAX_SCALE)
+    def scale(name: str) -> float:
+        return get_float(params, key(name), 1.0, minimum=MIN_SCALE, maximum=MAX_SCALE)
+
     errors = WinchPlantErrors(
         servo_delay=get_float(params, key("servo_delay"), 0.015, minimum=0.0, maximum=MAX_DELAY),
         drum_inertia=_nonnegative(params, key("drum_inertia"), 0.0),
         viscous_damping=_nonnegative(params, key("viscous_damping"), 0.0),
         coulomb_damping=_nonnegative(params, key("coulomb_damping"), 0.0),
         angle_force=tuple(get_float_array(params, key("angle_force"), [0.0, 0.0], length=2)),
-        spring_stiffness_scale=get_positive_float(params, scale_key, 1.0),
+        spring_stiffness_scale=scale("spring_stiffness_scale"),
         spring_offset_error=get_float(params, key("spring_offset_error"), 0.0),
         spring_stiffness_rate=get_float(params, key("spring_stiffness_rate"), 0.0),
         spring_offset_rate=get_float(params, key("spring_offset_rate"), 0.0),
-        drum_radius_scale=get_positive_float(params, radius_key, 1.0),
+        drum_radius_scale=scale("drum_radius_scale"),
         drum_radius_growth_error=get_float(params, key("drum_radius_growth_error"), 0.0),
     )
     return errors
@@ -134,19 +131,14 @@ def _rate(params: Mapping[str, Any], key: str, default: float, step: float) -> f
     return rate
 
 
-def basin_config_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> BasinConfig:
-    """The :class:`BasinConfig` of the ``sim.*`` keys (module docstring); ``rig`` (default:
-    the ``rig.*`` keys of ``params`` when present) bounds the initial pretension."""
+def basin_config_from_params(params: Mapping[str, Any]) -> BasinConfig:
+    """The :class:`BasinConfig` of the ``sim.*`` keys (module docstring)."""
     step = get_float(params, "sim.step", MAX_STEP)
     if step < MIN_STEP or step > MAX_STEP:
         raise ParameterError("sim.step", f"must be in [{MIN_STEP:g}, {MAX_STEP}] s, got {step}")
     pretension = None
     if "sim.initial_pretension" in params:
         pretension = get_positive_float(params, "sim.initial_pretension")
-        if rig is None and "rig.cable_names" in params:
-            rig = rig_from_params(params)
-        if rig is not None:
-            check_force_in_bounds(rig, "sim.initial_pretension", pretension)
     scale_error = get_float(params, "sim.load_cell.scale_error", 0.0)
     if scale_error <= -1.0:
         raise ParameterError("sim.load_cell.scale_error", f"must be > -1, got {scale_error}")

@@ -362,7 +362,7 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         runs.append(RunPlan(name=run_name, phase_controllers=tuple(controllers),
                             phase_durations=tuple(durations), phase_adaptive=adaptive,
                             spring_estimator_mode=modes[0], model_estimator_mode=modes[1]))
-    scenario = Scenario(
+    return Scenario(
         name=get_str(params, "cosim.name"),
         description=params.get("cosim.description", "") if isinstance(
             params.get("cosim.description", ""), str) else "",
@@ -374,5 +374,4 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         warmup=get_float(params, "cosim.warmup", 2.0, minimum=0.0, maximum=MAX_RUN_DURATION),
         runs=tuple(runs),
     )
-    return scenario
 

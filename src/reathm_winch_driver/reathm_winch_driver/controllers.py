@@ -145,9 +145,7 @@ class _UniformHistory:
         self.count = min(self.count + 1, self._size)
 
     def push(self, time: float, value: float) -> None:
-        """Add the sample ``value`` at ``time`` (finite; a NaN time is ignored)."""
-        if math.isnan(time):
-            return
+        """Add the sample ``value`` at ``time`` (finite: the caller screens its times)."""
         if self.count == 0:
             self._write(value)
         else:

@@ -250,22 +250,22 @@ class SafetySupervisor:
         """theta_c limited so that k (theta_c - theta_fp - theta_0) stays in [f_min, f_max].
 
         ``position_feedforward`` is the drum angle term of the active law (theta_w for (7), the
-        predicted drum angle for (17) and (21)). A non-finite command becomes the bound
-        nearest the safe pretension's deflection, never NaN, if the bounds are finite.
+        predicted drum angle for (17) and (21)). A NaN command becomes the safe pretension's
+        angle of eq. (7), theta_fp + f_safe / k_theta_r + theta_0, never NaN out.
         """
         base = position_feedforward + spring_offset
-        lower = base + self.config.force_min / spring_stiffness
-        upper = base + self.config.force_max / spring_stiffness
         if math.isnan(shaft_angle_command):
             shaft_angle_command = base + self.config.safe_pretension / spring_stiffness
+        lower = base + self.config.force_min / spring_stiffness
+        upper = base + self.config.force_max / spring_stiffness
         return min(max(shaft_angle_command, lower), upper)
 
     def safe_command(self, drum_angle: float, spring_offset: float, spring_stiffness: float) -> float:
         """Safe pretension by J-3 eq. (7): theta_w + f_safe / k_theta_r + theta_0.
 
         Uses ``drum_angle`` if finite, else the last good drum angle; NaN if none is known
-        (the caller must then not send a command).
+        (the caller must then not send a command). It is the angle :meth:`limit_command`
+        gives in place of a NaN command.
         """
         angle = drum_angle if math.isfinite(drum_angle) else self.last_good_drum_angle
-        command = angle + self.config.safe_pretension / spring_stiffness + spring_offset
-        return self.limit_command(command, angle, spring_offset, spring_stiffness)
+        return self.limit_command(math.nan, angle, spring_offset, spring_stiffness)

@@ -55,14 +55,19 @@ act on the target, or may still) is sent a target that moves, rate-limited, towa
 plausible actual position clamped into the window, so that it resumes near where it is; while
 the bridge brings a drive up, the target follows its plausible actual position (bumpless).
 
-Plausible feedback. A shaft position or drum angle that moved further from the last plausible
-one than ``max_speed`` allows in the time between (at least one SYNC period, at most
-``can.feedback_timeout``) is refused: the reference keeps the last plausible value, the fault
-is latched ("implausible ... angle"), and recover() is refused while the latest sample is still
-implausible. A frame whose length is not what its COB-ID carries (TPDO: the mapped length;
-heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any frame on a COB-ID that only this
-bridge sends (its RPDOs) is rejected before the CANopen library sees it, counted in
-``status().rejected_frames`` and reported (WARN). 29-bit frames are not CANopen's: ignored.
+Plausible feedback. The first plausible shaft position and drum angle are read by SDO at
+bring-up (a TPDO received before is ignored). A shaft position or drum angle that moved
+further from the last plausible one than ``max_speed`` allows in the time between (at least
+one SYNC period, at most ``can.feedback_timeout``) is refused: the reference keeps the last
+plausible value, the fault is latched ("implausible ... angle"), and recover() is refused
+while the latest sample is still implausible. A drive answers each SYNC once, so motion
+credit is given once per SYNC interval: a second sample of a signal in one interval that moved
+is dropped (counted in ``rejected_frames``), and a burst of plausible-looking frames cannot walk
+the reference faster than the drum could move. A frame whose length is not what its COB-ID
+carries (TPDO: the mapped length; heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any
+frame on a COB-ID that only this bridge sends (its RPDOs) is rejected before the CANopen
+library sees it, counted in ``status().rejected_frames`` and reported (WARN). 29-bit frames
+are not CANopen's: ignored.
 
 Diagnostics. The first report of every latched fault is kept apart (``latched_faults``,
 cleared by recover() and start()) and comes first out of ``drain_diagnostics()``, so that no
@@ -233,6 +238,7 @@ class CanopenBridge:
         self._cycle_thread: threading.Thread | None = None
         self._stop_cycle = threading.Event()
         self._cycle_count = 0
+        self._syncs_sent = 0            # SYNCs sent since construction (never reset)
         self._overruns = 0
         self._supervising = False
         self._accepting = False
@@ -596,11 +602,19 @@ class CanopenBridge:
                 drive.outputs_ready = True
 
     def _prepare_outputs(self, drive: WinchDrive) -> None:
-        """Before any PDO: send what keeps the drive as it is, target = its actual position."""
+        """Before any PDO: send what keeps the drive as it is, target = its actual position.
+        Position and drum angle read here are the first plausible references: every TPDO,
+        the first included, is judged against them."""
         link = drive.link
         counts = link.sdo_read(cia402.POSITION_ACTUAL, 0, "position actual value")
         word = link.sdo_read(cia402.STATUSWORD, 0, "statusword")
         state = cia402.state_from_statusword(word)
+        source = drive.config.drum_angle
+        drum = source.to_si(drive.drum_link.sdo_read(source.index, source.subindex,
+                                                     "drum angle"))
+        if not math.isfinite(drum):
+            raise BringUpError(drive.name, source.node_id, "read drum angle",
+                               f"{source.label} reads {drum} rad")
         holding = {
             cia402.Cia402State.READY_TO_SWITCH_ON: cia402.CW_SHUTDOWN,
             cia402.Cia402State.SWITCHED_ON: cia402.CW_SWITCH_ON,
@@ -610,7 +624,9 @@ class CanopenBridge:
         with self._lock:
             drive.target_counts = int(counts)
             drive.shaft_reference = int(counts)
-            drive.shaft_reference_time = time.monotonic()
+            drive.shaft_reference_time = drive.drum_reference_time = time.monotonic()
+            drive.shaft_reference_sync = drive.drum_reference_sync = self._syncs_sent
+            drive.drum_reference = drum
             drive.controlword = holding.get(state, cia402.CW_DISABLE_VOLTAGE)
 
     def _start_nodes(self, links: list[NodeLink]) -> None:
@@ -802,6 +818,8 @@ class CanopenBridge:
                     sending.append(frame)
             self._flush_repeats(now)
             index = self._cycle_count
+            # Counted before it is sent: a TPDO answering this SYNC is in the new interval.
+            self._syncs_sent += 1
             heartbeat_due = heartbeat_every and index % heartbeat_every == 0
         try:
             for cob_id, data in sending:
@@ -848,7 +866,7 @@ class CanopenBridge:
         for drive in self._drives.values():
             if (drive.command_time is None or drive.command_time <= self._input_fault_time
                     or now - drive.command_time > self.config.command_timeout
-                    or not drive.enabled or not math.isfinite(drive.drum_reference)):
+                    or not drive.enabled):
                 return False
         return True
 
@@ -859,20 +877,18 @@ class CanopenBridge:
         target sent by at most one rate-limited step."""
         last = drive.target_counts
         if last is None:
-            return   # nothing is sent before the drive's position was read (_prepare_outputs)
+            return   # nothing is sent before position and drum were read (_prepare_outputs)
         config = drive.config
         period = self.config.sync_period
         drum = drive.drum_reference
-        window = config.target_window_counts(drum) if math.isfinite(drum) else None
+        window = config.target_window_counts(drum)
         step = config.counts_step(config.max_speed, period)
         if drive.cia402_state is not cia402.Cia402State.OPERATION_ENABLED:
             # Resume from where the drive is (bumpless enable), as far as it plausibly is; a
             # drive the bridge had enabled may still act on the target: keep it in the window.
-            desired = drive.shaft_reference if drive.shaft_reference is not None else last
-            if drive.supervised and window is not None:
+            desired = drive.shaft_reference
+            if drive.supervised:
                 desired = min(max(desired, window[0]), window[1])
-        elif window is None:
-            desired = last            # no plausible drum angle yet: hold
         elif following:
             desired = config.counts_from_shaft_angle(drive.command_angle)
             clamped = min(max(desired, window[0]), window[1])
@@ -887,6 +903,7 @@ class CanopenBridge:
             desired = min(max(config.counts_from_shaft_angle(config.safe_shaft_angle(drum)),
                               window[0]), window[1])
             step = config.counts_step(self.config.safe_ramp_speed, period)
+        desired = min(max(desired, _INT32_MIN), _INT32_MAX)   # 0x607A is an INTEGER32
         drive.target_counts = last + min(step, max(-step, desired - last))
 
     # ================================================================ supervision
@@ -1048,23 +1065,27 @@ class CanopenBridge:
         """Shaft position and drum angle of one TPDO against the last plausible ones: none
         may have moved further than max_speed allows since (at least one SYNC period, at most
         the feedback timeout). All plausible: they become the reference; else the reference
-        stays, the fault is latched (module docstring)."""
+        stays, the fault is latched (module docstring). The first references are read by
+        SDO at bring-up (_prepare_outputs); a TPDO before that is not judged and not taken."""
+        if drive.shaft_reference is None:
+            return
         config = drive.config
-        # (signal, value, reference, reference time, resolution, rad per unit, unit -> rad)
+        # (signal, value, reference, reference time, resolution, rad per unit, unit -> rad,
+        #  SYNC interval of the reference)
         samples = []
         if link is drive.link and (cia402.POSITION_ACTUAL, 0) in keys:
             samples.append(("shaft angle", drive.position_counts, drive.shaft_reference,
                             drive.shaft_reference_time, 2, abs(config.position_scale),
-                            config.shaft_angle_from_counts))
+                            config.shaft_angle_from_counts, drive.shaft_reference_sync))
         source = config.drum_angle
         if link is drive.drum_link and (source.index, source.subindex) in keys:
             raw = drive.drum_link.values.get((source.index, source.subindex))
             samples.append(("drum angle", source.to_si(raw), drive.drum_reference,
-                            drive.drum_reference_time, 2.0 * abs(source.scale), 1.0, float))
+                            drive.drum_reference_time, 2.0 * abs(source.scale), 1.0, float,
+                            drive.drum_reference_sync))
         refused = {}
-        for signal, value, reference, since, resolution, scale, to_rad in samples:
-            if reference is None or not math.isfinite(reference):
-                continue   # the first sample is the reference
+        repeated = []
+        for signal, value, reference, since, resolution, scale, to_rad, reference_sync in samples:
             elapsed = min(max(now - since, self.config.sync_period), self.config.feedback_timeout)
             reach = config.max_speed * elapsed / scale + resolution
             if not math.isfinite(value) or abs(value - reference) > reach:
@@ -1072,12 +1093,25 @@ class CanopenBridge:
                                    f" rad from the last plausible {to_rad(reference):.6g} rad, "
                                    f"more than {config.max_speed:g} rad/s allows in "
                                    f"{elapsed * 1e3:.1f} ms")
+            elif reference_sync == self._syncs_sent and abs(value - reference) > resolution:
+                # A second sample of this signal within one SYNC interval that moved: a drive
+                # answers each SYNC once, so motion credit is given once per SYNC (a burst of
+                # plausible-looking frames cannot walk the reference faster than max_speed).
+                repeated.append(signal)
+        if not refused and repeated:
+            self._rejected_frames += 1
+            self._report(DiagnosticLevel.WARN, drive.name,
+                         f"{' and '.join(repeated)} of {drive.name} sampled twice in one SYNC "
+                         f"interval: the later sample dropped")
+            return
         if not refused:
             for signal, value, *_rest in samples:
                 if signal == "shaft angle":
                     drive.shaft_reference, drive.shaft_reference_time = int(value), now
+                    drive.shaft_reference_sync = self._syncs_sent
                 else:
                     drive.drum_reference, drive.drum_reference_time = float(value), now
+                    drive.drum_reference_sync = self._syncs_sent
                 drive.implausible.pop(signal, None)
             return
         self._implausible_samples += 1

@@ -314,11 +314,14 @@ class WinchDrive:
         self.command_time: float | None = None   # monotonic time of the last accepted command
         self.holding_safe = True
         # Plausibility of the feedback: the last shaft position (counts) and drum angle (rad)
-        # that moved no further than max_speed allows, with their monotonic receipt times.
+        # that moved no further than max_speed allows, with their monotonic receipt times and
+        # the SYNC interval they were received in (a synchronous TPDO comes once per SYNC).
         self.shaft_reference: int | None = None
         self.shaft_reference_time = -math.inf
+        self.shaft_reference_sync = -1
         self.drum_reference = math.nan
         self.drum_reference_time = -math.inf
+        self.drum_reference_sync = -1
         self.implausible: dict[str, str] = {}    # signal -> why its last sample was refused
 
     # ---------------------------------------------------------------- feedback

@@ -42,3 +42,40 @@ def test_unknown_role_and_bad_layout_are_named(repo, tmp_path):
     path = write_parameter_file(tmp_path / "g.yaml", graph, "reathm_launch")
     with pytest.raises(ParameterError, match="graph.until_exit"):
         load_graph(path)
+
+
+def test_launch_entries_are_the_launchers_nodes(repo):
+    from reathm_bringup.graph import REALTIME_PRIORITY_VARIABLE, launch_entries
+    layout = load_graph(repo / "config/graphs/barge_surge_decay.yaml")
+    entries = launch_entries(layout)
+    assert [entry.name for entry in entries] == [node.name for node in layout.nodes]
+    controller = entries[-1]
+    assert (controller.package, controller.executable) == ("reathm_winch_driver", "winch_controller")
+    assert controller.parameters == {"winch_name": "winch_4"}
+    assert controller.parameter_files == tuple(str(p) for p in layout.parameter_files)
+    assert controller.environment == {REALTIME_PRIORITY_VARIABLE: "35"}
+    assert [entry.name for entry in launch_entries(layout, "numerical")] == ["numerical_substructure"]
+    with pytest.raises(ParameterError, match="unknown role"):
+        launch_entries(layout, "wavemaker")
+
+
+def test_node_environment_keeps_discovery_local_unless_told_otherwise():
+    from reathm_bringup.graph import node_environment
+    assert node_environment({}, 7)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert node_environment({}, 7)["ROS_DOMAIN_ID"] == "7"
+    rig = node_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert rig["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and "ROS_DOMAIN_ID" not in rig
+
+
+def test_the_launch_file_only_maps_the_loaders_entries(repo):
+    """ros2 launch needs launch/launch_ros (a full install, not the wheels): check the file's
+    shape here; the mapping logic is launch_entries above."""
+    import ast
+    path = repo / "src/reathm_bringup/launch/reathm.launch.py"
+    tree = ast.parse(path.read_text())
+    functions = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+    assert "generate_launch_description" in functions
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and node.module == "reathm_bringup.graph" for alias in node.names}
+    assert {"launch_entries", "load_graph"} <= imported
+    assert "for_each_cable" not in path.read_text()   # the expansion lives in the loader

@@ -2,7 +2,9 @@
 
 ROS-free: reads the layout file (a ROS 2 parameter YAML for the ``reathm_launch`` node, see
 ``config/graphs/``) into :class:`GraphLayout`, which expands per-cable nodes and builds each
-process's command line.
+process's command line (for ``reathm-launch``) or launch entry (for ``ros2 launch
+reathm_bringup reathm.launch.py``, which only maps :func:`launch_entries` onto launch_ros
+``Node`` actions), and the environment every node gets (:func:`node_environment`).
 """
 from __future__ import annotations
 
@@ -20,9 +22,11 @@ from reathm_common.params import (
     load_parameter_file,
     load_parameter_files,
 )
+from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 from reathm_common.rig import rig_from_params
 
-__all__ = ["NodeSpec", "GraphLayout", "load_graph"]
+__all__ = ["NodeSpec", "GraphLayout", "LaunchEntry", "load_graph", "launch_entries",
+           "node_environment", "REALTIME_PRIORITY_VARIABLE"]
 
 
 @dataclass(frozen=True)
@@ -103,3 +107,40 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
         raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
     recorder_priority = get_int(params, "graph.recorder_realtime_priority", 0, minimum=0, maximum=99)
     return GraphLayout(name, parameter_files, tuple(nodes), until_exit, recorder_priority)
+
+
+@dataclass(frozen=True)
+class LaunchEntry:
+    """One node of the graph as a launch file starts it (launch_ros ``Node``)."""
+
+    package: str
+    executable: str
+    name: str
+    parameter_files: tuple[str, ...]     # in order: later files override earlier ones
+    parameters: dict[str, str]           # -p name:=value overrides (e.g. winch_name)
+    environment: dict[str, str]          # additional environment (real-time priority)
+
+
+def launch_entries(layout: GraphLayout, role: str | None = None) -> list[LaunchEntry]:
+    """The nodes of one computer role (all for ``role=None``), as a launch file starts them:
+    the same nodes, names, parameter files and priorities as ``reathm-launch``."""
+    entries = []
+    for spec in layout.nodes_for(role):
+        environment = ({REALTIME_PRIORITY_VARIABLE: str(spec.realtime_priority)}
+                       if spec.realtime_priority else {})
+        entries.append(LaunchEntry(spec.package, spec.executable, spec.name,
+                                   tuple(str(path) for path in layout.parameter_files),
+                                   dict(spec.extra_parameters), environment))
+    return entries
+
+
+def node_environment(environ: Mapping[str, str], domain_id: int | None = None) -> dict[str, str]:
+    """The environment of every node: DDS discovery on this machine only
+    (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the environment already says otherwise, as
+    it must on a multi-computer rig; the graph's own ROS_DOMAIN_ID when given."""
+    environment = dict(environ)
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        environment["ROS_DOMAIN_ID"] = str(domain_id)
+    environment.setdefault("PYTHONUNBUFFERED", "1")
+    return environment

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph
+from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph, node_environment
 from reathm_common.params import ParameterError
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 
@@ -46,14 +46,9 @@ def resolve_executable(package: str, executable: str) -> str:
 
 
 def graph_environment(domain_id: int | None) -> dict[str, str]:
-    """The environment of every node: loopback discovery unless told otherwise, and the
-    graph's own ROS_DOMAIN_ID."""
-    environment = dict(os.environ)
-    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if domain_id is not None:
-        environment["ROS_DOMAIN_ID"] = str(domain_id)
-    environment.setdefault("PYTHONUNBUFFERED", "1")
-    return environment
+    """The environment of every node (:func:`reathm_bringup.graph.node_environment` of this
+    process's environment)."""
+    return node_environment(os.environ, domain_id)
 
 
 @dataclass

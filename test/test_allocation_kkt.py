@@ -7,6 +7,7 @@ import pytest
 from reathm_allocation.allocation import (
     STATUS_CONVERGED,
     STATUS_ITERATION_LIMIT,
+    STATUS_SINGULAR,
     AllocationInputError,
     ForceAllocator,
     kkt_residual,
@@ -217,3 +218,35 @@ def test_forces_stay_inside_the_bounds_for_any_finite_input(slacked):
         assert np.all(solution.forces >= F_MIN) and np.all(solution.forces <= F_MAX)
         assert isinstance(solution.status, str) and solution.iterations <= 30
         previous = solution
+
+
+@pytest.mark.parametrize("slacked", [False, True])
+def test_every_newton_step_solves_the_schur_system_with_lapack_dposv(monkeypatch, slacked):
+    """Both versions solve W H^-1 W^T mu = rhs by LAPACK's Cholesky dposv (scipy, a pinned
+    dependency): no other solver stands behind it."""
+    import scipy.linalg.lapack
+
+    from reathm_allocation import allocation
+    assert allocation.dposv is scipy.linalg.lapack.dposv
+    calls = []
+
+    def counted(matrix, rhs):
+        calls.append(matrix.shape)
+        return scipy.linalg.lapack.dposv(matrix, rhs)
+
+    monkeypatch.setattr(allocation, "dposv", counted)
+    rng = np.random.default_rng(7)
+    W, w_ref = random_feasible_problem(rng, 5, 3)
+    options = {"slack_weights": [1.0, 1.0, 0.1]} if slacked else {}
+    solution = ForceAllocator(F_MIN, F_MAX, 10.0, 20.0, 0.1, 0.1, **options).solve(W, w_ref)
+    assert solution.converged
+    assert len(calls) >= solution.iterations >= 1 and set(calls) == {(3, 3)}
+
+
+def test_a_rank_deficient_structure_matrix_is_reported_singular():
+    """dposv's info != 0 (W H^-1 W^T not positive definite): no solution is claimed, the
+    forces stay inside the bounds."""
+    W = np.array([[1.0, 0.5, -1.0, -0.5], [1.0, 0.5, -1.0, -0.5], [0.2, -0.1, 0.3, -0.4]])
+    solution = ForceAllocator(F_MIN, F_MAX, 10.0, 20.0, 0.1, 0.1).solve(W, np.zeros(3))
+    assert solution.status == STATUS_SINGULAR and not solution.converged
+    assert np.all(solution.forces > F_MIN) and np.all(solution.forces < F_MAX)

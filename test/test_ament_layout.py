@@ -88,3 +88,39 @@ def test_interfaces_are_built_and_importable():
     for message in (AllocationStatus(), WinchCommand(), WinchState(), WinchControllerState()):
         assert hasattr(message, "header")
     assert hasattr(Tare.Response(), "bias")
+
+
+def _data_files(monkeypatch, root):
+    """The data_files that ``root``'s setup.py hands to setuptools (run with setup() caught,
+    from its own directory, as colcon and pip run it)."""
+    import runpy
+
+    import setuptools
+    captured = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **arguments: captured.update(arguments))
+    monkeypatch.chdir(root)
+    runpy.run_path(str(root / "setup.py"), run_name="__main__")
+    return captured["data_files"]
+
+
+def test_config_tree_and_launch_files_are_installed_to_the_bringup_share(monkeypatch, repo):
+    """A full install carries the repository's config/ in share/reathm_bringup/config (same
+    relative paths) and the launch files in share/reathm_bringup/launch."""
+    root = repo / "src" / "reathm_bringup"
+    installed = {}
+    for target, files in _data_files(monkeypatch, root):
+        for name in files:
+            source = (root / name).resolve()
+            assert source.is_file(), name
+            installed[f"{target}/{source.name}"] = source
+    share = "share/reathm_bringup"
+    config = {f"{share}/config/{path.relative_to(repo / 'config').as_posix()}": path
+              for path in (repo / "config").rglob("*") if path.is_file()}
+    assert len(config) >= 15 and f"{share}/config/graphs/barge_surge_decay.yaml" in config
+    assert {key: value for key, value in installed.items()
+            if key.startswith(f"{share}/config/")} == config
+    launch = {f"{share}/launch/{path.name}": path
+              for path in (root / "launch").glob("*.launch.py")}
+    assert launch and {key: value for key, value in installed.items()
+                       if key.startswith(f"{share}/launch/")} == launch
+    assert installed[f"{share}/package.xml"] == root / "package.xml"

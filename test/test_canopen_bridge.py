@@ -30,6 +30,7 @@ from reathm_winch_driver.canopen_bridge import (
     DiagnosticLevel,
     bridge_config_from_params,
 )
+from reathm_winch_driver.canopen_bridge.config import resolve_eds_path
 
 REPO = Path(__file__).resolve().parents[1]
 NAMES = ("winch_1", "winch_2", "winch_3", "winch_4")
@@ -50,6 +51,28 @@ pytestmark = pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExce
 HEARTBEAT_TIMEOUT = 0.6
 
 
+def rig_params(cables=NAMES, safe_pretension=SAFE_PRETENSION, force_min=FORCE_MIN,
+               force_max=FORCE_MAX, spring_stiffness=STIFFNESS,
+               spring_offset=SPRING_OFFSET) -> dict:
+    """The rig keys the bridge reads through reathm_common.rig.rig_from_params: a rig of these
+    cables (geometry of no concern to the bridge) with the bounds and clocksprings above."""
+    params = {
+        "rig.name": "bridge_test_rig", "rig.cable_names": list(cables),
+        "rig.controlled_dofs": ["x"],
+        "rig.safe_pretension": safe_pretension,
+        "rig.force_min": force_min, "rig.force_max": force_max,
+    }
+    for index, name in enumerate(cables):
+        params.update({
+            f"rig.{name}.exit_point": [float(index), 0.0, 0.0],
+            f"rig.{name}.anchor": [0.0, 0.0, 0.0],
+            f"rig.{name}.drum_radius": 0.06,
+            f"rig.{name}.spring_stiffness": spring_stiffness,
+            f"rig.{name}.spring_offset": spring_offset,
+        })
+    return params
+
+
 def bridge_params(names=NAMES, **overrides) -> dict:
     params = {
         "can.interface": "virtual", "can.channel": "unused", "can.winches": list(names),
@@ -58,8 +81,7 @@ def bridge_params(names=NAMES, **overrides) -> dict:
         "can.master_heartbeat_period": 0.05, "can.drive_heartbeat_timeout": 0.6,
         "can.transition_timeout": 1.0, "can.feedback_timeout": 0.5,
         "can.command_timeout": 0.5, "can.safe_ramp_speed": 5.0,
-        "rig.safe_pretension": SAFE_PRETENSION,
-        "rig.force_min": FORCE_MIN, "rig.force_max": FORCE_MAX,
+        **rig_params(),
     }
     for node_id, name in enumerate(names, start=1):
         params.update({
@@ -70,8 +92,6 @@ def bridge_params(names=NAMES, **overrides) -> dict:
             f"can.{name}.drum_angle.scale": MECHANICS.drum_scale,
             f"can.{name}.force.index": 0x2110,
             f"can.{name}.force.scale": MECHANICS.force_scale,
-            f"rig.{name}.spring_stiffness": STIFFNESS,
-            f"rig.{name}.spring_offset": SPRING_OFFSET,
         })
     params.update(overrides)
     return params
@@ -157,6 +177,104 @@ def test_example_parameter_file_with_the_rig_file_is_valid():
     assert [winch.node_id for winch in config.winches] == [1, 2, 3, 4]
     assert config.winches[0].eds_path.resolve() == WINCH_DRIVE_EDS
     assert config.winches[2].safe_shaft_angle(0.5) == pytest.approx(0.5 + 10.0 / 8.0)
+
+
+def _fake_ament_index(monkeypatch, shares: dict[str, Path]) -> None:
+    """An ament_index_python whose index holds ``shares`` (package -> share directory)."""
+    import sys
+    import types
+
+    class PackageNotFoundError(KeyError):
+        pass
+
+    def get_package_share_directory(package: str) -> str:
+        if package not in shares:
+            raise PackageNotFoundError(package)
+        return str(shares[package])
+
+    packages = types.ModuleType("ament_index_python.packages")
+    packages.PackageNotFoundError = PackageNotFoundError
+    packages.get_package_share_directory = get_package_share_directory
+    root = types.ModuleType("ament_index_python")
+    root.packages = packages
+    monkeypatch.setitem(sys.modules, "ament_index_python", root)
+    monkeypatch.setitem(sys.modules, "ament_index_python.packages", packages)
+
+
+def test_package_urls_resolve_through_the_ament_index_with_the_venv_fallback(
+        tmp_path, monkeypatch):
+    import importlib.util
+    url = "package://reathm_winch_driver/eds/winch_drive.eds"
+    folder = importlib.util.find_spec("reathm_winch_driver").submodule_search_locations[0]
+    source = (Path(folder) / "eds" / "winch_drive.eds").resolve()
+    assert source.is_file()
+    # The package in no ament index (a venv): the Python package's folder (the source tree
+    # of an editable install).
+    _fake_ament_index(monkeypatch, {})
+    assert resolve_eds_path(url, "can.winch_1.eds").resolve() == source
+    # An install: the package's share/ directory, where setup.py puts the EDS.
+    share = tmp_path / "share" / "reathm_winch_driver"
+    (share / "eds").mkdir(parents=True)
+    (share / "eds" / "winch_drive.eds").write_text(source.read_text())
+    _fake_ament_index(monkeypatch, {"reathm_winch_driver": share})
+    assert resolve_eds_path(url, "can.winch_1.eds") == share / "eds" / "winch_drive.eds"
+    # Not in share/ (or the package not in the index): the Python package's folder again.
+    (share / "eds" / "winch_drive.eds").unlink()
+    assert resolve_eds_path(url, "can.winch_1.eds").resolve() == source
+    with pytest.raises(ParameterError, match="reathm_nowhere") as error:
+        resolve_eds_path("package://reathm_nowhere/x.eds", "can.winch_2.eds")
+    assert error.value.key == "can.winch_2.eds"
+
+
+def test_the_drive_eds_is_installed_to_the_driver_package_share():
+    import ast
+    setup = (REPO / "src/reathm_winch_driver/setup.py").read_text()
+    data_files = next(node.value for node in ast.walk(ast.parse(setup))
+                      if isinstance(node, ast.keyword) and node.arg == "data_files")
+    installed = {}
+    for entry in data_files.elts:
+        target = entry.elts[0]
+        where = (target.left.left.value + "reathm_winch_driver" + target.right.value
+                 if isinstance(target, ast.BinOp) and isinstance(target.left, ast.BinOp)
+                 else None)
+        if where is not None:
+            installed[where] = [item.value for item in entry.elts[1].elts]
+    assert installed.get("share/reathm_winch_driver/eds") == [
+        "reathm_winch_driver/eds/winch_drive.eds"]
+    assert (REPO / "src/reathm_winch_driver/reathm_winch_driver/eds/winch_drive.eds").is_file()
+    # Every configuration takes the EDS from the driver package, none from the simulator.
+    for path in sorted((REPO / "config/can").glob("*.yaml")):
+        text = path.read_text()
+        assert "package://reathm_sim" not in text, path.name
+        assert "package://reathm_winch_driver/eds/winch_drive.eds" in text, path.name
+
+
+def test_the_node_id_of_a_drive_has_one_key():
+    params = bridge_params(**{"rig.winch_2.can_node_id": 2})
+    with pytest.raises(ParameterError, match="can.winch_2.node_id") as error:
+        bridge_config_from_params(params)
+    assert error.value.key == "rig.winch_2.can_node_id"
+    del params["rig.winch_2.can_node_id"], params["can.winch_2.node_id"]
+    with pytest.raises(ParameterError) as missing:
+        bridge_config_from_params(params)
+    assert missing.value.key == "can.winch_2.node_id"
+    for rig_file in sorted((REPO / "config/rigs").glob("*.yaml")):
+        assert "can_node_id" not in rig_file.read_text(), rig_file.name
+
+
+def test_the_bridge_reads_the_rig_through_rig_from_params():
+    params = bridge_params()
+    del params["rig.winch_3.drum_radius"]     # no concern of the bridge, but the rig's check
+    with pytest.raises(ParameterError) as error:
+        bridge_config_from_params(params)
+    assert error.value.key == "rig.winch_3.drum_radius"
+    params = bridge_params(**{"can.winch_2.spring_stiffness": 9.0,
+                              "can.winch_2.spring_offset": -0.1})
+    config = bridge_config_from_params(params)
+    assert (config.winch("winch_2").spring_stiffness,
+            config.winch("winch_2").spring_offset) == (9.0, -0.1)
+    assert (config.winch("winch_1").spring_stiffness,
+            config.winch("winch_1").spring_offset) == (STIFFNESS, SPRING_OFFSET)
 
 
 def test_wrong_eds_path_names_the_key_and_the_path():

@@ -19,6 +19,7 @@ from reathm_winch_driver.canopen_bridge.monitoring import (
     StampMapper,
     WinchStateMonitor,
 )
+from test_canopen_bridge import rig_params
 
 WALL = 1.8e9    # s, a wall clock reading (seconds since the epoch)
 
@@ -89,13 +90,12 @@ def test_monitor_publishes_each_tpdo_once_and_state_changes_without_one():
 def can_params(channel: str, **overrides) -> dict:
     params = {
         "can.interface": "virtual", "can.channel": channel, "can.winches": ["winch_1"],
-        "can.winch_1.node_id": 1, "can.winch_1.eds": "package://reathm_sim/data/winch_drive.eds",
+        "can.winch_1.node_id": 1, "can.winch_1.eds": "package://reathm_winch_driver/eds/winch_drive.eds",
         "can.winch_1.position_scale": 2 * math.pi / 2 ** 20,
         "can.winch_1.drum_angle.index": 0x2100, "can.winch_1.drum_angle.scale": 2 * math.pi / 2 ** 14,
         "can.winch_1.force.index": 0x2110, "can.winch_1.force.scale": 0.001,
-        "rig.safe_pretension": 4.0, "rig.force_min": 1.0, "rig.force_max": 30.0,
-        "rig.winch_1.spring_stiffness": 8.0,
-        "rig.winch_1.spring_offset": 0.0,
+        **rig_params(safe_pretension=4.0, force_min=1.0, force_max=30.0, spring_stiffness=8.0,
+                     spring_offset=0.0),
         "can.emulation.seed": 5, "can.emulation.servo_delay": 0.015,
         "can.emulation.spring_stiffness_scale": 1.02, "can.emulation.spring_offset_error": 0.02,
         "can.emulation.winch_1.drum_angle": 0.25,
@@ -160,7 +160,7 @@ def test_bad_emulation_settings_name_their_key(overrides, key):
 
 def test_a_load_cell_on_another_node_cannot_be_emulated():
     params = can_params("unused", **{"can.winch_1.force.node_id": 9,
-                                     "can.winch_1.force.eds": "package://reathm_sim/data/winch_drive.eds"})
+                                     "can.winch_1.force.eds": "package://reathm_winch_driver/eds/winch_drive.eds"})
     with pytest.raises(ParameterError) as error:
         emulated_winches_from_params(params, bridge_config_from_params(params))
     assert error.value.key == "can.winch_1.force.node_id"

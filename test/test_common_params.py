@@ -2,8 +2,8 @@
 import pytest
 
 from reathm_common.params import (
-    ParameterError, get_choice, get_float, get_float_array, get_int, get_str_array,
-    load_parameter_file, load_parameter_files,
+    ParameterError, get_choice, get_float, get_float_array, get_float_per_item, get_int,
+    get_str_array, load_parameter_file, load_parameter_files,
 )
 
 
@@ -77,3 +77,28 @@ def test_typed_getters_name_the_key():
         get_choice(params, "a", ["linear"])
     assert get_float(params, "c") == 3.0
     assert get_float(params, "absent", 1.5) == 1.5
+
+
+def test_one_number_or_one_per_item():
+    params = {"one": 5, "each": [1.0, 2.0, 3.0], "zero": [1.0, 0.0, 2.0]}
+    assert get_float_per_item(params, "one", 3) == [5.0, 5.0, 5.0]
+    assert get_float_per_item(params, "each", 3) == [1.0, 2.0, 3.0]
+    assert get_float_per_item(params, "absent", 2, 0.5) == [0.5, 0.5]
+    assert get_float_per_item(params, "absent", 2, [0.5, 0.7]) == [0.5, 0.7]
+    assert get_float_per_item(params, "zero", 3) == [1.0, 0.0, 2.0]
+
+
+@pytest.mark.parametrize("value, problem", [
+    ([1.0, 2.0], "expected 3 numbers, got 2"),
+    ("5.0", "expected a number or a list of 3 numbers"),
+    (True, "expected a number or a list of 3 numbers"),
+    (float("inf"), "must be finite"),
+    ([1.0, "x", 2.0], r"expected a number, got str"),
+    ([1.0, -1.0, 2.0], r"must be > 0, got \[1.0, -1.0, 2.0\]"),
+])
+def test_one_number_or_one_per_item_names_the_key(value, problem):
+    with pytest.raises(ParameterError, match=problem) as error:
+        get_float_per_item({"k.alpha": value}, "k.alpha", 3, positive=True)
+    assert error.value.key.startswith("k.alpha")
+    with pytest.raises(ParameterError, match="'k.alpha': missing"):
+        get_float_per_item({}, "k.alpha", 3)

@@ -9,7 +9,8 @@ import pytest
 from reathm_common.params import ParameterError
 from reathm_common.rig import rig_from_params
 
-from reathm_sim.cosim import load_scenario_parameters, lowpass, mae_star
+from reathm_sim.cosim import load_scenario_parameters
+from reathm_sim.metrics import lowpass, mae_star
 from reathm_sim.one_dof_rig import OneDofRig, one_dof_rig_parameters_from_params
 from reathm_sim.scenarios import PeriodicSweep, scenario_from_params
 
@@ -124,3 +125,13 @@ def test_mae_star_of_a_biased_sinusoid_is_2a_over_pi():
     # The 10 Hz post-processing filter keeps 1 Hz and removes 40 Hz.
     filtered = lowpass(errors + 0.1 * np.sin(2 * math.pi * 40.0 * time), 0.005)
     assert mae_star(filtered[200:-200]) == pytest.approx(0.2 / math.pi, rel=0.02)
+    assert math.isnan(mae_star(np.array([])))
+
+
+def test_cosim_and_the_bag_analysis_share_one_metric():
+    """The co-simulation and reathm_bringup.tracking compute MAE* with the same functions."""
+    from reathm_bringup import tracking
+    from reathm_sim import cosim, metrics
+    for name in ("mae_star", "lowpass", "MAE_FILTER_CUTOFF"):
+        assert getattr(cosim, name) is getattr(metrics, name)
+        assert getattr(tracking, name) is getattr(metrics, name)

@@ -417,7 +417,8 @@ def test_stop_during_start_wins(make_rig):
     ({"rig.safe_pretension": FORCE_MIN}, "rig.safe_pretension"),
     ({"rig.force_max": 0.5}, "rig.force_max"),
     ({"rig.force_min": 0.0}, "rig.force_min"),
-    ({"rig.force_min": [1.0, 1.0], "rig.cable_names": ["winch_1", "winch_9"]}, "rig.force_min"),
+    ({"rig.force_min": [1.0, 1.0]}, "rig.force_min"),   # per cable, but not one per cable
+    ({"rig.cable_names": ["winch_1", "winch_2", "winch_4"]}, "can.winches"),   # no winch_3
 ])
 def test_force_settings_outside_the_rig_bounds_name_their_key(overrides, key):
     with pytest.raises(ParameterError) as error:

@@ -1,5 +1,5 @@
 """The canopen_bridge node over DDS (loopback, own domain) with its drives emulated in-process on
-python-can's virtual bus (can.emulate_drives): bring-up, WinchState at the SYNC rate, commands
+python-can's virtual bus (reathm_sim's emulated_canopen_bridge): bring-up, WinchState at the SYNC rate, commands
 reaching the drives, stale commands -> safe pretension on /diagnostics, ~/halt -> QUICK STOP
 ACTIVE, ~/recover -> OPERATION ENABLED, ~/init errors naming drive and step, bad parameters.
 (Drive faults, lost heartbeats and bus errors are covered against the core in
@@ -35,7 +35,7 @@ RIG = REPO / "config/rigs/one_dof_rig.yaml"
 
 
 def can_parameters(emulate: bool = True, **overrides) -> dict:
-    winch = {"eds": "package://reathm_sim/data/winch_drive.eds",
+    winch = {"eds": "package://reathm_winch_driver/eds/winch_drive.eds",
              "position_scale": 5.992112452678286e-06,
              "drum_angle": {"index": 0x2100, "subindex": 0, "scale": 0.00038349519697141029},
              "force": {"index": 0x2110, "subindex": 0, "scale": 0.001}}
@@ -44,9 +44,13 @@ def can_parameters(emulate: bool = True, **overrides) -> dict:
            "command_timeout": 0.1, "winches": list(NAMES),
            "emulation": {"servo_delay": 0.015, "winch_1": {"drum_angle": DRUM["winch_1"]},
                          "winch_2": {"drum_angle": DRUM["winch_2"]}}}
+    if not emulate:   # the driver's own node knows no emulation keys (they would be refused)
+        del can["emulation"]
     for node_id, name in enumerate(NAMES, start=1):
         can[name] = dict(copy.deepcopy(winch), node_id=node_id)
     can.update(overrides)
+    for name in set(NAMES) - set(can["winches"]):   # a winch off this bus has no keys here
+        del can[name]
     return {"can": can}
 
 
@@ -80,9 +84,14 @@ class BridgeProbe(DdsProbe):
 
 
 def start_bridge(tmp_path, parameters: dict):
+    """The bridge node; with emulated drives, reathm_sim's emulated_canopen_bridge (the same
+    node with the drives in its process), else the driver package's own."""
     files = [RIG, write_parameter_file(tmp_path / "can.yaml", parameters)]
     log = tmp_path / "canopen_bridge.log"
-    return start_node("reathm_winch_driver", "canopen_bridge", files, DOMAIN_ID, log), log
+    package, executable = (("reathm_sim", "emulated_canopen_bridge")
+                           if parameters["can"]["emulate_drives"]
+                           else ("reathm_winch_driver", "canopen_bridge"))
+    return start_node(package, executable, files, DOMAIN_ID, log), log
 
 
 def alive(process: subprocess.Popen, log) -> None:
@@ -174,3 +183,17 @@ def test_emulation_on_a_real_interface_is_a_configuration_error(tmp_path):
         stop(process)
         raise
     assert "can.emulate_drives" in log.read_text()
+
+
+def test_the_production_bridge_refuses_emulated_drives(tmp_path):
+    """The driver package's node drives hardware only: emulation is the simulator's node."""
+    files = [RIG, write_parameter_file(tmp_path / "can.yaml", can_parameters())]
+    log = tmp_path / "canopen_bridge.log"
+    process = start_node("reathm_winch_driver", "canopen_bridge", files, DOMAIN_ID, log)
+    try:
+        assert process.wait(60) == 2
+    except subprocess.TimeoutExpired:
+        stop(process)
+        raise
+    text = log.read_text()
+    assert "can.emulate_drives" in text and "emulated_canopen_bridge" in text

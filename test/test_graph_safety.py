@@ -67,6 +67,34 @@ def test_malformed_config_fails_at_start_up_naming_the_key(tmp_path, files, doma
     assert "Traceback" not in completed.stderr
 
 
+@pytest.mark.parametrize("package, executable, file_index, misspelt, right", [
+    # a rig file's optional key, read by every node that reads the rig
+    ("reathm_allocation", "force_allocation", 0, "rig.winch_1.drum_radius_growht",
+     "rig.winch_1.drum_radius_growth"),
+    # an experiment file's optional key, read by the simulator
+    ("reathm_sim", "basin_sim", 1, "experiment.setle_time", "experiment.settle_time"),
+    # a section name misspelt: unknown to every node
+    ("reathm_numerical", "numerical_substructure", 1, "numerical_.mooring.stiffness",
+     "numerical.mooring.stiffness"),
+])
+def test_misspelt_key_stops_the_node_naming_it_and_the_right_one(
+        tmp_path, files, domain_id, package, executable, file_index, misspelt, right):
+    merged = load_parameter_file(files[file_index])
+    right_value = merged.get(right, 0.5)
+    nested: dict = {}
+    *parents, leaf = misspelt.split(".")
+    target = nested
+    for parent in parents:
+        target = target.setdefault(parent, {})
+    target[leaf] = right_value
+    extra = write_parameter_file(tmp_path / "misspelt.yaml", nested)
+    completed = _run_to_exit(package, executable, files + [extra], domain_id=domain_id)
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    assert f"'{misspelt}': unknown parameter; did you mean '{right}'?" in completed.stderr, \
+        completed.stderr
+    assert "Traceback" not in completed.stderr
+
+
 def _state(angle, force, stamp):
     message = WinchState(shaft_angle=angle + force / 8.0, drum_angle=angle, force=force,
                          drive_state="TEST")
@@ -218,3 +246,51 @@ def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files, d
     finally:
         graph.close()
         stop(numerical, allocation)
+
+
+def test_parameters_are_described_and_a_change_that_cannot_take_effect_is_refused(
+        tmp_path, files, domain_id):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+    process = start_node("reathm_winch_driver", "winch_controller", files, domain_id,
+                         tmp_path / "controller.log", name="winch_controller_winch_1",
+                         extra={"winch_name": "winch_1"})
+    graph = DdsProbe(domain_id)
+    try:
+        service = "/winch_controller_winch_1"
+        describe = graph.node.create_client(DescribeParameters, f"{service}/describe_parameters")
+        change = graph.node.create_client(SetParameters, f"{service}/set_parameters")
+        graph.spin_until(lambda: describe.service_is_ready() and change.service_is_ready(),
+                         30.0, "the controller's parameter services")
+
+        def call(client, request):
+            future = client.call_async(request)
+            graph.spin_until(future.done, 10.0, f"an answer of {client.srv_name}")
+            return future.result()
+
+        described = call(describe, DescribeParameters.Request(
+            names=["winch_controller.prediction.horizon", "winch_controller.controller"]))
+        horizon, controller = described.descriptors
+        assert horizon.read_only and "double" in horizon.description
+        assert horizon.floating_point_range and horizon.floating_point_range[0].from_value == 0.0
+        assert not controller.read_only and "one of feedforward" in controller.description
+
+        def parameter(name, **value):
+            return Parameter(name=name, value=ParameterValue(**value))
+
+        answers = call(change, SetParameters.Request(parameters=[
+            parameter("winch_controller.controller", type=ParameterType.PARAMETER_STRING,
+                      string_value="feedforward"),
+            parameter("winch_controller.prediction.horizon",
+                      type=ParameterType.PARAMETER_DOUBLE, double_value=0.01),
+            parameter("winch_controller.no_such_key", type=ParameterType.PARAMETER_DOUBLE,
+                      double_value=1.0),
+        ])).results
+        assert answers[0].successful, answers[0].reason
+        assert not answers[1].successful and "read-only" in answers[1].reason
+        assert not answers[2].successful
+    finally:
+        graph.close()
+        stop(process)
+    assert process.returncode in (0, -15), log_tail(tmp_path / "controller.log")

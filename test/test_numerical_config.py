@@ -7,7 +7,8 @@ import pytest
 from reathm_common.params import ParameterError, load_parameter_file
 from reathm_numerical.config import load_reference_from_params, substructure_from_params
 
-EXPERIMENT = Path(__file__).resolve().parents[1] / "config" / "experiments" / "barge_surge_decay.yaml"
+EXPERIMENT = (Path(__file__).resolve().parents[1] / "config" / "experiments"
+              / "barge_surge_decay.yaml")
 
 BASE = {
     "numerical.mooring.stiffness": [16.0, 30.0, 12.0],
@@ -34,7 +35,8 @@ def test_excitation_when_enabled():
     substructure = substructure_from_params(params)
     assert substructure.excitation.frequency == 0.2
     assert substructure.excitation.phase == (0.0, 0.0, 0.0)
-    assert np.any(substructure.load(1.0, np.zeros(6)) != 0.0)
+    substructure.start(0.0, np.zeros(6), np.zeros(6))
+    assert np.any(substructure.step(1.0, np.zeros(6), np.zeros(6)) != 0.0)
 
 
 @pytest.mark.parametrize("changes, key", [

@@ -1,4 +1,4 @@
-"""LinearMooring (C-2 eq. 1), HarmonicExcitation (C-2 eq. 13) and NumericalSubstructure."""
+"""LinearMooring (C-2 eq. 1), HarmonicExcitation (C-2 eq. 13) and LinearMooringModel (both)."""
 import math
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from reathm_numerical.excitation import HarmonicExcitation
 from reathm_numerical.mooring import LinearMooring, wrap_angle
-from reathm_numerical.substructure import NumericalSubstructure
+from reathm_numerical.linear_model import LinearMooringModel
 
 STIFFNESS = (16.0, 30.0, 12.0)
 
@@ -35,9 +35,9 @@ def test_mooring_wraps_yaw_to_the_nearest_heading():
     assert mooring.load(pose(yaw=math.pi))[5] == pytest.approx(12.0 * math.pi)   # [-pi, pi)
 
 
-@pytest.mark.parametrize("angle, expected", [(0.0, 0.0), (math.pi, -math.pi), (-math.pi, -math.pi),
-                                             (3 * math.pi / 2, -math.pi / 2), (-7.0, -7.0 + 2 * math.pi),
-                                             (13.0, 13.0 - 4 * math.pi)])
+@pytest.mark.parametrize("angle, expected", [
+    (0.0, 0.0), (math.pi, -math.pi), (-math.pi, -math.pi), (3 * math.pi / 2, -math.pi / 2),
+    (-7.0, -7.0 + 2 * math.pi), (13.0, 13.0 - 4 * math.pi)])
 def test_wrap_angle(angle, expected):
     assert wrap_angle(angle) == pytest.approx(expected)
     assert -math.pi <= wrap_angle(angle) < math.pi
@@ -57,7 +57,8 @@ def test_mooring_rejects_bad_pose(bad):
 
 
 def test_excitation_matches_c2_eq_13():
-    excitation = HarmonicExcitation(frequency=0.25, amplitude=(2.0, 1.5, 0.5), phase=(0.1, 0.2, 0.3))
+    excitation = HarmonicExcitation(frequency=0.25, amplitude=(2.0, 1.5, 0.5),
+                                    phase=(0.1, 0.2, 0.3))
     for time in (0.0, 0.7, 3.3, 11.1):
         expected = [2.0 * math.sin(2.0 * math.pi * 0.25 * time + 0.1),
                     1.5 * math.sin(1.8 * math.pi * 0.25 * time + 0.2), 0.0, 0.0, 0.0,
@@ -75,28 +76,39 @@ def test_excitation_periods_are_1_over_w0_and_its_fractions():
     assert excitation.load(1.234 + 0.5 / frequency)[0] == pytest.approx(-base[0])
 
 
-@pytest.mark.parametrize("kwargs, word", [({"frequency": 0.0}, "frequency"),
-                                          ({"frequency": -1.0}, "frequency"),
-                                          ({"frequency": 1.0, "amplitude": (1.0, 2.0)}, "amplitude"),
-                                          ({"frequency": 1.0, "phase": (0.0, float("nan"), 0.0)}, "phase")])
+@pytest.mark.parametrize("kwargs, word", [
+    ({"frequency": 0.0}, "frequency"),
+    ({"frequency": -1.0}, "frequency"),
+    ({"frequency": 1.0, "amplitude": (1.0, 2.0)}, "amplitude"),
+    ({"frequency": 1.0, "phase": (0.0, float("nan"), 0.0)}, "phase")])
 def test_excitation_rejects_bad_parameters(kwargs, word):
     with pytest.raises(ValueError, match=word):
         HarmonicExcitation(**kwargs)
 
 
-def test_substructure_sums_mooring_and_excitation():
+def started(model, time=0.0):
+    model.start(time, pose(), np.zeros(6))
+    return model
+
+
+def test_model_sums_mooring_and_excitation():
     mooring = LinearMooring(STIFFNESS)
     excitation = HarmonicExcitation(frequency=0.2, amplitude=(1.0, 1.0, 0.5))
-    substructure = NumericalSubstructure(mooring, excitation)
     eta = pose(x=0.1, y=0.05, yaw=-0.02)
-    np.testing.assert_allclose(substructure.load(2.5, eta),
-                               mooring.load(eta) + excitation.load(2.5), atol=1e-12)
-    assert NumericalSubstructure(mooring).load(2.5, eta) == pytest.approx(mooring.load(eta))
+    np.testing.assert_allclose(started(LinearMooringModel(mooring, excitation)).step(
+        2.5, eta, np.zeros(6)), mooring.load(eta) + excitation.load(2.5), atol=1e-12)
+    assert started(LinearMooringModel(mooring)).step(2.5, eta, np.ones(6)) == pytest.approx(
+        mooring.load(eta))                                 # the velocity does not enter
 
 
-def test_substructure_rejects_non_finite_input():
-    substructure = NumericalSubstructure(LinearMooring(STIFFNESS))
+def test_model_rejects_non_finite_input():
+    model = started(LinearMooringModel(LinearMooring(STIFFNESS)))
     with pytest.raises(ValueError, match="pose"):
-        substructure.load(0.0, pose(y=float("nan")))
+        model.step(0.1, pose(y=float("nan")), np.zeros(6))
     with pytest.raises(ValueError, match="time"):
-        substructure.load(float("nan"), pose())
+        model.step(float("nan"), pose(), np.zeros(6))
+    with pytest.raises(ValueError, match="velocity"):
+        model.step(0.1, pose(), np.full(6, float("inf")))
+    with pytest.raises(ValueError, match="velocity"):
+        model.start(0.0, pose(), np.zeros(3))
+    assert model.time == 0.0                               # nothing was accepted

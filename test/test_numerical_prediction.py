@@ -39,7 +39,8 @@ def test_exact_on_polynomials_up_to_the_order(order):
     polynomial = np.polynomial.Polynomial(coefficients)
     times, history = samples(polynomial)
     assert predictor.predict(history) == pytest.approx(polynomial(times[-1] + 0.03), abs=1e-9)
-    assert predictor.predict(history, 0.05) == pytest.approx(polynomial(times[-1] + 0.05), abs=1e-9)
+    assert predictor.predict(history, 0.05) == pytest.approx(polynomial(times[-1] + 0.05),
+                                                             abs=1e-9)
     derivative = polynomial.deriv()
     assert predictor.predict_derivative(history, 0.03) == pytest.approx(
         derivative(times[-1] + 0.03), abs=1e-6)

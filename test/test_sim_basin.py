@@ -9,8 +9,8 @@ from scipy.optimize import brentq
 from reathm_allocation.kinematics import structure_matrix
 from reathm_common.params import load_parameter_file
 from reathm_common.rig import rig_from_params
+from reathm_numerical.linear_model import LinearMooringModel
 from reathm_numerical.mooring import LinearMooring
-from reathm_numerical.substructure import NumericalSubstructure
 from reathm_sim.basin import BasinConfig, BasinSimulation
 from reathm_sim.platform import PlatformParameters
 from reathm_sim.sensors import LoadCellParameters, MotionCaptureParameters
@@ -38,7 +38,8 @@ def feedforward(sim, time, forces):
 
 
 def test_initial_condition_is_held_until_release():
-    sim = BasinSimulation(config(initial_pose=(0.2, -0.1, 0.05)), RIG, NumericalSubstructure(LinearMooring((16, 30, 12))).load)
+    sim = BasinSimulation(config(initial_pose=(0.2, -0.1, 0.05)), RIG,
+                          LinearMooringModel(LinearMooring((16, 30, 12))))
     np.testing.assert_allclose(sim.cable_forces, 10.0, rtol=1e-12)
     sim.advance_to(0.5)
     assert sim.time == pytest.approx(0.5) and not sim.released
@@ -75,7 +76,7 @@ def test_twin_decays_as_the_analytic_linear_oscillator_and_mocap_reports_the_hyb
     stiffness = 16.0
     sim = BasinSimulation(config(initial_pose=(0.2, 0.0, 0.0),
                                  mocap=MotionCaptureParameters(rate=200.0, delay=0.01)),
-                          RIG, NumericalSubstructure(LinearMooring((stiffness, 30.0, 12.0))).load)
+                          RIG, LinearMooringModel(LinearMooring((stiffness, 30.0, 12.0))))
     sim.advance_to(0.3)
     sim.pop_pose_samples()
     sim.release()
@@ -120,8 +121,31 @@ def test_winch_readings_encoders_and_load_cells():
             round(reading.shaft_angle / resolution), abs=1e-9)
     offsets = sim.tare_load_cells(samples=200)
     np.testing.assert_allclose(offsets, 0.5, atol=0.005)
-    measured = np.mean([[r.measured_force for r in sim.winch_readings()] for _ in range(100)], axis=0)
+    measured = np.mean([[r.measured_force for r in sim.winch_readings()] for _ in range(100)],
+                       axis=0)
     np.testing.assert_allclose(measured, 10.0, atol=0.005)
+
+
+def test_tare_selects_the_cables_it_names():
+    sim = BasinSimulation(config(load_cell=LoadCellParameters(bias=0.5, noise=0.01)), RIG)
+    offsets = sim.tare_load_cells(["winch_3", "winch_1"], samples=200)
+    np.testing.assert_allclose(offsets, 0.5, atol=0.005)
+    assert offsets.shape == (2,)
+    tared = [cell.tare_offset for cell in sim.load_cells]
+    assert tared[1] == 0.0 and tared[3] == 0.0               # the others keep theirs
+    assert tared[0] == pytest.approx(offsets[1]) and tared[2] == pytest.approx(offsets[0])
+    shifted = sim.tare_load_cells(["winch_2"], reference_forces=[9.0], samples=200)
+    assert shifted[0] == pytest.approx(1.5, abs=0.005)      # reads 9 N where 10 N acts
+    for bad, word in [(["winch_9"], "unknown cables \\['winch_9'\\]"),
+                      (["winch_1", "winch_1"], "more than once"), ("winch_1", "list of names")]:
+        with pytest.raises(ValueError, match=word):
+            sim.tare_load_cells(bad)
+    with pytest.raises(ValueError, match="reference_forces"):
+        sim.tare_load_cells(["winch_4"], reference_forces=[10.0, 10.0])
+    assert [cell.tare_offset for cell in sim.load_cells] == [tared[0], shifted[0], tared[2], 0.0]
+    everything = sim.tare_load_cells(samples=200)            # empty: every cable, rig order
+    assert everything.shape == (4,) and sim.load_cells[3].tare_offset == everything[3]
+    np.testing.assert_allclose(everything, 0.5, atol=0.005)
 
 
 def test_commands_reach_the_right_winch_after_the_servo_delay():

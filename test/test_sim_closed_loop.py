@@ -1,7 +1,7 @@
 """In-process closed loop: pose -> w_I -> w_ref -> f_c -> theta_c -> basin, vs the ideal twin.
 
 Chain per 5 ms cycle, as the node graph will run it: motion-capture samples (delayed) ->
-NumericalSubstructure (C-2 eq. 1) -> LoadReferencePredictor (J-3 III-4, horizon 30 ms) ->
+the numerical substructure (C-2 eq. 1) -> LoadReferencePredictor (J-3 III-4, horizon 30 ms) ->
 least-squares pseudo-inverse about the pretension (C-2 2.1) -> J-3 simple feedforward (7) ->
 BasinSimulation (servo delay tau_cs = 15 ms). The winch plants are ideal apart from the delay,
 so the only hybrid-vs-twin difference left is the delayed position feedforward, which J-3
@@ -18,7 +18,11 @@ from scipy.optimize import curve_fit
 from reathm_allocation.kinematics import cable_vectors, structure_matrix
 from reathm_common.params import load_parameter_files
 from reathm_common.rig import rig_from_params
-from reathm_numerical.config import load_reference_from_params, substructure_from_params
+from reathm_numerical.config import (
+    load_reference_from_params,
+    substructure_from_params,
+    substructure_stepper_from_params,
+)
 from reathm_sim.basin import BasinSimulation
 from reathm_sim.config import basin_config_from_params
 
@@ -42,7 +46,7 @@ def run():
     params = load_parameter_files([CONFIG / "rigs" / "barge_configuration_2.yaml",
                                    CONFIG / "experiments" / "barge_surge_decay.yaml"])
     rig = rig_from_params(params)
-    substructure = substructure_from_params(params)
+    substructure = substructure_stepper_from_params(params)
     reference = load_reference_from_params(params)
     config = basin_config_from_params(params)
     ideal_winch = dataclasses.replace(config.winch, drum_inertia=0.0, viscous_damping=0.0,
@@ -50,7 +54,7 @@ def run():
     config = dataclasses.replace(
         config, winch=ideal_winch, load_cell=dataclasses.replace(config.load_cell, noise=0.0),
         mocap=dataclasses.replace(config.mocap, position_noise=0.0, angle_noise=0.0))
-    sim = BasinSimulation(config, rig, substructure.load)
+    sim = BasinSimulation(config, rig, substructure_from_params(params))
     dofs = list(rig.controlled_dofs)
     pretension = np.full(rig.cable_count, rig.safe_pretension)
     target = pretension
@@ -59,7 +63,7 @@ def run():
         now = k * CYCLE
         for sample in sim.pop_pose_samples():
             w_ref = reference.push(sample.acquisition_time,
-                                   substructure.load(sample.acquisition_time, sample.pose))
+                                   substructure.push(sample.acquisition_time, sample.pose))
             matrix = structure_matrix(sample.pose, rig.exit_points, rig.anchors, dofs)
             target = pretension + np.linalg.pinv(matrix) @ (w_ref[dofs] - matrix @ pretension)
             target = np.clip(target, rig.force_min, rig.force_max)

@@ -41,7 +41,7 @@ def test_rig_file_is_table_2_3_configuration_2():
     np.testing.assert_allclose(rig.anchors, [[0.18, 0.95, 0], [0.18, -0.95, 0],
                                              [-0.18, 0.95, 0], [-0.18, -0.95, 0]])
     assert rig.controlled_dofs == (0, 1, 5)
-    assert [w.can_node_id for w in rig.winches] == [1, 2, 3, 4]
+    assert not any(key.endswith(".can_node_id") for key in params)   # can.<winch>.node_id
     assert (params["allocation.preferred_force"], params["allocation.alpha"],
             params["allocation.c1"], params["allocation.c2"]) == (10.0, 20.0, 0.1, 0.1)
 
@@ -81,3 +81,28 @@ def test_missing_platform_mass_names_the_key():
     with pytest.raises(ParameterError) as error:
         basin_config_from_params(params)
     assert error.value.key == "sim.platform.mass"
+
+
+def test_experiment_plan_defaults_come_from_one_place():
+    """basin_sim and one_dof_sim read the experiment keys through experiment_plan_from_params:
+    an absent optional key takes the same default for both."""
+    from reathm_sim.experiment import (DEFAULT_COMMAND_TIMEOUT, DEFAULT_SETTLE_TIME,
+                                       DEFAULT_START_TIMEOUT, ExperimentPlan,
+                                       experiment_plan_from_params)
+    plan = experiment_plan_from_params({"experiment.duration": 30.0})
+    assert plan == ExperimentPlan(30.0, DEFAULT_SETTLE_TIME, DEFAULT_START_TIMEOUT,
+                                  DEFAULT_COMMAND_TIMEOUT)
+    assert plan.settle_time == 2.0
+    # one_dof_sim: the duration comes from the scenario's run, the rest from experiment.*
+    from_scenario = experiment_plan_from_params({"experiment.settle_time": 1.0}, duration=42.0,
+                                                command_period=0.005)
+    assert (from_scenario.duration, from_scenario.settle_time) == (42.0, 1.0)
+    with pytest.raises(ParameterError, match="'experiment.duration': missing"):
+        experiment_plan_from_params({})
+    with pytest.raises(ParameterError) as error:
+        experiment_plan_from_params({"experiment.command_timeout": 0.004}, duration=42.0,
+                                    command_period=0.005)
+    assert error.value.key == "experiment.command_timeout"
+    with pytest.raises(ParameterError) as error:
+        experiment_plan_from_params({"experiment.settle_time": 90.0}, duration=42.0)
+    assert error.value.key == "experiment.settle_time"

@@ -78,7 +78,8 @@ def trajectory(time):
 
 
 def test_mocap_samples_at_its_rate_and_delivers_after_the_delay():
-    mocap = MotionCapture(MotionCaptureParameters(rate=200.0, delay=0.012), np.random.default_rng(0))
+    mocap = MotionCapture(MotionCaptureParameters(rate=200.0, delay=0.012),
+                          np.random.default_rng(0))
     mocap.sample_interval(0.0, trajectory(0.0), 0.0, trajectory(0.0))
     deliveries = feed(mocap, trajectory, 0.5)
     stamps = np.array([sample.acquisition_time for _, sample in deliveries])

@@ -1,10 +1,18 @@
-"""controller_config_from_params: rig values, winch_controller keys, per-winch overrides, errors."""
+"""controller_config_from_params: rig values, winch_controller keys, per-winch overrides, errors;
+the run-time parameter rule (four switches, everything else read-only)."""
 from __future__ import annotations
 
 import pytest
 from reathm_common.params import ParameterError
 
-from reathm_winch_driver.config import controller_config_from_params
+from reathm_winch_driver.config import (
+    READ_ONLY_REASON,
+    RUNTIME_PARAMETERS,
+    apply_runtime_parameters,
+    controller_config_from_params,
+    runtime_parameter,
+)
+from reathm_winch_driver.controllers import WinchForceController
 
 
 def _params(**overrides):
@@ -60,8 +68,10 @@ def test_per_winch_key_wins_over_the_common_key():
     ("winch_controller.safety.state_timeout", -1.0, "winch_controller.safety.state_timeout"),
     ("winch_controller.spring_estimator.stiffness_bounds", [9.0, 12.0],
      "winch_controller.spring_estimator.stiffness_bounds"),
-    ("winch_controller.winch_1.velocity_saturation", "fast", "winch_controller.winch_1.velocity_saturation"),
-    ("winch_controller.winch_1.prediction.horizon", 0.9, "winch_controller.winch_1.prediction.horizon"),
+    ("winch_controller.winch_1.velocity_saturation", "fast",
+     "winch_controller.winch_1.velocity_saturation"),
+    ("winch_controller.winch_1.prediction.horizon", 0.9,
+     "winch_controller.winch_1.prediction.horizon"),
 ])
 def test_errors_name_the_key(key, value, named):
     with pytest.raises(ParameterError) as error:
@@ -73,3 +83,82 @@ def test_unknown_winch_is_a_parameter_error():
     with pytest.raises(ParameterError) as error:
         controller_config_from_params(_params(), "winch_9")
     assert "winch_9" in str(error.value)
+
+
+# ---------------------------------------------------------------- run-time parameter changes
+def _controller(winch="winch_1", **overrides):
+    params = _params(**{"winch_controller.controller": "feedforward", **overrides})
+    return WinchForceController(controller_config_from_params(params, winch))
+
+
+def _state(controller):
+    return (controller.controller, controller.horizon.enabled, controller.spring.mode,
+            controller.model.mode)
+
+
+def test_the_four_switches_are_the_run_time_parameters():
+    assert set(RUNTIME_PARAMETERS) == {"controller", "prediction.adaptive",
+                                       "spring_estimator.mode", "model_estimator.mode"}
+    # The scenario player switches the controllers through exactly these keys.
+    from reathm_sim import scenario_player
+    for key in (scenario_player.CONTROLLER_PARAMETER, scenario_player.ADAPTIVE_PARAMETER,
+                scenario_player.SPRING_MODE_PARAMETER, scenario_player.MODEL_MODE_PARAMETER):
+        assert runtime_parameter(key, "winch_1") is not None
+
+
+@pytest.mark.parametrize("prefix", ["winch_controller.", "winch_controller.winch_1."])
+def test_run_time_switches_apply_under_the_common_and_the_own_winch_key(prefix):
+    controller = _controller()
+    assert _state(controller) == ("feedforward", False, "adapt", "adapt")
+    result = apply_runtime_parameters(controller, "winch_1", [
+        (prefix + "controller", "model_correcting"), (prefix + "prediction.adaptive", True),
+        (prefix + "spring_estimator.mode", "freeze"), (prefix + "model_estimator.mode",
+                                                       "offline")])
+    assert result.successful and result.reason == ""
+    assert _state(controller) == ("model_correcting", True, "freeze", "offline")
+
+
+@pytest.mark.parametrize("key, value", [
+    ("winch_controller.prediction.horizon", 0.01),
+    ("winch_controller.winch_1.control_period", 0.01),
+    ("winch_controller.winch_2.controller", "predictive"),     # another winch's key
+    ("winch_controller.safety.state_timeout", 1.0),
+    ("rig.force_max", 100.0),
+    ("winch_name", "winch_2"),
+    ("use_sim_time", True),
+    ("winch_controller.controler", "predictive"),              # not a parameter at all
+])
+def test_every_other_parameter_is_refused_as_read_only(key, value):
+    controller = _controller()
+    result = apply_runtime_parameters(controller, "winch_1", [(key, value)])
+    assert not result.successful
+    assert result.reason == f"parameter '{key}': {READ_ONLY_REASON}"
+    assert READ_ONLY_REASON == "read-only: takes effect only at start-up"
+    assert _state(controller) == ("feedforward", False, "adapt", "adapt")
+
+
+@pytest.mark.parametrize("key, value, problem", [
+    ("winch_controller.controller", "pid", "must be one of ['feedforward', 'predictive'"),
+    ("winch_controller.prediction.adaptive", "yes", "expected true or false"),
+    ("winch_controller.winch_1.spring_estimator.mode", "learn", "must be one of ['adapt'"),
+    ("winch_controller.model_estimator.mode", 3, "expected a non-empty string"),
+])
+def test_a_bad_value_is_refused_naming_the_key(key, value, problem):
+    controller = _controller()
+    result = apply_runtime_parameters(controller, "winch_1", [(key, value)])
+    assert not result.successful
+    assert result.reason.startswith(f"parameter '{key}': ") and problem in result.reason
+    assert _state(controller) == ("feedforward", False, "adapt", "adapt")
+
+
+def test_a_refused_change_applies_none_of_the_set_and_names_each_refusal():
+    controller = _controller()
+    result = apply_runtime_parameters(controller, "winch_1", [
+        ("winch_controller.controller", "predictive"),
+        ("winch_controller.prediction.horizon", 0.01),
+        ("winch_controller.spring_estimator.mode", "learn")])
+    assert not result.successful
+    assert "winch_controller.prediction.horizon': read-only" in result.reason
+    assert "winch_controller.spring_estimator.mode': must be one of" in result.reason
+    assert _state(controller) == ("feedforward", False, "adapt", "adapt")
+    assert apply_runtime_parameters(controller, "winch_1", []).successful

@@ -104,7 +104,8 @@ def test_predictive_extrapolates_a_cubic_drum_angle_exactly():
     horizon = controller.config.prediction.horizon
     assert output.prediction_horizon == horizon
     assert output.position_feedforward == pytest.approx(cubic(last + horizon), abs=1e-9)
-    assert output.shaft_angle_command == pytest.approx(cubic(last + horizon) + 1.0 + OFFSET, abs=1e-9)
+    assert output.shaft_angle_command == pytest.approx(cubic(last + horizon) + 1.0 + OFFSET,
+                                                       abs=1e-9)
     assert output.drum_velocity == pytest.approx(2.0 - 3.0 * last + 2.1 * last ** 2, abs=1e-7)
 
 
@@ -112,7 +113,8 @@ def test_model_correcting_subtracts_xm_beta_m_at_the_predicted_angle():
     from reathm_winch_driver.config import ModelEstimatorConfig
     beta = (0.05, 0.08, -0.04, -0.06)
     config = _config(controller="model_correcting", velocity_saturation=0.1,
-                     model_estimator=ModelEstimatorConfig(mode="offline", offline_coefficients=beta))
+                     model_estimator=ModelEstimatorConfig(mode="offline",
+                                                          offline_coefficients=beta))
     controller = WinchForceController(config)
 
     def ramp(t):
@@ -189,8 +191,9 @@ def test_asked_force_never_leaves_the_bounds_whatever_the_model_terms():
     from reathm_winch_driver.config import ModelEstimatorConfig
     config = _config(controller="model_correcting",
                      safety=SafetyConfig(force_min=7.9, force_max=8.1, safe_pretension=8.0),
-                     model_estimator=ModelEstimatorConfig(mode="offline", coefficient_bound=5.0,
-                                                          offline_coefficients=(3.0, 2.0, 2.0, 2.0)))
+                     model_estimator=ModelEstimatorConfig(
+                         mode="offline", coefficient_bound=5.0,
+                         offline_coefficients=(3.0, 2.0, 2.0, 2.0)))
     controller = WinchForceController(config)
     drum, rate = _harmonic(1.0, 1.0)
     plant = DelayedTransmission(4, drum, rate)
@@ -204,7 +207,8 @@ def test_asked_force_never_leaves_the_bounds_whatever_the_model_terms():
 
 def test_remark1_delay_error_amplitude_and_prediction_removes_it():
     """(7) with a pure position-feedforward delay tau: f~ = -k tau theta_w_dot (Remark 1);
-    one more cycle of delay adds k * 5 ms * speed amplitude; (17) with tau_pred = tau removes it."""
+    one more cycle of delay adds k * 5 ms * speed amplitude; (17) with tau_pred = tau removes
+    it."""
     amplitude, period = 0.866, 4.0                # drum speed amplitude 1.36 rad/s, J-3 Test 5
     drum, rate = _harmonic(amplitude, period)
     speed = amplitude * 2.0 * math.pi / period
@@ -213,8 +217,10 @@ def test_remark1_delay_error_amplitude_and_prediction_removes_it():
         controller = WinchForceController(_config())
         _, errors, _ = _run(controller, DelayedTransmission(cycles, drum, rate), 8.0)
         error_amplitude[cycles] = 0.5 * (errors[400:].max() - errors[400:].min())
-        assert error_amplitude[cycles] == pytest.approx(STIFFNESS * cycles * PERIOD * speed, rel=0.03)
-    assert error_amplitude[5] - error_amplitude[4] == pytest.approx(STIFFNESS * PERIOD * speed, rel=0.1)
+        assert error_amplitude[cycles] == pytest.approx(STIFFNESS * cycles * PERIOD * speed,
+                                                        rel=0.03)
+    assert error_amplitude[5] - error_amplitude[4] == pytest.approx(STIFFNESS * PERIOD * speed,
+                                                                    rel=0.1)
 
     config = _config(controller="predictive")
     config = replace(config, prediction=replace(config.prediction, horizon=0.020))

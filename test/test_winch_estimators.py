@@ -138,7 +138,8 @@ def test_model_estimator_identifies_f2_and_coulomb_damping():
         rate = 3.0 * 2 * math.pi / 7.0 * math.cos(2 * math.pi * time / 7.0)
         shaft = drum + 1.1
         force = (8.0 * (shaft - drum - 0.1) + k1 * math.sin(drum) + k2 * math.cos(drum)
-                 - coulomb * saturate_unit(rate / 0.1) - viscous * rate + 0.02 * rng.standard_normal())
+                 - coulomb * saturate_unit(rate / 0.1) - viscous * rate
+                 + 0.02 * rng.standard_normal())
         estimator.observe(time, drum, rate, shaft, force, 8.0, 0.1)
     assert estimator.estimated_coefficients == pytest.approx((0.0, k1, k2, -coulomb), abs=0.005)
     assert estimator.estimated_viscous_damping == pytest.approx(viscous, abs=0.002)

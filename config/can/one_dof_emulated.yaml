@@ -1,10 +1,12 @@
 # CANopen bridge of the J-3 1-DOF rig in configuration 1 (Fig. 9b: the end effector of
 # actuator 1 is fixed, the drum does not move): the CiA 402 drive of winch_1 in cyclic
 # synchronous position mode, here EMULATED in the bridge's process on python-can's virtual bus
-# (can.emulate_drives). Load after config/rigs/one_dof_rig.yaml (safe pretension, force
-# bounds, nominal k_theta_r and theta_0). Keys: reathm_winch_driver/canopen_bridge/config.py;
-# emulation keys: reathm_sim/emulated_drives.py. On the rig: interface socketcan, channel can0,
-# emulate_drives false, and the vendor's EDS and objects (config/can/winch_drives.yaml).
+# (reathm_sim's emulated_canopen_bridge node, can.emulate_drives). Load after
+# config/rigs/one_dof_rig.yaml (safe pretension, force bounds, nominal k_theta_r and theta_0).
+# Keys: reathm_winch_driver/canopen_bridge/config.py; emulation keys:
+# reathm_sim/emulated_drives.py. On the rig: reathm_winch_driver's canopen_bridge node,
+# interface socketcan, channel can0, no emulate_drives, and the vendor's EDS and objects
+# (config/can/winch_drives.yaml).
 /**:
   ros__parameters:
     can:
@@ -33,7 +35,7 @@
       winches: [winch_1]
       winch_1:
         node_id: 1
-        eds: package://reathm_sim/data/winch_drive.eds
+        eds: package://reathm_winch_driver/eds/winch_drive.eds
         position_scale: 5.992112452678286e-06   # rad/count: 2 pi / 2^20 (motor encoder)
         drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
         force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}   # N/count

@@ -4,8 +4,8 @@
 # k_theta_r + theta_0, J-3 eq. (7); and rig.force_min / rig.force_max, which bound every
 # target sent: k_theta_r (theta_c - theta_w - theta_0) in [f_min, f_max], J-3 eq. (5)).
 # Keys: reathm_winch_driver/canopen_bridge/config.py.
-# The drives here are the emulated ones of reathm_sim (EDS shipped with that package); on the
-# rig, point 'eds' at each vendor's EDS and the drum/force entries at the objects that carry
+# The EDS here is the winch drive's of reathm_winch_driver (installed to its share/, the one
+# reathm_sim's emulated drives are built from); on the rig, point 'eds' at each vendor's EDS and the drum/force entries at the objects that carry
 # the drum encoder and the load cell (on the drive or on another node, with its own EDS).
 /**:
   ros__parameters:
@@ -30,25 +30,25 @@
       winches: [winch_1, winch_2, winch_3, winch_4]
       winch_1:
         node_id: 1
-        eds: package://reathm_sim/data/winch_drive.eds
+        eds: package://reathm_winch_driver/eds/winch_drive.eds
         position_scale: 5.992112452678286e-06   # rad/count: 2 pi / 2^20 (motor encoder)
         drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
         force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}   # N/count
       winch_2:
         node_id: 2
-        eds: package://reathm_sim/data/winch_drive.eds
+        eds: package://reathm_winch_driver/eds/winch_drive.eds
         position_scale: 5.992112452678286e-06
         drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
         force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}
       winch_3:
         node_id: 3
-        eds: package://reathm_sim/data/winch_drive.eds
+        eds: package://reathm_winch_driver/eds/winch_drive.eds
         position_scale: 5.992112452678286e-06
         drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
         force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}
       winch_4:
         node_id: 4
-        eds: package://reathm_sim/data/winch_drive.eds
+        eds: package://reathm_winch_driver/eds/winch_drive.eds
         position_scale: 5.992112452678286e-06
         drum_angle: {index: 0x2100, subindex: 0, scale: 0.00038349519697141029, offset: 0.0}
         force: {index: 0x2110, subindex: 0, scale: 0.001, offset: 0.0}

@@ -1,9 +1,11 @@
 # make demo-can: the J-3 configuration 1 rig (fixed end effector) on a CAN bus. force_profile
 # plays f_c = 9 + 7 sin(2 pi t / 10) (J-3 Table 2b) -> winch_controller (controller (7), online
 # spring estimate) -> canopen_bridge -> a CiA 402 drive in cyclic synchronous position mode,
-# emulated on python-can's virtual bus in the bridge's process (can.emulate_drives; the
-# clockspring, servo delay and load cell behind it: config/can/one_dof_emulated.yaml).
-# On the rig: the same graph with can.interface socketcan, emulate_drives false.
+# emulated on python-can's virtual bus in the bridge's process (reathm_sim's
+# emulated_canopen_bridge: the bridge node with emulated drives; the clockspring, servo delay
+# and load cell behind it: config/can/one_dof_emulated.yaml).
+# On the rig: the same graph with package reathm_winch_driver, executable canopen_bridge,
+# can.interface socketcan and the vendor's EDS (config/can/winch_drives.yaml).
 reathm_launch:
   ros__parameters:
     graph:
@@ -16,8 +18,8 @@ reathm_launch:
       recorder_realtime_priority: 0   # normal: see barge_surge_decay.yaml
       canopen_bridge:
         realtime_priority: 40
-        package: reathm_winch_driver
-        executable: canopen_bridge
+        package: reathm_sim
+        executable: emulated_canopen_bridge
         role: control
       winch_controller:
         realtime_priority: 35

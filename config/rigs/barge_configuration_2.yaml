@@ -21,7 +21,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 1
       winch_2:
         exit_point: [4.07, -3.18, 0.0]
         anchor: [0.18, -0.95, 0.0]
@@ -29,7 +28,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 2
       winch_3:
         exit_point: [-4.07, 3.18, 0.0]
         anchor: [-0.18, 0.95, 0.0]
@@ -37,7 +35,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 3
       winch_4:
         exit_point: [-4.07, -3.05, 0.0]
         anchor: [-0.18, -0.95, 0.0]
@@ -45,7 +42,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 4
     # Cable cost of J-2 eq. (5): sum (f_i - f0_i)^2 / alpha^2 - c1 log(f_i - f_min)
     # - c2 log(f_max - f_i), with the values of J-2 section 4.1.4.
     allocation:

@@ -21,7 +21,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 1
       winch_2:
         exit_point: [0.0, 0.0, 0.0]
         anchor: [0.0, 0.0, 0.0]
@@ -29,7 +28,6 @@
         drum_radius_growth: 0.0
         spring_stiffness: 8.0
         spring_offset: 0.0
-        can_node_id: 2
     # The simulated rig (truth). Suspension stiffness chosen so that the fast trajectory of
     # Table 2 (Delta_theta_c2 = 2 pi / 3, T_2 = 4 s) moves the end effector about 10 cm peak to
     # peak with a drum speed amplitude near the 1.36 rad/s of J-3 Test 5.

@@ -7,16 +7,17 @@
   <maintainer email="reathm-cdpr@ntnu.no">ReaTHM-CDPR developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- What the Python files import (test/test_package_dependencies.py checks it). -->
   <exec_depend>reathm_common</exec_depend>
   <exec_depend>reathm_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <!-- osqp (QP baseline, comparison only) from PyPI: requirements.txt -->
+  <!-- osqp: the QP baseline (comparison only). Where rosdep lacks python3-osqp,
+       skip that key (rosdep install skip-keys) and pip install -r requirements.txt. -->
+  <exec_depend>python3-osqp</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,9 +7,12 @@
   <maintainer email="reathm-cdpr@ntnu.no">ReaTHM-CDPR developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- What the Python files import (test/test_package_dependencies.py checks it). -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

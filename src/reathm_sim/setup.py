@@ -6,7 +6,6 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={"reathm_sim": ["data/*.eds"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -22,6 +21,7 @@ setup(
             "basin_sim = reathm_sim.nodes.basin_sim:main",
             "one_dof_sim = reathm_sim.nodes.one_dof_sim:main",
             "force_profile = reathm_sim.nodes.force_profile:main",
+            "emulated_canopen_bridge = reathm_sim.nodes.emulated_canopen_bridge:main",
             "reathm-cosim = reathm_sim.cosim:main",
         ],
     },

@@ -16,9 +16,10 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <!-- canopen (python, >= 2.4): not a rosdep key on every distribution; pip install canopen
-       (requirements.txt pins it). can.emulate_drives: true also needs reathm_sim (its CiA 402
-       emulator); not declared here because reathm_sim imports this package. -->
+       (requirements.txt pins it). Emulated drives are reathm_sim's (emulated_canopen_bridge):
+       this package imports nothing above it. -->
 
   <test_depend>python3-pytest</test_depend>
 

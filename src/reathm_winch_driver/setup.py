@@ -6,9 +6,13 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # The drive EDS the CAN configurations name (package://reathm_winch_driver/eds/...): in
+    # share/ for the ament index, and beside the modules for a venv.
+    package_data={package_name: ["eds/*.eds"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/eds", ["reathm_winch_driver/eds/winch_drive.eds"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -63,11 +63,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-try:  # LAPACK Cholesky solve: ~0.8 us for m <= 6 against ~3.6 us for numpy.linalg.solve.
-    from scipy.linalg.lapack import dposv as _lapack_dposv
-except ImportError:  # pragma: no cover - scipy is a declared dependency
-    _lapack_dposv = None
+# LAPACK Cholesky solve of the Schur system: ~0.8 us for m <= 6 against ~3.6 us for
+# numpy.linalg.solve; info != 0 when the matrix is not positive definite.
+from scipy.linalg.lapack import dposv
 
 __all__ = [
     "AllocationInputError",
@@ -545,7 +543,6 @@ class ForceAllocator:
     def _solve_standard(self, W, w_ref, cables: _CableParameters, forces, multipliers):
         """Newton on grad g + W^T lambda = 0, W f = w_ref with a diagonal-Hessian Schur step."""
         W_T = W.T
-        dposv = _lapack_dposv
         evaluate = cables.evaluate
         barrier_floor = cables.barrier_floor
         fast_sq = _FAST_DECREMENT * _FAST_DECREMENT * barrier_floor
@@ -568,13 +565,7 @@ class ForceAllocator:
             rhs = np.dot(scaled, gradient)
             if not primal_zero:
                 rhs -= primal
-            if dposv is not None:
-                _, new_mu, info = dposv(np.dot(scaled, W_T), rhs)
-            else:  # pragma: no cover
-                try:
-                    new_mu, info = np.linalg.solve(np.dot(scaled, W_T), rhs), 0
-                except np.linalg.LinAlgError:
-                    info = 1
+            _, new_mu, info = dposv(np.dot(scaled, W_T), rhs)
             if info != 0:
                 status = STATUS_SINGULAR
                 break
@@ -655,7 +646,6 @@ class ForceAllocator:
         eps = self.slack_smoothing
         root_eps = math.sqrt(eps)
         W_T = W.T
-        dposv = _lapack_dposv
         evaluate = cables.evaluate
         force_preferred = cables.force_preferred
         half_quadratic = 0.5 * cables.quadratic
@@ -681,13 +671,7 @@ class ForceAllocator:
             rhs = np.dot(scaled, gradient) + inverse_slack_hessian * slack_gradient
             if primal is not None:
                 rhs -= primal
-            if dposv is not None:
-                _, mu, info = dposv(schur, rhs)
-            else:  # pragma: no cover
-                try:
-                    mu, info = np.linalg.solve(schur, rhs), 0
-                except np.linalg.LinAlgError:
-                    info = 1
+            _, mu, info = dposv(schur, rhs)
             if info != 0:
                 return None
             step = (np.dot(W_T, mu) - gradient) / hessian

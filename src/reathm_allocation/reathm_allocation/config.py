@@ -32,8 +32,7 @@ import numpy as np
 from reathm_common.params import (
     ParameterError,
     get_bool,
-    get_float,
-    get_float_array,
+    get_float_per_item,
     get_int,
     get_positive_float,
 )
@@ -49,22 +48,6 @@ __all__ = ["allocator_from_params", "MAX_TOLERANCE"]
 
 #: Largest ``allocation.tolerance`` (scaled Newton decrement, dimensionless).
 MAX_TOLERANCE = 1e-3
-
-
-def _per_item(params: Mapping[str, Any], key: str, count: int, *, positive: bool = False,
-              default: Any = None) -> np.ndarray:
-    """One number or a list of ``count`` numbers."""
-    if key not in params and default is not None:
-        values = np.full(count, float(default))
-    else:
-        value = params.get(key)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            values = np.full(count, get_float(params, key))
-        else:
-            values = np.array(get_float_array(params, key, length=count))
-    if positive and np.any(values <= 0.0):
-        raise ParameterError(key, f"must be > 0, got {values.tolist()}")
-    return values
 
 
 def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> ForceAllocator:
@@ -85,15 +68,15 @@ def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> 
             f"max(|f_min|, |f_max|) = {narrowest[index]:.3g} N for the allocator's strict "
             f"interior, got [{float(rig.force_min[index])!r}, {float(rig.force_max[index])!r}] N "
             f"for {rig.cable_names[index]}")
-    preferred = _per_item(params, "allocation.preferred_force", cable_count)
+    preferred = np.array(get_float_per_item(params, "allocation.preferred_force", cable_count))
     if np.any(preferred <= rig.force_min) or np.any(preferred >= rig.force_max):
         raise ParameterError(
             "allocation.preferred_force",
             f"must lie strictly inside [rig.force_min, rig.force_max] = "
             f"[{rig.force_min.tolist()}, {rig.force_max.tolist()}], got {preferred.tolist()}")
-    alpha = _per_item(params, "allocation.alpha", cable_count, positive=True)
-    c1 = _per_item(params, "allocation.c1", cable_count, positive=True)
-    c2 = _per_item(params, "allocation.c2", cable_count, positive=True)
+    alpha = np.array(get_float_per_item(params, "allocation.alpha", cable_count, positive=True))
+    c1 = np.array(get_float_per_item(params, "allocation.c1", cable_count, positive=True))
+    c2 = np.array(get_float_per_item(params, "allocation.c2", cable_count, positive=True))
     max_iterations = get_int(params, "allocation.max_iterations", 50, minimum=1, maximum=1000)
     tolerance = get_positive_float(params, "allocation.tolerance", 1e-6)
     if tolerance > MAX_TOLERANCE:
@@ -103,8 +86,12 @@ def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> 
 
     slack_weights = None
     slack_options: dict[str, float] = {}
+    # Known keys even while disabled (kept in a file for when it is enabled).
+    for key in ("weights", "quadratic", "linear", "smoothing"):
+        _ = f"allocation.slack.{key}" in params
     if get_bool(params, "allocation.slack.enabled", False):
-        slack_weights = _per_item(params, "allocation.slack.weights", dof_count, positive=True)
+        slack_weights = np.array(get_float_per_item(params, "allocation.slack.weights", dof_count,
+                                                    positive=True))
         # Unset keys keep the ForceAllocator defaults (q = 1, c = 10, eps = 1e-6).
         for key, option in (("quadratic", "slack_quadratic"), ("linear", "slack_linear"),
                             ("smoothing", "slack_smoothing")):

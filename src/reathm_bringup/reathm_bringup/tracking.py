@@ -31,7 +31,8 @@ import numpy as np
 
 from reathm_bringup.bagdata import RunRecord, Series
 from reathm_common.params import get_float
-from reathm_sim.cosim import MAE_FILTER_CUTOFF, lowpass, mae_star
+from reathm_sim.metrics import MAE_FILTER_CUTOFF, lowpass, mae_star
+from reathm_sim.scenarios import DEFAULT_SETTLE_TIME, DEFAULT_WARMUP
 
 __all__ = ["TrackingTrace", "PhaseTracking", "WinchTracking", "tracking_winches",
            "tracking_windows", "run_start", "tracking_trace", "analyse_trace",
@@ -105,11 +106,13 @@ def tracking_winches(record: RunRecord) -> list[str]:
 
 
 def tracking_windows(params: Mapping[str, Any]) -> tuple[float, float]:
-    """(warmup, settle_time) in s: the scenario's (reathm-cosim defaults 2 s and 10 s), or
-    2 s and 0 s for a run that played no scenario file."""
+    """(warmup, settle_time) in s: the scenario's (with reathm-cosim's defaults,
+    reathm_sim.scenarios.DEFAULT_WARMUP and DEFAULT_SETTLE_TIME), or DEFAULT_WARMUP and 0 s
+    for a run that played no scenario file."""
     scenario = "cosim.name" in params
-    return (get_float(params, "cosim.warmup", 2.0, minimum=0.0),
-            get_float(params, "cosim.settle_time", 10.0 if scenario else 0.0, minimum=0.0))
+    return (get_float(params, "cosim.warmup", DEFAULT_WARMUP, minimum=0.0),
+            get_float(params, "cosim.settle_time", DEFAULT_SETTLE_TIME if scenario else 0.0,
+                      minimum=0.0))
 
 
 def run_start(record: RunRecord) -> float | None:

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,8 @@ import yaml
 
 __all__ = [
     "ParameterError",
+    "ParameterSpec",
+    "KeyRecorder",
     "load_parameter_file",
     "load_parameter_files",
     "flatten",
@@ -27,6 +30,7 @@ __all__ = [
     "get_str",
     "get_choice",
     "get_float_array",
+    "get_float_per_item",
     "get_str_array",
     "subtree",
 ]
@@ -206,6 +210,71 @@ def subtree(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     return {key: value for key, value in params.items() if key.startswith(dotted)}
 
 
+@dataclass(frozen=True)
+class ParameterSpec:
+    """What a typed getter knows of one key: the ROS 2 parameter it describes.
+
+    ``kind`` is the getter's type (``double``, ``integer``, ``bool``, ``string``,
+    ``double_array``, ``double_or_array``, ``string_array``); ``minimum``/``maximum`` the
+    inclusive range it checks (None: open); ``default`` the value taken when the key is absent
+    (None: required or no default); ``choices`` the strings it accepts."""
+
+    kind: str
+    minimum: float | None = None
+    maximum: float | None = None
+    default: Any = None
+    choices: tuple[str, ...] = ()
+
+    def describe(self) -> str:
+        """One line for a parameter descriptor's description."""
+        parts = [self.kind]
+        if self.choices:
+            parts.append("one of " + ", ".join(self.choices))
+        if self.minimum is not None or self.maximum is not None:
+            low = "-inf" if self.minimum is None else f"{self.minimum:g}"
+            high = "inf" if self.maximum is None else f"{self.maximum:g}"
+            parts.append(f"in [{low}, {high}]")
+        if self.default is not None:
+            parts.append(f"default {self.default!r}")
+        return "; ".join(parts)
+
+
+class KeyRecorder(Mapping[str, Any]):
+    """A read-only view of a flat parameter dict that remembers what a loader asked of it.
+
+    ``asked`` holds every key looked up or tested with ``in`` (present or not): the keys the
+    loader knows. ``specs`` holds, for the keys read through the typed getters of this module,
+    their :class:`ParameterSpec`. Iterating does not count as asking.
+    (:mod:`reathm_common.known_keys` turns this into unknown-key errors.)"""
+
+    def __init__(self, params: Mapping[str, Any]):
+        self._params = params
+        self.asked: set[str] = set()
+        self.specs: dict[str, ParameterSpec] = {}
+
+    def __getitem__(self, key: str) -> Any:
+        self.asked.add(key)
+        return self._params[key]
+
+    def __contains__(self, key: object) -> bool:
+        if isinstance(key, str):
+            self.asked.add(key)
+        return key in self._params
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._params)
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+
+def _note(params: Mapping[str, Any], key: str, kind: str, default: Any, **details: Any) -> None:
+    """Record the spec of ``key`` when ``params`` is a :class:`KeyRecorder`."""
+    if isinstance(params, KeyRecorder):
+        plain = default if isinstance(default, (bool, int, float, str)) else None
+        params.specs[key] = ParameterSpec(kind, default=plain, **details)
+
+
 def _lookup(params: Mapping[str, Any], key: str, default: Any) -> Any:
     if key in params:
         return params[key]
@@ -226,6 +295,7 @@ def _as_float(key: str, value: Any) -> float:
 def get_float(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
               minimum: float | None = None, maximum: float | None = None) -> float:
     """A finite number, optionally within [minimum, maximum]."""
+    _note(params, key, "double", default, minimum=minimum, maximum=maximum)
     value = _as_float(key, _lookup(params, key, default))
     if minimum is not None and value < minimum:
         raise ParameterError(key, f"must be >= {minimum}, got {value}")
@@ -237,6 +307,7 @@ def get_float(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
 def get_positive_float(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> float:
     """A finite number > 0."""
     value = get_float(params, key, default)
+    _note(params, key, "double", default, minimum=0.0)
     if value <= 0.0:
         raise ParameterError(key, f"must be > 0, got {value}")
     return value
@@ -245,6 +316,7 @@ def get_positive_float(params: Mapping[str, Any], key: str, default: Any = _MISS
 def get_int(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
             minimum: int | None = None, maximum: int | None = None) -> int:
     """An integer, optionally within [minimum, maximum]."""
+    _note(params, key, "integer", default, minimum=minimum, maximum=maximum)
     value = _lookup(params, key, default)
     if isinstance(value, bool) or not isinstance(value, int):
         raise ParameterError(key, f"expected an integer, got {type(value).__name__} {value!r}")
@@ -257,6 +329,7 @@ def get_int(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
 
 def get_bool(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> bool:
     """A boolean (YAML true/false)."""
+    _note(params, key, "bool", default)
     value = _lookup(params, key, default)
     if not isinstance(value, bool):
         raise ParameterError(key, f"expected true or false, got {value!r}")
@@ -265,6 +338,7 @@ def get_bool(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> bo
 
 def get_str(params: Mapping[str, Any], key: str, default: Any = _MISSING) -> str:
     """A non-empty string."""
+    _note(params, key, "string", default)
     value = _lookup(params, key, default)
     if not isinstance(value, str) or not value:
         raise ParameterError(key, f"expected a non-empty string, got {value!r}")
@@ -275,6 +349,7 @@ def get_choice(params: Mapping[str, Any], key: str, choices: Sequence[str],
                default: Any = _MISSING) -> str:
     """A string out of ``choices``."""
     value = get_str(params, key, default)
+    _note(params, key, "string", default, choices=tuple(choices))
     if value not in choices:
         raise ParameterError(key, f"must be one of {list(choices)}, got {value!r}")
     return value
@@ -283,6 +358,7 @@ def get_choice(params: Mapping[str, Any], key: str, choices: Sequence[str],
 def get_float_array(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
                     length: int | None = None, min_length: int = 0) -> list[float]:
     """A list of finite numbers, optionally of an exact length."""
+    _note(params, key, "double_array", default)
     value = _lookup(params, key, default)
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
         raise ParameterError(key, f"expected a list of numbers, got {value!r}")
@@ -294,9 +370,29 @@ def get_float_array(params: Mapping[str, Any], key: str, default: Any = _MISSING
     return numbers
 
 
+def get_float_per_item(params: Mapping[str, Any], key: str, count: int,
+                       default: Any = _MISSING, *, positive: bool = False) -> list[float]:
+    """``count`` finite numbers, given as one number for every item or as a list of ``count``
+    (e.g. ``rig.force_min: 5.0`` or one bound per cable). ``default`` (used when the key is
+    absent) is read the same way; ``positive`` requires every number > 0."""
+    _note(params, key, "double_or_array", default, minimum=0.0 if positive else None)
+    value = _lookup(params, key, default)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        numbers = [_as_float(key, value)] * count
+    elif isinstance(value, Sequence) and not isinstance(value, (str, bytes)):
+        numbers = get_float_array({key: value}, key, length=count)
+    else:
+        raise ParameterError(key, f"expected a number or a list of {count} numbers, "
+                                  f"got {value!r}")
+    if positive and any(number <= 0.0 for number in numbers):
+        raise ParameterError(key, f"must be > 0, got {numbers}")
+    return numbers
+
+
 def get_str_array(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
                   min_length: int = 0, unique: bool = True) -> list[str]:
     """A list of non-empty strings (unique unless told otherwise)."""
+    _note(params, key, "string_array", default)
     value = _lookup(params, key, default)
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
         raise ParameterError(key, f"expected a list of strings, got {value!r}")

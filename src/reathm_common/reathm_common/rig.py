@@ -17,7 +17,9 @@ Read from the ``rig.*`` parameters of a rig file (``config/rigs/*.yaml``)::
         drum_radius_growth: 0.0             # m/rad, k_r (J-3 eq. 2)
         spring_stiffness: 8.0               # N/rad, k_theta_r = k_theta / r (J-3 eq. 5)
         spring_offset: 0.0                  # rad, theta_0 (J-3 eq. 7)
-        can_node_id: 1                      # CANopen node id of the drive (optional)
+
+The CANopen node id of a drive is not the rig's: it is ``can.<winch>.node_id`` of the bus file
+(``config/can/*.yaml``, reathm_winch_driver.canopen_bridge).
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ from reathm_common.params import (
     ParameterError,
     get_float,
     get_float_array,
-    get_int,
+    get_float_per_item,
     get_positive_float,
     get_str,
     get_str_array,
@@ -55,7 +57,6 @@ class WinchGeometry:
     drum_radius_growth: float       # k_r, m/rad
     spring_stiffness: float         # k_theta_r, N/rad
     spring_offset: float            # theta_0, rad
-    can_node_id: int | None
 
 
 @dataclass(frozen=True)
@@ -94,13 +95,6 @@ class Rig:
         raise KeyError(f"rig '{self.name}' has no winch '{name}' (has {list(self.cable_names)})")
 
 
-def _per_cable(params: Mapping[str, Any], key: str, count: int) -> np.ndarray:
-    value = params.get(key)
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return np.full(count, get_float(params, key))
-    return np.array(get_float_array(params, key, length=count))
-
-
 def rig_from_params(params: Mapping[str, Any]) -> Rig:
     """Build and validate the rig from flat ``rig.*`` parameters (see the module docstring)."""
     name = get_str(params, "rig.name")
@@ -115,8 +109,8 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
             "rig.cable_names",
             f"{len(cable_names)} cables cannot over-constrain {len(controlled)} DOFs (need n > m)")
     count = len(cable_names)
-    force_min = _per_cable(params, "rig.force_min", count)
-    force_max = _per_cable(params, "rig.force_max", count)
+    force_min = np.array(get_float_per_item(params, "rig.force_min", count))
+    force_max = np.array(get_float_per_item(params, "rig.force_max", count))
     if np.any(force_min <= 0.0):
         raise ParameterError("rig.force_min", "must be > 0 (a cable can only pull)")
     if np.any(force_min >= force_max):
@@ -129,7 +123,6 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
     winches = []
     for cable in cable_names:
         prefix = f"rig.{cable}."
-        node_id_key = prefix + "can_node_id"
         winches.append(WinchGeometry(
             name=cable,
             exit_point=np.array(get_float_array(params, prefix + "exit_point", length=3)),
@@ -138,8 +131,6 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
             drum_radius_growth=get_float(params, prefix + "drum_radius_growth", 0.0),
             spring_stiffness=get_positive_float(params, prefix + "spring_stiffness"),
             spring_offset=get_float(params, prefix + "spring_offset", 0.0),
-            can_node_id=(get_int(params, node_id_key, minimum=1, maximum=127)
-                         if node_id_key in params else None),
         ))
     return Rig(name=name, winches=tuple(winches), controlled_dofs=controlled,
                force_min=force_min, force_max=force_max, safe_pretension=pretension)

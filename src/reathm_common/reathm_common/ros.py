@@ -9,12 +9,13 @@ import array
 import gc
 import os
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
@@ -23,13 +24,15 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from reathm_common.params import ParameterError
+from reathm_common.known_keys import check_known_keys
+from reathm_common.params import KeyRecorder, ParameterError, ParameterSpec
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
 from reathm_common.rotations import euler_from_quaternion, quaternion_from_euler
 
 __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
-    "node_parameters", "stamp_to_seconds", "seconds_to_stamp", "now_seconds",
+    "node_parameters", "recorded_parameters", "check_node_parameters",
+    "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp", "now_seconds",
     "Diagnostics", "run_node", "become_realtime", "REALTIME_PRIORITY_VARIABLE", "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
@@ -63,7 +66,63 @@ def node_parameters(node: Node) -> dict[str, Any]:
     ``{dotted.name: python value}`` dict, the input of every core's ``*_from_params``."""
     names = node.list_parameters([], 0).names
     return {parameter.name: _plain(parameter.value)
-            for parameter in node.get_parameters(names) if parameter.name not in ("use_sim_time", "start_type_description_service")}
+            for parameter in node.get_parameters(names) if parameter.name not in _ROS_OWN}
+
+
+#: Parameters every rclpy node has of its own; no core reads them.
+_ROS_OWN = ("use_sim_time", "start_type_description_service")
+
+def parameter_descriptor(spec: ParameterSpec, read_only: bool) -> ParameterDescriptor:
+    """The ROS 2 descriptor of a key read through a typed getter: its range (numbers; an open
+    end is the largest value of the type, as a ROS range needs both), a description of type,
+    choices, range and default, and ``read_only`` for a key that takes effect only at
+    start-up."""
+    descriptor = ParameterDescriptor(description=spec.describe(), read_only=read_only)
+    if spec.minimum is None and spec.maximum is None:
+        return descriptor
+    if spec.kind == "double":
+        largest = sys.float_info.max
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=-largest if spec.minimum is None else float(spec.minimum),
+            to_value=largest if spec.maximum is None else float(spec.maximum))]
+    elif spec.kind == "integer":
+        largest = 2 ** 63 - 1
+        descriptor.integer_range = [IntegerRange(
+            from_value=-largest if spec.minimum is None else int(spec.minimum),
+            to_value=largest if spec.maximum is None else int(spec.maximum), step=1)]
+    return descriptor
+
+
+def recorded_parameters(node: Node) -> KeyRecorder:
+    """:func:`node_parameters` in a :class:`~reathm_common.params.KeyRecorder`: pass it to the
+    loaders, then to :func:`check_node_parameters`."""
+    return KeyRecorder(node_parameters(node))
+
+
+def check_node_parameters(node: Node, params: KeyRecorder, owned: Iterable[str],
+                          runtime: Collection[str] = (), known: Iterable[str] = ()) -> None:
+    """After the loaders read ``params``: the unknown-key check of
+    :func:`reathm_common.known_keys.check_known_keys` over the sections the node ``owned``
+    (``known``: more keys to count as known, e.g. those another node of the graph reads),
+    then a descriptor for every parameter a typed getter read (:func:`parameter_descriptor`),
+    read-only unless its name is in ``runtime``: rclpy refuses a ``ros2 param set`` of a
+    read-only parameter with the reason, and one of an undeclared name (nodes are built with
+    ``allow_undeclared_parameters=False``). Raises ParameterError (run_node: exit code 2, the
+    key named and the closest known key suggested)."""
+    check_known_keys(params, params.asked | set(known), owned)
+    describe_node_parameters(node, params, runtime)
+
+
+def describe_node_parameters(node: Node, params: KeyRecorder,
+                             runtime: Collection[str] = ()) -> None:
+    """The descriptor part of :func:`check_node_parameters` alone (for a node that must check
+    its keys before it starts something and describe them once that runs)."""
+    for name in params:
+        spec = params.specs.get(name)
+        if spec is not None:
+            descriptor = parameter_descriptor(spec, read_only=name not in runtime)
+            descriptor.type = node.get_parameter(name).type_.value   # as the file gave it
+            node.set_descriptor(name, descriptor)
 
 
 def stamp_to_seconds(stamp: Time) -> float:

@@ -1,1 +1,2 @@
-"""Numerical substructure (mooring models, excitation) and delay compensation by polynomial prediction for ReaTHM testing."""
+"""Numerical substructure (mooring models, excitation) and delay compensation by polynomial
+prediction for ReaTHM testing."""

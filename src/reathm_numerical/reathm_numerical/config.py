@@ -4,9 +4,9 @@ Keys (ROS 2 dotted parameter names, e.g. from ``config/experiments/*.yaml``)::
 
     numerical:
       mooring:
-        model: linear                  # only C-2 eq. (1) for now
-        stiffness: [16.0, 30.0, 12.0]  # k_x N/m, k_y N/m, k_psi N m/rad (C-2 Fig. 9)
-      excitation:                      # C-2 eq. (13); optional, off by default
+        model: linear                  # a name of MOORING_MODELS (default linear)
+        stiffness: [16.0, 30.0, 12.0]  # linear: k_x N/m, k_y N/m, k_psi N m/rad (C-2 Fig. 9)
+      excitation:                      # linear: C-2 eq. (13); optional, off by default
         enabled: false
         frequency: 0.2                 # w0, Hz
         amplitude: [1.0, 1.0, 0.5]     # N, N, N m
@@ -21,6 +21,15 @@ Keys (ROS 2 dotted parameter names, e.g. from ``config/experiments/*.yaml``)::
       weight_scale: 0.02               # optional, s^2
 
 Every problem raises :class:`reathm_common.params.ParameterError` naming the dotted key.
+
+The model registry: ``numerical.mooring.model`` names an entry of :data:`MOORING_MODELS`, a
+builder that reads and checks that model's keys once and returns a factory of fresh model
+instances (:class:`reathm_numerical.substructure.SubstructureModel`); an unknown name fails
+here, naming the key and the known names. A new model is a module beside ``linear_model.py``
+and one entry in ``_MOORING_MODELS`` below. Each user of a model builds its own instance (a
+stateful model follows one motion): the ``numerical_substructure`` node and the in-process
+loop through :func:`substructure_stepper_from_params`, the simulator's ideal twin through
+:func:`substructure_from_params`.
 
 Limits, for values that would make the prediction meaningless or the node unable to run:
 
@@ -38,7 +47,8 @@ Limits, for values that would make the prediction meaningless or the node unable
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 from reathm_common.params import (
@@ -53,26 +63,32 @@ from reathm_common.params import (
 
 from reathm_numerical.delay_compensation import LoadReferencePredictor
 from reathm_numerical.excitation import HarmonicExcitation
+from reathm_numerical.linear_model import LinearMooringModel
 from reathm_numerical.mooring import LinearMooring
 from reathm_numerical.prediction import J3_WEIGHT_OFFSET, J3_WEIGHT_SCALE
-from reathm_numerical.substructure import NumericalSubstructure
+from reathm_numerical.substructure import (
+    SubstructureFactory,
+    SubstructureModel,
+    SubstructureStepper,
+)
 
-__all__ = ["substructure_from_params", "load_reference_from_params", "MOORING_MODELS",
-           "MAX_ORDER", "MAX_WINDOW", "MIN_SAMPLE_PERIOD", "MAX_SAMPLE_PERIOD",
-           "MAX_EXCITATION_FREQUENCY"]
+__all__ = ["substructure_factory_from_params", "substructure_from_params",
+           "substructure_stepper_from_params", "load_reference_from_params", "MOORING_MODELS",
+           "MooringModelBuilder", "MAX_ORDER", "MAX_WINDOW", "MIN_SAMPLE_PERIOD",
+           "MAX_SAMPLE_PERIOD", "MAX_EXCITATION_FREQUENCY"]
 
 MAX_ORDER = 8
 MAX_WINDOW = 10_000
 MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD = 1e-4, 0.1
 MAX_EXCITATION_FREQUENCY = 10.0
 
-#: Mooring models that ``numerical.mooring.model`` may name.
-MOORING_MODELS = ("linear",)
+#: Reads and checks one model's keys, returns a factory of fresh instances of that model.
+MooringModelBuilder = Callable[[Mapping[str, Any]], SubstructureFactory]
 
 
-def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure:
-    """The :class:`NumericalSubstructure` of the ``numerical.*`` keys (module docstring)."""
-    get_choice(params, "numerical.mooring.model", MOORING_MODELS, "linear")
+def _linear_mooring(params: Mapping[str, Any]) -> SubstructureFactory:
+    """C-2 eq. (1) from ``numerical.mooring.stiffness``, plus C-2 eq. (13) when
+    ``numerical.excitation.enabled``."""
     key = "numerical.mooring.stiffness"
     stiffness = get_float_array(params, key, length=3)
     for index, value in enumerate(stiffness):
@@ -80,6 +96,8 @@ def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure
             raise ParameterError(f"{key}[{index}]", f"must be >= 0, got {value}")
     mooring = LinearMooring(tuple(stiffness))
     excitation = None
+    # Known keys even while disabled (kept in a file for when it is enabled).
+    _ask(params, "numerical.excitation.", ("frequency", "amplitude", "phase"))
     if get_bool(params, "numerical.excitation.enabled", False):
         excitation = HarmonicExcitation(
             frequency=_frequency(params, "numerical.excitation.frequency"),
@@ -87,7 +105,40 @@ def substructure_from_params(params: Mapping[str, Any]) -> NumericalSubstructure
             phase=tuple(get_float_array(params, "numerical.excitation.phase", [0.0, 0.0, 0.0],
                                         length=3)),
         )
-    return NumericalSubstructure(mooring=mooring, excitation=excitation)
+    return lambda: LinearMooringModel(mooring, excitation)
+
+
+_MOORING_MODELS: dict[str, MooringModelBuilder] = {
+    "linear": _linear_mooring,
+}
+
+#: The models ``numerical.mooring.model`` may name, each with its builder (read-only view).
+MOORING_MODELS: Mapping[str, MooringModelBuilder] = MappingProxyType(_MOORING_MODELS)
+
+
+def substructure_factory_from_params(params: Mapping[str, Any]) -> SubstructureFactory:
+    """A factory of fresh, not yet started models of ``numerical.mooring.model`` (default
+    ``linear``), every key checked now (module docstring)."""
+    name = get_choice(params, "numerical.mooring.model", tuple(MOORING_MODELS), "linear")
+    return MOORING_MODELS[name](params)
+
+
+def substructure_from_params(params: Mapping[str, Any]) -> SubstructureModel:
+    """One fresh, not yet started model of the ``numerical.*`` keys (module docstring)."""
+    return substructure_factory_from_params(params)()
+
+
+def substructure_stepper_from_params(params: Mapping[str, Any]) -> SubstructureStepper:
+    """The model of the ``numerical.*`` keys driven by the pose stream (velocity by finite
+    difference): what the ``numerical_substructure`` node and the in-process loop run."""
+    return SubstructureStepper(substructure_from_params(params))
+
+
+def _ask(params: Mapping[str, Any], prefix: str, names: tuple[str, ...]) -> None:
+    """Ask for the optional keys ``prefix + name`` without reading them, so that the
+    unknown-key check (reathm_common.known_keys) counts them as known."""
+    for name in names:
+        _ = prefix + name in params
 
 
 def _frequency(params: Mapping[str, Any], key: str) -> float:

@@ -5,7 +5,7 @@ C-2 eq. (1):  F_t = -[k_x x, k_y y, k_psi psi]^T + omega,
 a linear approximation of a horizontal mooring in surge, sway and yaw. This module implements
 the stiffness part; the artificial environmental load omega comes from
 :mod:`reathm_numerical.excitation` and the two are summed in
-:class:`reathm_numerical.substructure.NumericalSubstructure`.
+:class:`reathm_numerical.linear_model.LinearMooringModel`.
 
 Frames follow thesis section 2.2.3: the pose eta = (x, y, z, roll, pitch, yaw) of {b} in {a};
 the returned wrench [Fx, Fy, Fz, Mx, My, Mz] has its forces in {a} and its moments about O^b,
@@ -30,15 +30,21 @@ def wrap_angle(angle: float) -> float:
     return wrapped - math.pi
 
 
-def validate_pose(pose: Sequence[float] | np.ndarray, name: str = "pose") -> np.ndarray:
-    """Return ``pose`` as a float array of shape (6,), or raise ValueError naming ``name``."""
-    array = np.asarray(pose, dtype=float)
+def validate_six(values: Sequence[float] | np.ndarray, name: str, components: str) -> np.ndarray:
+    """Return ``values`` as a finite float array of shape (6,) = ``components``, or raise
+    ValueError naming ``name``."""
+    array = np.asarray(values, dtype=float)
     if array.shape != (6,):
-        raise ValueError(f"{name} must have shape (6,) = (x, y, z, roll, pitch, yaw), "
+        raise ValueError(f"{name} must have shape (6,) = {components}, "
                          f"got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite, got {array.tolist()}")
     return array
+
+
+def validate_pose(pose: Sequence[float] | np.ndarray, name: str = "pose") -> np.ndarray:
+    """Return ``pose`` as a float array of shape (6,), or raise ValueError naming ``name``."""
+    return validate_six(pose, name, "(x, y, z, roll, pitch, yaw)")
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,8 @@ class PolynomialPredictor:
         self._fit_matrix, _, rank, _ = np.linalg.lstsq(weighted_design, np.diag(self._weights),
                                                        rcond=None)
         if rank < order + 1:
-            raise ValueError(f"the weighted design matrix is rank deficient ({rank} < {order + 1});"
+            raise ValueError(f"the weighted design matrix is rank deficient "
+                             f"({rank} < {order + 1});"
                              f" check window, order and the weights")
         self._fit_matrix.setflags(write=False)
         self._prediction_row = self.row(horizon)

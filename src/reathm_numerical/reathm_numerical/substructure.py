@@ -1,52 +1,174 @@
-"""The numerical substructure: pose in, undelayed interface load w_I out (thesis section 2.2.3).
+"""The numerical substructure seam: the protocol every numerical model implements, and the
+core that drives a model from the pose stream (thesis section 2.2.3, Fig. 2.6).
 
-For the moored barge (C-2) it is the horizontal linear mooring of C-2 eq. (1) plus, optionally,
-the harmonic artificial environmental load omega of C-2 eq. (13):
+A numerical substructure model turns the motion of the physical substructure (the platform
+pose eta and its rate) into the interface load w_I that the cables must apply. It may have
+state of its own (a lumped-mass mooring such as MoorDyn has line positions and velocities),
+so the protocol is a time-stepped one:
 
-    w_I(t, eta) = -[k_x x, k_y y, 0, 0, 0, k_psi psi]^T + omega(t).
+    model.start(time, pose, velocity)           # once, at the first pose (initial conditions)
+    wrench = model.step(time, pose, velocity)   # at every pose sample after that
+    saved = model.checkpoint()                  # an opaque snapshot of the model's state
+    model.restore(saved)                        # back to that snapshot (and to its time)
 
-Everything is in model scale here (Froude scaling of inputs and outputs comes later).
-``NumericalSubstructure.load`` has the signature ``load(time, pose6) -> wrench6`` that
-:class:`reathm_sim.basin.BasinSimulation` expects for its ideal unpartitioned twin.
+Conventions (the same for every model):
+
+* ``pose`` eta = (x, y, z, roll, pitch, yaw) of {b} in {a} (m, rad), shape (6,);
+* ``velocity`` = d(eta)/dt, the time derivative of those six coordinates (m/s, rad/s: the
+  linear velocity in {a} and the Euler-angle rates), shape (6,);
+* the returned wrench [Fx, Fy, Fz, Mx, My, Mz] has its forces in {a} (N) and its moments
+  about O^b (N m), the convention of w = W(eta) f (eq. 2.4); model scale, like every other
+  quantity in the loop (Froude scaling of inputs and outputs is not done here);
+* ``time`` is in seconds on the caller's clock (the acquisition time of the pose sample).
+
+Time-step contract:
+
+* the caller steps the model at the pose rate (200 Hz in the barge tests), with times that
+  never decrease after :meth:`SubstructureModel.start`; a model sub-steps internally when
+  its own stable step is shorter than the interval between two calls (MoorDyn does), and a
+  longer interval (a lost sample, a gap) is one longer step;
+* ``step`` at the time of the previous call (or of ``start``) returns the load at that
+  instant for the given motion without advancing the model: this is how a caller gets the
+  load at the start state;
+* a time earlier than the previous call is refused with ValueError (only :meth:`restore`
+  goes back); so are non-finite or mis-shaped inputs; ``step`` before ``start`` raises
+  RuntimeError;
+* ``checkpoint`` / ``restore`` let a caller try a step and take it back (the ideal twin of
+  :class:`reathm_sim.basin.BasinSimulation` evaluates each Runge-Kutta stage this way); a
+  stateless model implements them trivially (its clock is its only state).
+
+One model instance serves one motion: the hybrid loop and the ideal twin each build their
+own instance from the same factory
+(:func:`reathm_numerical.config.substructure_factory_from_params`).
+
+:class:`SubstructureStepper` is the core of the ``numerical_substructure`` node and of the
+in-process loop: it starts the model at the first pose and estimates the velocity that the
+pose topic does not carry by finite difference of consecutive poses.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from reathm_numerical.excitation import HarmonicExcitation
-from reathm_numerical.mooring import LinearMooring, validate_pose
+from reathm_numerical.mooring import validate_pose, validate_six, wrap_angle
 
-__all__ = ["NumericalSubstructure"]
+__all__ = ["SubstructureModel", "SubstructureFactory", "SubstructureStepper",
+           "validate_velocity", "validate_time", "check_wrench", "VELOCITY_GAP"]
+
+#: The longest interval between consecutive poses still differenced into a velocity, s: five
+#: samples at 200 Hz, so one or two lost samples do not reset the estimate.
+VELOCITY_GAP = 0.025
 
 
-@dataclass(frozen=True)
-class NumericalSubstructure:
-    """Mooring plus optional excitation: the load w_I that the cables must apply.
+@runtime_checkable
+class SubstructureModel(Protocol):
+    """A numerical substructure model (module docstring: conventions and time-step contract)."""
 
-    Attributes:
-        mooring: the linear mooring (C-2 eq. (1)).
-        excitation: the harmonic load omega (C-2 eq. (13)), or None for none (decay tests).
+    def start(self, time: float, pose: Sequence[float] | np.ndarray,
+              velocity: Sequence[float] | np.ndarray) -> None:
+        """Set the initial conditions at ``time``: the platform at ``pose`` moving with
+        ``velocity`` (d eta / dt). Calling it again restarts the model."""
+
+    def step(self, time: float, pose: Sequence[float] | np.ndarray,
+             velocity: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Advance to ``time`` with the platform at ``pose`` and ``velocity``; return w_I at
+        ``time``, shape (6,) (forces in {a}, moments about O^b)."""
+
+    def checkpoint(self) -> object:
+        """An opaque snapshot of the model's state, time included (bytes or any object)."""
+
+    def restore(self, checkpoint: object) -> None:
+        """Return to a snapshot taken by :meth:`checkpoint` of this model."""
+
+
+#: Builds a fresh, not yet started model instance.
+SubstructureFactory = Callable[[], SubstructureModel]
+
+
+def validate_time(time: float) -> float:
+    """``time`` as a float, or ValueError if it is not finite."""
+    value = float(time)
+    if not math.isfinite(value):
+        raise ValueError(f"time must be finite, got {time}")
+    return value
+
+
+def validate_velocity(velocity: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``velocity`` (d eta / dt) as a float array of shape (6,), or ValueError."""
+    return validate_six(velocity, "velocity", "d(x, y, z, roll, pitch, yaw)/dt")
+
+
+def check_wrench(wrench: object, source: str) -> np.ndarray:
+    """A model's output as a finite float array of shape (6,), or ValueError naming ``source``."""
+    array = np.asarray(wrench, dtype=float)
+    if array.shape != (6,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{source} must return a finite 6-vector wrench, got {wrench!r}")
+    return array
+
+
+class SubstructureStepper:
+    """Drives a :class:`SubstructureModel` from a stream of stamped poses (the pose topic).
+
+    The first pose starts the model at rest; every pose after it steps the model with the
+    velocity estimated by the backward difference of consecutive poses,
+
+        velocity_k = (eta_k - eta_{k-1}) / (t_k - t_{k-1})   (angle differences wrapped),
+
+    which is the rate at the middle of the interval (half a sample, 2.5 ms at 200 Hz, late)
+    and carries the motion-capture noise divided by the interval. After a gap longer than
+    ``velocity_gap`` the estimate restarts: that pose gets zero velocity (one pose gives no
+    rate) and the model is stepped over the gap as one long step. A pose whose stamp is not
+    later than the previous one is refused with ValueError (the model cannot go back), and
+    so is a non-finite pose; a refused pose changes nothing.
+
+    Args:
+        model: a fresh model (not started); the stepper owns it from now on.
+        velocity_gap: s, > 0 (default :data:`VELOCITY_GAP`).
     """
 
-    mooring: LinearMooring
-    excitation: HarmonicExcitation | None = None
+    def __init__(self, model: SubstructureModel, velocity_gap: float = VELOCITY_GAP):
+        if not isinstance(model, SubstructureModel):
+            raise TypeError(f"model must implement SubstructureModel, got {type(model).__name__}")
+        velocity_gap = float(velocity_gap)
+        if not math.isfinite(velocity_gap) or velocity_gap <= 0.0:
+            raise ValueError(f"velocity_gap must be finite and > 0 s, got {velocity_gap}")
+        self.model = model
+        self.velocity_gap = velocity_gap
+        self._last_time: float | None = None
+        self._last_pose: np.ndarray | None = None
+        self.gap_resets = 0
+        self.velocity = np.zeros(6)
 
-    def load(self, time: float, pose: Sequence[float] | np.ndarray) -> np.ndarray:
-        """w_I = mooring(pose) + omega(time), shape (6,): [Fx, Fy, Fz, Mx, My, Mz].
+    @property
+    def started(self) -> bool:
+        """True once the first pose has started the model."""
+        return self._last_time is not None
 
-        Forces in {a} (N), moments about O^b (N m). ``time`` is the acquisition time of the
-        pose sample (s). Raises ValueError for a non-finite time or a pose that is not a
-        finite 6-vector.
-        """
-        time = float(time)
-        if not math.isfinite(time):
-            raise ValueError(f"time must be finite, got {time}")
+    def push(self, time: float, pose: Sequence[float] | np.ndarray) -> np.ndarray:
+        """w_I for the pose sample acquired at ``time`` (s), shape (6,)."""
+        time = validate_time(time)
         eta = validate_pose(pose)
-        wrench = self.mooring.load(eta)
-        if self.excitation is not None:
-            wrench += self.excitation.load(time)
+        if self._last_time is None:
+            velocity = np.zeros(6)
+            self.model.start(time, eta, velocity)
+            gap = False
+        else:
+            interval = time - self._last_time
+            if interval <= 0.0:
+                raise ValueError(f"pose stamp {time:.6f} s is not later than the previous "
+                                 f"pose's {self._last_time:.6f} s")
+            gap = interval > self.velocity_gap
+            if gap:
+                velocity = np.zeros(6)
+            else:
+                difference = eta - self._last_pose
+                for index in (3, 4, 5):
+                    difference[index] = wrap_angle(float(difference[index]))
+                velocity = difference / interval
+        wrench = check_wrench(self.model.step(time, eta, velocity), type(self.model).__name__)
+        self._last_time, self._last_pose, self.velocity = time, eta, velocity
+        self.gap_resets += int(gap)
         return wrench

@@ -11,9 +11,10 @@ One :class:`BasinSimulation` holds
   lever arms come from :func:`reathm_allocation.kinematics.cable_vectors`;
 - a load cell per cable (eq. 2.8), shaft/drum encoders, and the motion capture
   (rate, noise, delay; :mod:`reathm_sim.sensors`);
-- the ideal unpartitioned twin: the same platform model loaded by ``ideal_load(time, pose6)``
-  (e.g. :meth:`reathm_numerical.substructure.NumericalSubstructure.load`), exactly and
-  without delay. The difference between the two poses is the error the hybrid loop makes.
+- the ideal unpartitioned twin: the same platform model loaded by its own instance of the
+  numerical substructure model (:class:`reathm_numerical.substructure.SubstructureModel`),
+  exactly and without delay. The difference between the two poses is the error the hybrid
+  loop makes.
 
 Time is simulation seconds from 0 on a fixed grid t = k * step (step <= 1 ms). Integration:
 RK4 for both platforms; inside a step the winch forces are re-evaluated at every RK4 stage
@@ -22,12 +23,20 @@ step), while the cable acceleration needed for the drum-inertia term of J-3 eq. 
 finite difference of the cable length rate over the previous step (an explicit one-step lag;
 the drum inertia's equivalent mass I_w / r^2 is a few per cent of the platform's at most).
 
+The twin's model is coupled at every RK4 stage too: the model is started at release (the
+twin at rest), and each step takes a checkpoint at t_k, evaluates stages 2-4 as trial steps
+from it (restore, step to the stage time with the stage pose and d eta / dt) and then
+commits one step to t_k + h with the new state, whose load is stage 1 of the next step. For a
+model whose load depends only on the time and the pose (C-2 eq. (1) with eq. (13)) this is
+RK4 with the load evaluated at every stage; a stateful model is stepped five times per 1 ms
+step (once per stage plus the commit), each from the state at t_k.
+
 Start: both platforms are held at ``initial_pose`` at rest and each drive holds the shaft angle
 that gives ``initial_pretension`` there. :meth:`release` frees both at the same instant.
 
 Typical use (the simulator node maps sim time to the ROS clock)::
 
-    sim = BasinSimulation(config, rig, substructure.load)
+    sim = BasinSimulation(config, rig, substructure_from_params(params))   # the twin's model
     sim.command(cable_index, time, shaft_angle)      # theta_c received at `time`
     sim.advance_to(time)
     sim.pop_pose_samples()                           # [(acquisition_time, pose6)], delayed
@@ -44,6 +53,7 @@ import numpy as np
 
 from reathm_allocation.kinematics import MINIMUM_CABLE_LENGTH, KinematicsError, cable_vectors
 from reathm_common.rig import Rig, check_force_in_bounds
+from reathm_numerical.substructure import SubstructureModel, check_wrench
 from reathm_sim.platform import PlatformModel, PlatformParameters
 from reathm_sim.sensors import (
     Encoder,
@@ -55,10 +65,10 @@ from reathm_sim.sensors import (
 )
 from reathm_sim.winch_plant import WinchPlant, WinchPlantErrors
 
-__all__ = ["BasinConfig", "BasinSimulation", "WinchReading", "IdealLoad", "MAX_STEP"]
+__all__ = ["BasinConfig", "BasinSimulation", "WinchReading", "ModelClock", "MAX_STEP"]
 
-#: ideal_load(time [s], pose6) -> wrench6 [Fx, Fy, Fz, Mx, My, Mz] in {a}, moments about O^b.
-IdealLoad = Callable[[float, np.ndarray], np.ndarray]
+#: Maps simulation time (s) to the time the twin's numerical model is given (s).
+ModelClock = Callable[[float], float]
 
 #: The largest internal integration step allowed, s.
 MAX_STEP = 0.001
@@ -127,24 +137,43 @@ def _pose6(state: np.ndarray) -> np.ndarray:
     return np.array([state[0], state[1], 0.0, 0.0, 0.0, yaw])
 
 
+def _pose_rate6(state: np.ndarray) -> np.ndarray:
+    """d eta / dt of a planar state (x, y, psi, u, v, r): eta_dot = R(psi) nu (eq. 2.6)."""
+    psi, u, v, r = float(state[2]), float(state[3]), float(state[4]), float(state[5])
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([c * u - s * v, s * u + c * v, 0.0, 0.0, 0.0, r])
+
+
 class BasinSimulation:
     """Hybrid platform + winches + sensors, and the ideal unpartitioned twin.
 
     Args:
         config: the simulator configuration.
         rig: the rig (exit points, anchors, nominal winch parameters, cable names).
-        ideal_load: the numerical substructure's load, applied to the twin; None = no load.
+        ideal_model: the twin's own numerical substructure model, fresh (not started; the
+            simulation starts it at release and owns it); None = the twin has no load. It
+            must not be shared with the hybrid loop's model: a stateful model follows one
+            motion.
+        model_clock: the time the model is given for a simulation time (default: the same);
+            the simulator node passes ROS time, as the numerical_substructure node sees it.
 
     Raises ParameterError (``sim.initial_pretension``) when the initial pretension lies
     outside the rig's [f_min, f_max] of a cable.
     """
 
-    def __init__(self, config: BasinConfig, rig: Rig, ideal_load: IdealLoad | None = None):
+    def __init__(self, config: BasinConfig, rig: Rig,
+                 ideal_model: SubstructureModel | None = None,
+                 model_clock: ModelClock | None = None):
         if config.initial_pretension is not None:
             check_force_in_bounds(rig, "sim.initial_pretension", config.initial_pretension)
+        if ideal_model is not None and not isinstance(ideal_model, SubstructureModel):
+            raise TypeError(f"ideal_model must implement SubstructureModel, "
+                            f"got {type(ideal_model).__name__}")
         self.config = config
         self.rig = rig
-        self._ideal_load = ideal_load
+        self._ideal_model = ideal_model
+        self._model_clock = model_clock if model_clock is not None else float
+        self._twin_wrench = np.zeros(3)     # planar load on the twin at its present state
         self._step = float(config.step)
         self._model = PlatformModel(config.platform)
         self._exit_points = rig.exit_points
@@ -201,8 +230,15 @@ class BasinSimulation:
         self._plants[self._cable_index(cable)].command(time, shaft_angle)
 
     def release(self) -> None:
-        """Free both platforms (hybrid and twin) at the current time. Idempotent."""
+        """Free both platforms (hybrid and twin) at the current time. Idempotent.
+
+        The twin's model starts here, at the twin's pose, at rest."""
         if not self._released:
+            if self._ideal_model is not None:
+                model_time = self._model_clock(self.time)
+                pose, rate = _pose6(self._twin_state), _pose_rate6(self._twin_state)
+                self._ideal_model.start(model_time, pose, rate)
+                self._twin_wrench = self._twin_model_step(model_time, self._twin_state)
             self._released = True
             self._release_time = self.time
 
@@ -242,13 +278,34 @@ class BasinSimulation:
         return np.array([force_x.sum(), force_y.sum(),
                          (lever_x * force_y - lever_y * force_x).sum()])
 
-    def _twin_load(self, time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        if self._ideal_load is None:
-            return np.zeros(3)
-        wrench = np.asarray(self._ideal_load(time, _pose6(np.concatenate((eta, nu)))), dtype=float)
-        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
-            raise ValueError(f"ideal_load must return a finite 6-vector, got {wrench!r}")
-        return wrench[list(_PLANAR)]
+    def _twin_model_step(self, model_time: float, state: np.ndarray) -> np.ndarray:
+        """The twin's model stepped to ``model_time`` at a planar state: [Fx, Fy, Mz]."""
+        wrench = self._ideal_model.step(model_time, _pose6(state), _pose_rate6(state))
+        return check_wrench(wrench, f"the twin's model {type(self._ideal_model).__name__}"
+                            )[list(_PLANAR)]
+
+    def _advance_twin(self, time: float, new_time: float) -> None:
+        """One RK4 step of the twin from ``time`` to ``new_time`` (module docstring: stages 2-4
+        are trial steps from a checkpoint at ``time``, then one committed step)."""
+        model = self._ideal_model
+        if model is None:
+            self._twin_state = self._model.rk4_step(time, self._twin_state, self._step,
+                                                    lambda *_: np.zeros(3))
+            return
+        saved = model.checkpoint()
+        stage = 0
+
+        def stage_load(stage_time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+            nonlocal stage
+            stage += 1
+            if stage == 1:                  # the state at `time`: its load is committed
+                return self._twin_wrench
+            model.restore(saved)
+            return self._twin_model_step(self._model_clock(stage_time), np.concatenate((eta, nu)))
+
+        self._twin_state = self._model.rk4_step(time, self._twin_state, self._step, stage_load)
+        model.restore(saved)
+        self._twin_wrench = self._twin_model_step(self._model_clock(new_time), self._twin_state)
 
     def _advance_one_step(self) -> None:
         time = self.time
@@ -256,8 +313,7 @@ class BasinSimulation:
         old_pose = _pose6(self._state)
         if self._released:
             self._state = self._model.rk4_step(time, self._state, self._step, self._hybrid_load)
-            self._twin_state = self._model.rk4_step(time, self._twin_state, self._step,
-                                                    self._twin_load)
+            self._advance_twin(time, new_time)
         _, _, lengths, _, _, rates = self._cable_kinematics(self._state)
         self._length_accelerations = (rates - self._length_rates) / self._step
         self._length_rates = rates
@@ -362,19 +418,38 @@ class BasinSimulation:
             ))
         return readings
 
-    def tare_load_cells(self, reference_forces: Sequence[float] | None = None,
+    def tare_load_cells(self, cable_names: Sequence[str] = (), *,
+                        reference_forces: Sequence[float] | None = None,
                         samples: int = 100) -> np.ndarray:
-        """Tare every load cell at the current true tension (C-2 3.3 re-synchronisation).
+        """Tare the load cells of ``cable_names`` (empty: every cable) at the current true
+        tension (eq. 2.8; C-2 3.3 re-synchronisation), as reathm_msgs/srv/Tare asks.
 
-        ``reference_forces`` are the tensions the operator believes act (default: the true
-        ones). Returns the offsets, N.
+        ``reference_forces`` are the tensions the operator believes act on those cables, in
+        the same order (default: the true ones). Returns the new offsets, N, one per tared
+        cable in the order tared (rig order when ``cable_names`` is empty); the other cells
+        keep theirs. Raises ValueError, taring nothing, for an unknown or repeated name or a
+        ``reference_forces`` of the wrong length.
         """
-        forces = self.cable_forces
+        if isinstance(cable_names, str):
+            raise ValueError(f"cable_names must be a list of names, got the string "
+                             f"{cable_names!r}")
+        names = list(cable_names)
+        unknown = [name for name in names if name not in self.rig.cable_names]
+        if unknown:
+            raise ValueError(f"unknown cables {unknown} (rig has {list(self.rig.cable_names)})")
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValueError(f"cables listed more than once: {repeated}")
+        indices = [self._cable_index(name) for name in names] if names \
+            else list(range(self.rig.cable_count))
+        forces = self.cable_forces[indices]
         references = forces if reference_forces is None else np.asarray(reference_forces, float)
         if references.shape != forces.shape:
-            raise ValueError(f"reference_forces must have {forces.size} values")
-        return np.array([cell.tare(float(force), float(reference), self.time, samples)
-                         for cell, force, reference in zip(self._load_cells, forces, references)])
+            raise ValueError(f"reference_forces must have {forces.size} values (one per tared "
+                             f"cable), got {references.size}")
+        return np.array([self._load_cells[index].tare(float(force), float(reference),
+                                                      self.time, samples)
+                         for index, force, reference in zip(indices, forces, references)])
 
     def pop_pose_samples(self) -> list[PoseSample]:
         """Motion-capture samples delivered (acquisition_time + delay <= time) since the last

@@ -1,7 +1,8 @@
 """An emulated CiA 402 winch drive on a CANopen bus, for testing the CAN edge without hardware.
 
-Each :class:`Cia402DriveEmulator` is a ``canopen.LocalNode`` built from an EDS
-(``data/winch_drive.eds`` by default) with the device side of a servo drive in cyclic
+Each :class:`Cia402DriveEmulator` is a ``canopen.LocalNode`` built from an EDS (by default
+the winch drive's of the driver package, ``package://reathm_winch_driver/eds/winch_drive.eds``,
+the one the CAN configurations name) with the device side of a servo drive in cyclic
 synchronous position mode:
 
 * NMT slave with boot-up message and heartbeat producer (0x1017) from the canopen library, and
@@ -46,6 +47,7 @@ import canopen
 from canopen.objectdictionary import ODArray, ODRecord
 from canopen.sdo import SdoAbortedError
 from reathm_common.waiting import wait_until
+from reathm_winch_driver.canopen_bridge.config import resolve_package_url
 
 __all__ = [
     "WINCH_DRIVE_EDS",
@@ -57,8 +59,10 @@ __all__ = [
     "InterruptibleBus",
 ]
 
-#: The EDS of the emulated drive, shipped with this package.
-WINCH_DRIVE_EDS = Path(__file__).resolve().parent / "data" / "winch_drive.eds"
+#: The EDS of the emulated drive: the winch drive's, shipped (and installed to share/) with the
+#: driver package, resolved as the bridge resolves it.
+WINCH_DRIVE_EDS = resolve_package_url("package://reathm_winch_driver/eds/winch_drive.eds",
+                                      "WINCH_DRIVE_EDS").resolve()
 
 # SDO abort codes (CiA 301).
 _ABORT_CANNOT_MAP = 0x06040041

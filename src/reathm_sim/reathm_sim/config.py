@@ -88,8 +88,10 @@ def _nonnegative_triple(params: Mapping[str, Any], key: str, default: Any) -> tu
     return tuple(values)
 
 
-def platform_from_params(params: Mapping[str, Any], prefix: str = "sim.platform") -> PlatformParameters:
-    """eq. 2.6 parameters from ``<prefix>.mass``, ``.yaw_inertia``, ``.added_mass``, ``.damping``."""
+def platform_from_params(params: Mapping[str, Any],
+                         prefix: str = "sim.platform") -> PlatformParameters:
+    """eq. 2.6 parameters from ``<prefix>.mass``, ``.yaw_inertia``, ``.added_mass``,
+    ``.damping``."""
     return PlatformParameters(
         mass=get_positive_float(params, f"{prefix}.mass"),
         yaw_inertia=get_positive_float(params, f"{prefix}.yaw_inertia"),

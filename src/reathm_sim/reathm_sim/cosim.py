@@ -15,11 +15,11 @@ controller core (:class:`reathm_winch_driver.controllers.WinchForceController`) 
 5. the rig is integrated to t_k + T_d.
 
 The result is written as JSON: per run and phase the bias-adjusted mean absolute force
-tracking error MAE* of J-3 eq. (6), with f' the measured force low-passed at 10 Hz
-(second-order Butterworth, phase-free), per trajectory (or target) cycle and per period of a
-sweep; the prediction horizon against the plant's delay; the spring estimates against the
-true (drifting) spring; the Remark 1 delay check; and ``checks`` comparing these with the
-claims of J-3 section V.
+tracking error MAE* of J-3 eq. (6) (:mod:`reathm_sim.metrics`), with f' the measured force
+low-passed at 10 Hz (second-order Butterworth, phase-free), per trajectory (or target) cycle
+and per period of a sweep; the prediction horizon against the plant's delay; the spring
+estimates against the true (drifting) spring; the Remark 1 delay check; and ``checks``
+comparing these with the claims of J-3 section V.
 
 Exit status: 0 when every check passed, 1 when a J-3 claim failed, 2 for bad input (a
 parameter file that cannot be read or holds a value out of its documented range, or an
@@ -46,12 +46,22 @@ from typing import Any
 
 import numpy as np
 from reathm_common.output import OutputPathError, atomic_write_text, check_output_file
-from reathm_common.params import ParameterError, get_float, get_str, load_parameter_file, load_parameter_files
+from reathm_common.known_keys import check_known_keys
+from reathm_common.params import (
+    KeyRecorder,
+    ParameterError,
+    get_float,
+    get_str,
+    load_parameter_file,
+    load_parameter_files,
+)
 from reathm_common.rig import Rig, rig_from_params
-from scipy.signal import butter, filtfilt
 
+from reathm_sim.metrics import MAE_FILTER_CUTOFF, lowpass, mae_star
 from reathm_sim.one_dof_rig import OneDofRig, OneDofRigParameters, one_dof_rig_parameters_from_params
+from reathm_sim.scenario_player import force_controlled_winch
 from reathm_sim.scenarios import (
+    DEFAULT_SETTLE_TIME,
     MAX_RUN_DURATION,
     RunPlan,
     Scenario,
@@ -63,26 +73,12 @@ from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig, 
 from reathm_winch_driver.controllers import WinchForceController
 
 __all__ = ["RunLog", "load_scenario_parameters", "simulate_run", "analyse_run", "run_scenario",
-           "check_run_inputs", "mae_star", "lowpass", "main", "MAX_SAMPLES_PER_RUN"]
+           "check_run_inputs", "main", "MAX_SAMPLES_PER_RUN"]
 
-#: Post-processing low-pass of J-3 eq. (6), Hz.
-MAE_FILTER_CUTOFF = 10.0
+#: The sections of the parameter files reathm-cosim reads, every key of them checked.
+OWNED_SECTIONS = ("rig", "one_dof_rig", "cosim", "winch_controller")
 #: Most control cycles simulated in one run.
 MAX_SAMPLES_PER_RUN = 2_000_000
-
-
-def mae_star(errors: np.ndarray) -> float:
-    """Bias-adjusted mean absolute error, J-3 eq. (6): mean |e_k - b_0|, b_0 = mean e_k."""
-    errors = np.asarray(errors, dtype=float)
-    if errors.size == 0:
-        return math.nan
-    return float(np.mean(np.abs(errors - errors.mean())))
-
-
-def lowpass(signal: np.ndarray, sample_period: float, cutoff: float = MAE_FILTER_CUTOFF) -> np.ndarray:
-    """Phase-free second-order Butterworth low-pass (filtfilt), as in J-3 post-processing."""
-    numerator, denominator = butter(2, cutoff, fs=1.0 / sample_period)
-    return filtfilt(numerator, denominator, np.asarray(signal, dtype=float))
 
 
 @dataclass
@@ -142,7 +138,7 @@ def simulate_run(params: Mapping[str, Any], scenario: Scenario, plan: RunPlan,
     """Simulate one run of the scenario (deterministic for a given ``cosim.seed``)."""
     rig = rig or rig_from_params(params)
     rig_parameters = rig_parameters or one_dof_rig_parameters_from_params(params)
-    winch = winch or get_str(params, "cosim.winch", rig.cable_names[0])
+    winch = winch or force_controlled_winch(params, rig)
     config = _controller_config(params, winch, plan)
     period = config.control_period
     rng = np.random.default_rng(scenario.seed)
@@ -240,13 +236,9 @@ def _harmonic_amplitude(signal: np.ndarray, phase: np.ndarray) -> float:
     return float(math.hypot(beta[1], beta[2]))
 
 
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if value is not None and math.isfinite(value) else None
-
-
 def analyse_run(log: RunLog, scenario: Scenario, rig_parameters: OneDofRigParameters,
-                settle_time: float = 10.0, spring_estimator_mode: str | None = None
-                ) -> dict[str, Any]:
+                settle_time: float = DEFAULT_SETTLE_TIME,
+                spring_estimator_mode: str | None = None) -> dict[str, Any]:
     """Metrics of one run (see the module docstring)."""
     period = log.sample_period
     filtered = lowpass(log.measured_force, period)
@@ -468,20 +460,30 @@ def check_run_inputs(scenario: Scenario, plans: Sequence[RunPlan], rig: Rig, win
 
 
 def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = None) -> dict[str, Any]:
-    """Simulate and analyse every run of the scenario in ``params``; the JSON-ready result."""
+    """Simulate and analyse every run of the scenario in ``params``; the JSON-ready result.
+
+    Every key is read and checked before the first run: a value out of range or an unknown
+    key of the sections this tool reads (:data:`OWNED_SECTIONS`; the closest known key
+    suggested, reathm_common.known_keys) raises ParameterError (exit 2)."""
+    params = KeyRecorder(params)
+    _ = "cosim.rig_file" in params   # read by load_scenario_parameters: known
     scenario = scenario_from_params(params)
     rig = rig_from_params(params)
     rig_parameters = one_dof_rig_parameters_from_params(params)
-    winch = get_str(params, "cosim.winch", rig.cable_names[0])
-    if winch not in rig.cable_names:
-        raise ParameterError("cosim.winch", f"{winch!r} is not a cable of rig '{rig.name}' "
-                                            f"(has {list(rig.cable_names)})")
-    settle_time = get_float(params, "cosim.settle_time", 10.0, minimum=0.0,
-                            maximum=MAX_RUN_DURATION)
+    winch = force_controlled_winch(params, rig)
+    settle_time = get_float(params, "cosim.settle_time", DEFAULT_SETTLE_TIME,
+                            minimum=0.0, maximum=MAX_RUN_DURATION)
     plans = [plan for plan in scenario.runs if run_names is None or plan.name in run_names]
     if not plans:
         raise ParameterError("cosim.runs", f"none of {list(run_names or [])} is a run of the scenario")
     config = controller_config_from_params(params, winch)
+    for plan in plans:
+        _controller_config(params, winch, plan)
+    max_error_limit = (get_float(params, "cosim.max_error_limit", minimum=0.0)
+                       if "cosim.max_error_limit" in params else None)
+    others = [key for key in params for name in rig.cable_names
+              if name != winch and key.startswith(f"winch_controller.{name}.")]
+    check_known_keys(params, params.asked | set(others), OWNED_SECTIONS)
     check_run_inputs(scenario, plans, rig, winch, config.control_period, settle_time)
     # Built once here so that a bad initial force fails before any run is simulated.
     OneDofRig(rig_parameters, rig, np.random.default_rng(0),
@@ -508,8 +510,8 @@ def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = No
             flag for plan in plans for flag in plan.phase_adaptive if flag)),
         "runs": runs,
     }
-    if "cosim.max_error_limit" in params:
-        result["max_error_limit"] = get_float(params, "cosim.max_error_limit", minimum=0.0)
+    if max_error_limit is not None:
+        result["max_error_limit"] = max_error_limit
     result["checks"] = _checks(result)
     return result
 

@@ -1,7 +1,8 @@
 """Emulated winch drives behind a CANopen bridge: the J-3 configuration 1 rig on a CAN bus.
 
-The canopen_bridge node starts these in-process when ``can.emulate_drives`` is true, on
-python-can's ``virtual`` interface (channel ``can.channel``), one emulated CiA 402 drive
+The ``emulated_canopen_bridge`` node of this package (the driver package's canopen_bridge node
+with its drives emulated) starts these in-process (``can.emulate_drives``, default true there),
+on python-can's ``virtual`` interface (channel ``can.channel``), one emulated CiA 402 drive
 (:class:`reathm_sim.cia402_emulator.Cia402DriveEmulator`) per winch of the bus, with the
 encoder and load-cell scales of the bridge's own configuration so that both ends agree.
 

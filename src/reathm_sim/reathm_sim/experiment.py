@@ -18,10 +18,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from reathm_common.params import ParameterError, get_float
+from reathm_common.params import ParameterError, get_float, get_str
 
 __all__ = ["Phase", "ExperimentPlan", "ExperimentSequencer", "experiment_plan_from_params",
-           "MAX_DURATION", "MAX_START_TIMEOUT"]
+           "MAX_DURATION", "MAX_START_TIMEOUT", "DEFAULT_SETTLE_TIME", "DEFAULT_START_TIMEOUT",
+           "DEFAULT_COMMAND_TIMEOUT"]
 
 #: Longest run after release, s.
 MAX_DURATION = 12 * 3600.0
@@ -36,12 +37,20 @@ class Phase(enum.Enum):
     FAILED = "failed"          # the loop never closed within start_timeout
 
 
+#: Defaults of the optional ``experiment.*`` keys, s: every reader takes them from here.
+DEFAULT_SETTLE_TIME = 2.0
+DEFAULT_START_TIMEOUT = 60.0
+DEFAULT_COMMAND_TIMEOUT = 0.1
+
+
 @dataclass(frozen=True)
 class ExperimentPlan:
-    duration: float            # s, run time after release
-    settle_time: float = 2.0   # s, closed loop before release
-    start_timeout: float = 60.0   # s, to close the loop after start
-    command_timeout: float = 0.1  # s, a winch whose last command is older is not in the loop
+    duration: float                                   # s, run time after release
+    settle_time: float = DEFAULT_SETTLE_TIME          # s, closed loop before release
+    start_timeout: float = DEFAULT_START_TIMEOUT      # s, to close the loop after start
+    command_timeout: float = DEFAULT_COMMAND_TIMEOUT  # s, a winch whose last command is older
+                                                      # is not in the loop
+    name: str = "experiment"                          # a label for logs and reports
 
     def __post_init__(self) -> None:
         for name in ("duration", "settle_time", "start_timeout", "command_timeout"):
@@ -70,20 +79,31 @@ def _plan_problem(duration: float, settle_time: float, start_timeout: float,
     return None
 
 
-def experiment_plan_from_params(params: Mapping[str, Any]) -> ExperimentPlan:
-    """``experiment.duration`` (required), ``.settle_time``, ``.start_timeout``,
-    ``.command_timeout`` (seconds)."""
-    values = {"duration": get_float(params, "experiment.duration"),
-              "settle_time": get_float(params, "experiment.settle_time", 2.0),
-              "start_timeout": get_float(params, "experiment.start_timeout", 60.0),
-              "command_timeout": get_float(params, "experiment.command_timeout", 0.1)}
+def experiment_plan_from_params(params: Mapping[str, Any], *, duration: float | None = None,
+                                command_period: float = 0.0) -> ExperimentPlan:
+    """``experiment.duration`` (required unless ``duration`` is given: a simulator that takes
+    it from a scenario's run), ``.settle_time``, ``.start_timeout``, ``.command_timeout``
+    (seconds, defaults ``DEFAULT_*``). ``command_period``: the period at which commands
+    arrive (e.g. the winch controllers' control period); ``command_timeout`` must be at least
+    that, else a winch drops out of the loop between two commands."""
+    values = {"duration": (get_float(params, "experiment.duration") if duration is None
+                           else float(duration)),
+              "settle_time": get_float(params, "experiment.settle_time", DEFAULT_SETTLE_TIME),
+              "start_timeout": get_float(params, "experiment.start_timeout",
+                                         DEFAULT_START_TIMEOUT),
+              "command_timeout": get_float(params, "experiment.command_timeout",
+                                           DEFAULT_COMMAND_TIMEOUT)}
     for name, value in values.items():
         if value <= 0.0:
             raise ParameterError(f"experiment.{name}", f"must be > 0 s, got {value}")
+    if values["command_timeout"] < command_period:
+        raise ParameterError("experiment.command_timeout",
+                             f"must be >= the command period {command_period:g} s, "
+                             f"got {values['command_timeout']:g}")
     problem = _plan_problem(**values)
     if problem is not None:
         raise ParameterError(f"experiment.{problem[0]}", problem[1])
-    return ExperimentPlan(**values)
+    return ExperimentPlan(**values, name=get_str(params, "experiment.name", "experiment"))
 
 
 class ExperimentSequencer:

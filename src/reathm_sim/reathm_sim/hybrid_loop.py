@@ -35,16 +35,22 @@ import numpy as np
 from reathm_allocation.allocation import AllocationSolution
 from reathm_allocation.config import allocator_from_params
 from reathm_allocation.kinematics import structure_matrix
-from reathm_common.params import get_float
+from reathm_common.known_keys import check_known_keys
+from reathm_common.params import KeyRecorder, get_float
 from reathm_common.rig import rig_from_params
-from reathm_numerical.config import load_reference_from_params, substructure_from_params
+from reathm_numerical.config import load_reference_from_params, substructure_factory_from_params
+from reathm_numerical.substructure import SubstructureStepper
 from reathm_sim.basin import BasinSimulation, WinchReading
 from reathm_sim.config import basin_config_from_params
+from reathm_sim.experiment import experiment_plan_from_params
 from reathm_winch_driver.config import controller_config_from_params
 from reathm_winch_driver.controllers import WinchControllerOutput, WinchForceController
 
 __all__ = ["HybridLoopRecord", "LoopObserver", "loop_delays", "run_hybrid_loop"]
 
+#: The sections of the parameter files the loop reads: every key of them is checked.
+OWNED_SECTIONS = ("rig", "allocation", "numerical", "load_reference", "winch_controller",
+                  "sim", "experiment", "in_process")
 #: The largest transport delay the in-process loop accepts (s): 20 control cycles.
 MAX_DELAY = 0.1
 
@@ -111,9 +117,14 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     """Run the experiment of ``params`` (rig + experiment parameter files, merged): hold the
     platform for ``hold`` seconds of closed loop, release it, run ``experiment.duration``.
     The delays default to the configured ones (:func:`loop_delays`); ``observer`` is told
-    every event."""
+    every event. Every key is read first: a bad value or an unknown key of the sections the
+    loop reads (:data:`OWNED_SECTIONS`, reathm_common.known_keys) raises ParameterError."""
+    params = KeyRecorder(params)
     rig = rig_from_params(params)
-    substructure = substructure_from_params(params)
+    # One model instance per motion: the loop's (the numerical_substructure node's core, the
+    # velocity by finite difference of the poses) and the ideal twin's own.
+    new_model = substructure_factory_from_params(params)
+    substructure = SubstructureStepper(new_model())
     reference = load_reference_from_params(params)
     allocator = allocator_from_params(params, rig)
     controllers = [WinchForceController(controller_config_from_params(params, name))
@@ -124,7 +135,9 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     pipeline_delay = configured_pipeline if pipeline_delay is None else pipeline_delay
     command_delay = configured_command if command_delay is None else command_delay
     observer = observer or LoopObserver()
-    sim = BasinSimulation(basin_config_from_params(params), rig, substructure.load)
+    sim = BasinSimulation(basin_config_from_params(params), rig, new_model())
+    experiment_plan_from_params(params)   # the graph's experiment keys, checked as there
+    check_known_keys(params, params.asked, OWNED_SECTIONS)
     dofs = list(rig.controlled_dofs)
     exit_points, anchors = rig.exit_points, rig.anchors
 
@@ -178,7 +191,7 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
             latest_pose = sample.pose
             delivered = sample.acquisition_time + sim.config.mocap.delay
             observer.on_pose(delivered, sample.acquisition_time, sample.pose)
-            load = substructure.load(sample.acquisition_time, sample.pose)
+            load = substructure.push(sample.acquisition_time, sample.pose)
             w_ref = reference.push(sample.acquisition_time, load)
             observer.on_loads(delivered, sample.acquisition_time, load, w_ref)
             started = wall_clock.perf_counter()

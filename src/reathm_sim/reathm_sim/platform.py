@@ -126,7 +126,8 @@ class PlatformModel:
         wrench_a = load(time, eta, nu)
         c, s = math.cos(psi), math.sin(psi)
         eta_dot = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2]])
-        return np.concatenate((eta_dot, self.acceleration(nu, planar_wrench_to_body(psi, wrench_a))))
+        return np.concatenate((eta_dot,
+                               self.acceleration(nu, planar_wrench_to_body(psi, wrench_a))))
 
     def rk4_step(self, time: float, state: np.ndarray, step: float, load: LoadFunction
                  ) -> np.ndarray:

@@ -21,7 +21,8 @@ from reathm_common.rig import Rig
 
 from reathm_sim.scenarios import RunPlan, Scenario
 
-__all__ = ["SettingChange", "run_plan_from_params", "controller_schedule", "ScenarioPlayer",
+__all__ = ["SettingChange", "run_plan_from_params", "force_controlled_winch",
+           "controller_schedule", "ScenarioPlayer",
            "CONTROLLER_PARAMETER", "ADAPTIVE_PARAMETER", "SPRING_MODE_PARAMETER",
            "MODEL_MODE_PARAMETER"]
 
@@ -49,6 +50,16 @@ def run_plan_from_params(params: Mapping[str, Any], scenario: Scenario) -> RunPl
             return plan
     raise ParameterError("experiment.run", f"the scenario '{scenario.name}' has no run {name!r} "
                                            f"(has {[plan.name for plan in scenario.runs]})")
+
+
+def force_controlled_winch(params: Mapping[str, Any], rig: Rig) -> str:
+    """``cosim.winch``, the cable under force control (actuator 1 of J-3 Fig. 9); default the
+    rig's first cable. reathm-cosim and one_dof_sim read it here."""
+    winch = get_str(params, "cosim.winch", rig.cable_names[0])
+    if winch not in rig.cable_names:
+        raise ParameterError("cosim.winch", f"{winch!r} is not a cable of rig '{rig.name}' "
+                                            f"(has {list(rig.cable_names)})")
+    return winch
 
 
 def controller_schedule(plan: RunPlan) -> tuple[SettingChange, ...]:

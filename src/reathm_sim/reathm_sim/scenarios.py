@@ -69,6 +69,7 @@ import numpy as np
 from reathm_common.params import (
     ParameterError,
     get_bool,
+    get_choice,
     get_float,
     get_float_array,
     get_int,
@@ -80,7 +81,8 @@ from reathm_winch_driver.config import CONTROLLER_NAMES, ESTIMATOR_MODES
 
 __all__ = ["PeriodicSweep", "Trajectory", "TargetForce", "RunPlan", "Scenario",
            "scenario_from_params", "check_target_force", "check_metric_windows",
-           "MAX_RUN_DURATION", "MIN_SIGNAL_PERIOD", "MIN_METRIC_WINDOW"]
+           "MAX_RUN_DURATION", "MIN_SIGNAL_PERIOD", "MIN_METRIC_WINDOW", "DEFAULT_WARMUP",
+           "DEFAULT_SETTLE_TIME"]
 
 #: Longest run, start time, ramp or warm-up, s (12 h; the J-3 sweep runs 69 min).
 MAX_RUN_DURATION = 12 * 3600.0
@@ -100,6 +102,11 @@ MAX_TRAJECTORY_AMPLITUDE = 100.0
 #: Shortest stretch of a phase that MAE* is computed over, s, after the warm-up and the
 #: settling time: ten periods of the 10 Hz low-pass of J-3 eq. (6).
 MIN_METRIC_WINDOW = 1.0
+#: Defaults of ``cosim.warmup`` (s left out of MAE* at the start of a run) and
+#: ``cosim.settle_time`` (s left out after the start of each controller phase); the
+#: co-simulation and the bag analysis of a scenario run both read them from here.
+DEFAULT_WARMUP = 2.0
+DEFAULT_SETTLE_TIME = 10.0
 
 
 @dataclass(frozen=True)
@@ -238,12 +245,11 @@ def _sweep(params: Mapping[str, Any], prefix: str, default_period: float) -> Per
                              f"{MAX_RUN_DURATION:g}] s (a faster signal is removed by the "
                              f"10 Hz MAE* low-pass), got {periods}")
     steps = get_int(params, f"{prefix}.steps", len(periods), minimum=1, maximum=MAX_SWEEP_STEPS)
+    spacing = get_choice(params, f"{prefix}.spacing", ("linear", "geometric"), "linear")
     if steps != len(periods):
         if len(periods) != 2:
-            raise ParameterError(f"{prefix}.steps", "give either every period or [first, last] to sweep")
-        spacing = get_str(params, f"{prefix}.spacing", "linear")
-        if spacing not in ("linear", "geometric"):
-            raise ParameterError(f"{prefix}.spacing", f"must be linear or geometric, got {spacing!r}")
+            raise ParameterError(f"{prefix}.steps",
+                                 "give either every period or [first, last] to sweep")
         space = np.linspace if spacing == "linear" else np.geomspace
         periods = list(space(periods[0], periods[1], steps)) if steps > 1 else [periods[0]]
     return PeriodicSweep(periods=tuple(float(p) for p in periods),
@@ -371,7 +377,8 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         target_force=target,
         added_delay_times=tuple(delay_times),
         added_delay_values=tuple(delay_values),
-        warmup=get_float(params, "cosim.warmup", 2.0, minimum=0.0, maximum=MAX_RUN_DURATION),
+        warmup=get_float(params, "cosim.warmup", DEFAULT_WARMUP, minimum=0.0,
+                         maximum=MAX_RUN_DURATION),
         runs=tuple(runs),
     )
 

@@ -92,7 +92,8 @@ class LoadCell:
     def raw(self, force: float, time: float = 0.0) -> float:
         """f_m of eq. 2.8 without the tare offset, N."""
         force = _check("force", force)
-        noise = self.parameters.noise * self._rng.standard_normal() if self.parameters.noise else 0.0
+        noise = (self.parameters.noise * self._rng.standard_normal()
+                 if self.parameters.noise else 0.0)
         return (1.0 + self.parameters.scale_error) * force + self.bias(time) + noise
 
     def measure(self, force: float, time: float = 0.0) -> float:
@@ -233,7 +234,9 @@ class Encoder:
     @property
     def resolution(self) -> float:
         """One count, rad (0 for an ideal encoder)."""
-        return 0.0 if self.counts_per_revolution == 0 else 2.0 * math.pi / self.counts_per_revolution
+        if self.counts_per_revolution == 0:
+            return 0.0
+        return 2.0 * math.pi / self.counts_per_revolution
 
     def read(self, angle: float) -> float:
         """The angle rounded to a whole number of counts, rad."""

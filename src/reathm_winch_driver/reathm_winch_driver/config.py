@@ -9,7 +9,9 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
   per winch as ``winch_controller.<winch>.<key>``, which wins over ``winch_controller.<key>``::
 
     winch_controller:
-      controller: model_correcting        # feedforward (7) | predictive (17) | model_correcting (21)
+      controller: model_correcting        # a registered control law (control_laws.CONTROL_LAWS):
+                                          # feedforward (7) | predictive (17) |
+                                          # model_correcting (21)
       control_period: 0.005               # s, T_d, in [1e-4, 0.1] (J-3: 5 ms)
       velocity_saturation: 0.1            # rad/s, mu of sat(theta_w_dot / mu) in x_m (21)
       max_drum_speed: 20.0                # rad/s, bounds the predicted drum displacement; a
@@ -60,13 +62,20 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
         recovery_time: 0.05               # s, inputs must stay good this long to leave safe mode
         future_stamp_tolerance: 0.05      # s, in (0, 1]: input stamped further ahead of its
                                           # receipt time is rejected (safe mode, reported)
+
+Four of these take effect at run time (``ros2 param set`` on the winch_controller node, the
+common or the per-winch key): ``controller``, ``prediction.adaptive``,
+``spring_estimator.mode`` and ``model_estimator.mode`` (:data:`RUNTIME_PARAMETERS`,
+:func:`apply_runtime_parameters`). Every other parameter is read at start-up only, and a change
+at run time is refused as read-only.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 from reathm_common.params import (
     ParameterError,
@@ -78,6 +87,11 @@ from reathm_common.params import (
     get_positive_float,
 )
 from reathm_common.rig import rig_from_params
+
+from reathm_winch_driver.control_laws import CONTROL_LAWS, control_law_names
+
+if TYPE_CHECKING:  # the controller imports this module
+    from reathm_winch_driver.controllers import WinchForceController
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -93,10 +107,18 @@ __all__ = [
     "SafetyConfig",
     "WinchControllerConfig",
     "controller_config_from_params",
+    "READ_ONLY_REASON",
+    "RuntimeParameter",
+    "RUNTIME_PARAMETERS",
+    "ParameterChangeResult",
+    "runtime_parameter",
+    "runtime_parameter_names",
+    "apply_runtime_parameters",
 ]
 
-#: Controllers by parameter name: J-3 eq. (7), eq. (17), eq. (21).
-CONTROLLER_NAMES = ("feedforward", "predictive", "model_correcting")
+#: The control laws registered in :data:`reathm_winch_driver.control_laws.CONTROL_LAWS`, in
+#: registry order: J-3 eq. (7), eq. (17), eq. (21). Validation reads the registry itself.
+CONTROLLER_NAMES = control_law_names()
 #: The three modes of J-3 IV-D c: 1) adapt, 2) freeze while monitoring, 3) offline values.
 ESTIMATOR_MODES = ("adapt", "freeze", "offline")
 #: s, the accepted control period T_d (J-3 runs the loop at 5 ms): from 10 kHz to 10 Hz.
@@ -142,7 +164,8 @@ class PredictionConfig:
                f"must lie in [0, horizon_max={self.horizon_max}], got {self.horizon}")
         for name in ("weight_scale", "adaptation_gain", "horizon_filter_time_constant",
                      "horizon_rate_limit"):
-            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+            _check(getattr(self, name) > 0.0, key + name,
+                   f"must be > 0, got {getattr(self, name)}")
         _check(self.weight_offset >= 0.0, key + "weight_offset", "must be >= 0")
         _check(self.velocity_truncation >= 0.0, key + "velocity_truncation", "must be >= 0")
 
@@ -164,15 +187,18 @@ class SpringEstimatorConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.spring_estimator."
-        _check(self.mode in ESTIMATOR_MODES, key + "mode", f"must be one of {list(ESTIMATOR_MODES)}")
+        _check(self.mode in ESTIMATOR_MODES, key + "mode",
+               f"must be one of {list(ESTIMATOR_MODES)}")
         _check(self.buffer_size >= 3, key + "buffer_size", "must be >= 3")
         _check(2 <= self.min_samples <= self.buffer_size, key + "min_samples",
                f"must lie in [2, buffer_size={self.buffer_size}], got {self.min_samples}")
         for name in ("sample_interval", "update_interval", "stiffness_rate_limit",
                      "offset_rate_limit"):
-            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+            _check(getattr(self, name) > 0.0, key + name,
+                   f"must be > 0, got {getattr(self, name)}")
         _check(self.min_deflection_spread >= 0.0, key + "min_deflection_spread", "must be >= 0")
-        _check(0.0 <= self.stiffness_bounds[0] < self.stiffness_bounds[1], key + "stiffness_bounds",
+        _check(0.0 <= self.stiffness_bounds[0] < self.stiffness_bounds[1],
+               key + "stiffness_bounds",
                f"need 0 <= lower < upper, got {self.stiffness_bounds}")
         _check(self.offset_bounds[0] < self.offset_bounds[1], key + "offset_bounds",
                f"need lower < upper, got {self.offset_bounds}")
@@ -194,19 +220,22 @@ class ModelEstimatorConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.model_estimator."
-        _check(self.mode in ESTIMATOR_MODES, key + "mode", f"must be one of {list(ESTIMATOR_MODES)}")
+        _check(self.mode in ESTIMATOR_MODES, key + "mode",
+               f"must be one of {list(ESTIMATOR_MODES)}")
         _check(self.buffer_size >= 6, key + "buffer_size", "must be >= 6")
         _check(6 <= self.min_samples <= self.buffer_size, key + "min_samples",
                f"must lie in [6, buffer_size={self.buffer_size}], got {self.min_samples}")
         for name in ("sample_interval", "update_interval", "coefficient_bound",
                      "coefficient_rate_limit"):
-            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+            _check(getattr(self, name) > 0.0, key + name,
+                   f"must be > 0, got {getattr(self, name)}")
         _check(0.0 <= self.min_moving_fraction <= 1.0, key + "min_moving_fraction",
                "must lie in [0, 1]")
         _check(len(self.offline_coefficients) == 4, key + "offline_coefficients",
                "expected 4 numbers [beta_0, beta_sin, beta_cos, beta_sgn]")
         _check(all(abs(value) <= self.coefficient_bound for value in self.offline_coefficients),
-               key + "offline_coefficients", f"must lie within +-coefficient_bound={self.coefficient_bound}")
+               key + "offline_coefficients",
+               f"must lie within +-coefficient_bound={self.coefficient_bound}")
 
 
 @dataclass(frozen=True)
@@ -225,7 +254,8 @@ class DelayEstimatorConfig:
         _check(4 <= self.min_samples <= self.buffer_size, key + "min_samples",
                f"must lie in [4, buffer_size={self.buffer_size}], got {self.min_samples}")
         for name in ("sample_interval", "update_interval", "min_speed"):
-            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+            _check(getattr(self, name) > 0.0, key + name,
+                   f"must be > 0, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -242,13 +272,15 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.safety."
-        _check(math.isfinite(self.force_min) and self.force_min > 0.0, "rig.force_min", "must be > 0")
+        _check(math.isfinite(self.force_min) and self.force_min > 0.0, "rig.force_min",
+               "must be > 0")
         _check(math.isfinite(self.force_max) and self.force_max > self.force_min, "rig.force_max",
                f"must exceed force_min={self.force_min}")
         _check(self.force_min < self.safe_pretension < self.force_max, "rig.safe_pretension",
                f"must lie strictly inside [{self.force_min}, {self.force_max}]")
         for name in ("state_timeout", "target_timeout"):
-            _check(getattr(self, name) > 0.0, key + name, f"must be > 0, got {getattr(self, name)}")
+            _check(getattr(self, name) > 0.0, key + name,
+                   f"must be > 0, got {getattr(self, name)}")
         _check(self.recovery_time >= 0.0, key + "recovery_time", "must be >= 0")
         _check(0.0 < self.future_stamp_tolerance <= FUTURE_STAMP_TOLERANCE_MAX,
                key + "future_stamp_tolerance",
@@ -278,9 +310,10 @@ class WinchControllerConfig:
         key = "winch_controller."
         _check(math.isfinite(self.spring_stiffness) and self.spring_stiffness > 0.0,
                f"rig.{self.winch_name}.spring_stiffness", "must be > 0")
-        _check(math.isfinite(self.spring_offset), f"rig.{self.winch_name}.spring_offset", "must be finite")
-        _check(self.controller in CONTROLLER_NAMES, key + "controller",
-               f"must be one of {list(CONTROLLER_NAMES)}, got {self.controller!r}")
+        _check(math.isfinite(self.spring_offset), f"rig.{self.winch_name}.spring_offset",
+               "must be finite")
+        _check(self.controller in CONTROL_LAWS, key + "controller",
+               f"must be one of {list(CONTROL_LAWS)}, got {self.controller!r}")
         for name in ("control_period", "velocity_saturation", "max_drum_speed", "drum_radius"):
             value = getattr(self, name)
             _check(math.isfinite(value) and value > 0.0, key + name, f"must be > 0, got {value}")
@@ -331,11 +364,13 @@ class _WinchKeys:
             return default
         values = get_float_array(self.params, self.key(name), length=2)
         if values[0] >= values[1]:
-            raise ParameterError(self.key(name), f"need [lower, upper] with lower < upper, got {values}")
+            raise ParameterError(self.key(name),
+                                 f"need [lower, upper] with lower < upper, got {values}")
         return (values[0], values[1])
 
 
-def controller_config_from_params(params: Mapping[str, Any], winch_name: str) -> WinchControllerConfig:
+def controller_config_from_params(params: Mapping[str, Any],
+                                  winch_name: str) -> WinchControllerConfig:
     """Build and validate the controller configuration of ``winch_name``.
 
     Raises :class:`~reathm_common.params.ParameterError` naming the offending dotted key (the
@@ -352,7 +387,8 @@ def controller_config_from_params(params: Mapping[str, Any], winch_name: str) ->
         raise
 
 
-def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -> WinchControllerConfig:
+def _controller_config_from_params(params: Mapping[str, Any],
+                                   winch_name: str) -> WinchControllerConfig:
     rig = rig_from_params(params)
     try:
         winch = rig.winch(winch_name)
@@ -395,14 +431,17 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         sample_interval=keys.positive("spring_estimator.sample_interval", 0.04),
         update_interval=keys.positive("spring_estimator.update_interval", 0.2),
         min_samples=keys.int("spring_estimator.min_samples", 200, minimum=2),
-        min_deflection_spread=keys.float("spring_estimator.min_deflection_spread", 0.05, minimum=0.0),
-        stiffness_bounds=keys.pair("spring_estimator.stiffness_bounds", (0.5 * stiffness, 2.0 * stiffness)),
+        min_deflection_spread=keys.float("spring_estimator.min_deflection_spread", 0.05,
+                                         minimum=0.0),
+        stiffness_bounds=keys.pair("spring_estimator.stiffness_bounds",
+                                   (0.5 * stiffness, 2.0 * stiffness)),
         offset_bounds=keys.pair("spring_estimator.offset_bounds", (offset - 1.0, offset + 1.0)),
         stiffness_rate_limit=keys.positive("spring_estimator.stiffness_rate_limit", 0.05),
         offset_rate_limit=keys.positive("spring_estimator.offset_rate_limit", 0.005),
     )
     bound = keys.positive("model_estimator.coefficient_bound", 1.0)
-    offline = (tuple(get_float_array(params, keys.key("model_estimator.offline_coefficients"), length=4))
+    offline = (tuple(get_float_array(params, keys.key("model_estimator.offline_coefficients"),
+                                     length=4))
                if keys.has("model_estimator.offline_coefficients") else (0.0, 0.0, 0.0, 0.0))
     model = ModelEstimatorConfig(
         mode=keys.choice("model_estimator.mode", ESTIMATOR_MODES, "adapt"),
@@ -411,7 +450,8 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         sample_interval=keys.positive("model_estimator.sample_interval", 0.02),
         update_interval=keys.positive("model_estimator.update_interval", 0.2),
         min_samples=keys.int("model_estimator.min_samples", 200, minimum=6),
-        min_moving_fraction=keys.float("model_estimator.min_moving_fraction", 0.3, minimum=0.0, maximum=1.0),
+        min_moving_fraction=keys.float("model_estimator.min_moving_fraction", 0.3, minimum=0.0,
+                                       maximum=1.0),
         coefficient_bound=bound,
         coefficient_rate_limit=keys.positive("model_estimator.coefficient_rate_limit", 0.05),
         offline_coefficients=offline,  # type: ignore[arg-type]
@@ -430,7 +470,7 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         spring_offset=offset,
         safety=safety,
         drum_radius=winch.drum_radius,
-        controller=keys.choice("controller", CONTROLLER_NAMES, "model_correcting"),
+        controller=keys.choice("controller", control_law_names(), "model_correcting"),
         control_period=control_period,
         velocity_saturation=keys.positive("velocity_saturation", 0.1),
         max_drum_speed=keys.positive("max_drum_speed", 20.0),
@@ -439,3 +479,98 @@ def _controller_config_from_params(params: Mapping[str, Any], winch_name: str) -
         model_estimator=model,
         delay_estimator=delay,
     )
+
+
+# ------------------------------------------------------------------ run-time parameter changes
+#: Why a change of any parameter outside :data:`RUNTIME_PARAMETERS` is refused.
+READ_ONLY_REASON = "read-only: takes effect only at start-up"
+
+
+@dataclass(frozen=True)
+class RuntimeParameter:
+    """A ``winch_controller`` setting that takes effect at run time."""
+
+    check: Callable[[Mapping[str, Any], str], Any]   # (params, key) -> value, as at start-up
+    apply: Callable[[WinchForceController, Any], None]
+    description: str
+
+
+#: The settings a run-time change applies, by key below ``winch_controller.`` (given either as
+#: ``winch_controller.<key>`` or, for this winch, ``winch_controller.<winch>.<key>``). Each new
+#: value is checked by the getter the start-up loader uses for that key.
+RUNTIME_PARAMETERS: Mapping[str, RuntimeParameter] = MappingProxyType({
+    "controller": RuntimeParameter(
+        lambda params, key: get_choice(params, key, control_law_names()),
+        lambda controller, value: controller.select(value),
+        "the control law (a name registered in control_laws.CONTROL_LAWS)"),
+    "prediction.adaptive": RuntimeParameter(
+        get_bool,
+        lambda controller, value: controller.set_adaptive_horizon(value),
+        "run or hold the adaptive prediction horizon of J-3 eq. (20)"),
+    "spring_estimator.mode": RuntimeParameter(
+        lambda params, key: get_choice(params, key, ESTIMATOR_MODES),
+        lambda controller, value: controller.set_spring_estimator_mode(value),
+        "adapt | freeze | offline for k_theta_r and theta_0 (J-3 IV-D c)"),
+    "model_estimator.mode": RuntimeParameter(
+        lambda params, key: get_choice(params, key, ESTIMATOR_MODES),
+        lambda controller, value: controller.set_model_estimator_mode(value),
+        "adapt | freeze | offline for beta_m (J-3 IV-D c)"),
+})
+
+
+@dataclass(frozen=True)
+class ParameterChangeResult:
+    """The answer to a set of parameter changes (rcl_interfaces SetParametersResult)."""
+
+    successful: bool
+    reason: str = ""
+
+
+def runtime_parameter_names(winch_name: str) -> tuple[str, ...]:
+    """The full parameter names that take effect at run time on ``winch_name``'s controller:
+    ``winch_controller.<key>`` and ``winch_controller.<winch_name>.<key>`` for each key of
+    :data:`RUNTIME_PARAMETERS` (every other parameter is read-only)."""
+    return tuple(name for key in RUNTIME_PARAMETERS
+                 for name in (f"winch_controller.{key}", f"winch_controller.{winch_name}.{key}"))
+
+
+def runtime_parameter(key: str, winch_name: str) -> RuntimeParameter | None:
+    """The run-time setting ``key`` changes on ``winch_name``'s controller; None if ``key`` is
+    read-only (every other parameter, including another winch's keys)."""
+    prefix = "winch_controller."
+    if not key.startswith(prefix):
+        return None
+    name = key[len(prefix):]
+    own = f"{winch_name}."
+    if name.startswith(own):
+        name = name[len(own):]
+    return RUNTIME_PARAMETERS.get(name)
+
+
+def apply_runtime_parameters(controller: WinchForceController, winch_name: str,
+                             changes: Iterable[tuple[str, Any]]) -> ParameterChangeResult:
+    """Apply the run-time ``changes`` ((key, value) pairs) to ``winch_name``'s controller.
+
+    All or nothing: every change is checked first; if any is read-only
+    (:data:`READ_ONLY_REASON`) or has a bad value, none is applied and the reason names each
+    refused key. Otherwise they are applied in order.
+    """
+    checked: list[tuple[RuntimeParameter, Any]] = []
+    refused: list[str] = []
+    for key, value in changes:
+        setting = runtime_parameter(key, winch_name)
+        if setting is None:
+            refused.append(str(ParameterError(key, READ_ONLY_REASON)))
+            continue
+        try:
+            checked.append((setting, setting.check({key: value}, key)))
+        except ParameterError as error:
+            refused.append(str(error))
+    if refused:
+        return ParameterChangeResult(False, "; ".join(refused))
+    for setting, value in checked:
+        try:
+            setting.apply(controller, value)
+        except ValueError as error:   # a check looser than the switch: report, do not raise
+            return ParameterChangeResult(False, str(error))
+    return ParameterChangeResult(True)

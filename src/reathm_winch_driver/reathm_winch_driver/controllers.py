@@ -1,23 +1,23 @@
-"""The J-3 winch force controllers, switchable at run time (J-3 sections III-IV).
+"""The J-3 winch force controller of one winch: a control law, its estimators and its safety
+supervisor (J-3 sections III-IV).
 
 For one winch with a position-controlled servomotor, a clockspring and a drum, the commanded
 motor shaft angle is
 
-* ``feedforward``, the simple feedforward controller, J-3 eq. (7):
-      theta_c = theta_w + f_c / k_theta_r + theta_0
-* ``predictive``, the predictive feedforward controller, J-3 eq. (17):
-      theta_c = theta_w_hat(t + tau_pred) + f_c / k_theta_r + theta_0
-  with the drum angle predicted by the weighted polynomial fit of J-3 eqs. (15)-(16)
-  (:class:`reathm_numerical.prediction.PolynomialPredictor`, H precomputed);
-* ``model_correcting``, the model-correcting predictive feedforward controller, J-3 eq. (21):
-      theta_c = theta_w_hat(t + tau_pred) + f_c / k_theta_r + theta_0 - x_m beta_m / k_theta_r,
-      x_m = [1, sin theta_w, cos theta_w, sat(theta_w_dot / mu)],
-  with x_m evaluated at the predicted drum angle and speed (the correction acts tau_pred later).
+    theta_c = theta_fp + (f_c - f_corr) / k_theta_r + theta_0,
+
+with the position feedforward theta_fp and the force correction f_corr given by the active
+control law (:mod:`reathm_winch_driver.control_laws`, selected by name): ``feedforward``
+(J-3 eq. (7)), ``predictive`` (eq. (17), the drum angle predicted by the weighted polynomial fit
+of eqs. (15)-(16), :class:`reathm_numerical.prediction.PolynomialPredictor`, H precomputed) and
+``model_correcting`` (eq. (21)).
 
 k_theta_r and theta_0 come from the spring estimator (IV-C1), beta_m from the model estimator
 (IV-C2), tau_pred is fixed or adapted by eq. (20) (IV-A2); all are rate limited and saturated.
-The :class:`~reathm_winch_driver.supervisor.SafetySupervisor` bounds every command and
-replaces it by the safe pretension on stale, non-finite or e-stopped input.
+Whatever the law returns, theta_fp is kept within ``max_drum_speed * tau_pred`` of the measured
+drum angle and the :class:`~reathm_winch_driver.supervisor.SafetySupervisor` bounds theta_c to
+[f_min, f_max] (J-3 eq. (5), static term), or replaces it by the safe pretension on stale,
+non-finite or e-stopped input (and on a non-finite term from the law).
 
 Usage, one object per winch::
 
@@ -46,6 +46,13 @@ import numpy as np
 from reathm_numerical.prediction import PolynomialPredictor
 
 from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig
+from reathm_winch_driver.control_laws import (
+    CONTROL_LAWS,
+    REASON_PREDICTION_CLAMPED,
+    REASON_WARMING_UP,
+    ControlLaw,
+    ControlLawInputs,
+)
 from reathm_winch_driver.estimators import (
     AdaptiveHorizon,
     DelayEstimator,
@@ -54,11 +61,19 @@ from reathm_winch_driver.estimators import (
 )
 from reathm_winch_driver.supervisor import SafetySupervisor
 
-__all__ = ["CONTROLLER_NAMES", "WinchControllerOutput", "ControllerEstimates", "WinchForceController"]
+__all__ = [
+    "CONTROLLER_NAMES",
+    "REASON_WARMING_UP",
+    "REASON_PREDICTION_CLAMPED",
+    "REASON_COMMAND_LIMITED",
+    "REASON_LAW_NOT_FINITE",
+    "WinchControllerOutput",
+    "ControllerEstimates",
+    "WinchForceController",
+]
 
-REASON_WARMING_UP = "prediction warming up"
-REASON_PREDICTION_CLAMPED = "prediction clamped by max_drum_speed"
 REASON_COMMAND_LIMITED = "command limited to [f_min, f_max]"
+REASON_LAW_NOT_FINITE = "control law gave a non-finite term: safe pretension"
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,10 +149,6 @@ class _UniformHistory:
         start = self._position + 1
         return self._buffer[start:start + self._size]
 
-    def clear(self) -> None:
-        self.count = 0
-        self.last_time = math.nan
-
     def _write(self, value: float) -> None:
         self._position = (self._position + 1) % self._size
         self._buffer[self._position] = value
@@ -186,7 +197,8 @@ def _widest_deflection_change(config: WinchControllerConfig) -> float:
 class WinchForceController:
     """J-3 force controllers (7), (17) and (21) with their estimators and safety supervisor."""
 
-    def __init__(self, config: WinchControllerConfig, predictor: PolynomialPredictor | None = None):
+    def __init__(self, config: WinchControllerConfig,
+                 predictor: PolynomialPredictor | None = None):
         self.config = config
         prediction = config.prediction
         if predictor is None:
@@ -198,9 +210,7 @@ class WinchForceController:
         if abs(predictor.sample_period - config.control_period) > 1e-12:
             raise ValueError(f"predictor sample_period {predictor.sample_period} s differs from "
                              f"control_period {config.control_period} s")
-        self._predictor = predictor
         self._fit_matrix = np.ascontiguousarray(predictor.fit_matrix)   # H, (p+1, N)
-        self._drum_beta = np.zeros(predictor.order + 1)
         self._command_beta = np.zeros(predictor.order + 1)
         self._drum_history = _UniformHistory(predictor.window, config.control_period)
         self._command_history = _UniformHistory(predictor.window, config.control_period)
@@ -213,12 +223,18 @@ class WinchForceController:
         self.model = ModelEstimator(config.model_estimator, config.velocity_saturation)
         self.delays = DelayEstimator(config.delay_estimator)
         self.horizon = AdaptiveHorizon(prediction)
+        # One instance of every registered law, built once: select() only picks one.
+        self._laws: dict[str, ControlLaw] = {name: build(config)
+                                             for name, build in CONTROL_LAWS.items()}
         self._controller = config.controller
+        self._law = self._laws[config.controller]
+        self._inputs = ControlLawInputs(
+            drum_angle=math.nan, drum_velocity=0.0,
+            drum_fit=np.zeros(predictor.order + 1), prediction_ready=False,
+            horizon=self.horizon.value, max_drum_speed=config.max_drum_speed,
+            measured_force=math.nan, target_force=math.nan, spring=self.spring,
+            model=self.model)
         self._state_time = math.nan
-        self._drum_angle = math.nan
-        self._drum_velocity = 0.0
-        self._shaft_angle = math.nan
-        self._force = math.nan
         self._target = math.nan
         self._last_command = math.nan
         self._command_rate = math.nan
@@ -229,14 +245,17 @@ class WinchForceController:
     # ---------------------------------------------------------------- switches
     @property
     def controller(self) -> str:
-        """The active controller name."""
+        """The active control law's name."""
         return self._controller
 
     def select(self, controller: str) -> None:
-        """Switch the control law at run time: feedforward (7), predictive (17), model_correcting (21)."""
-        if controller not in CONTROLLER_NAMES:
-            raise ValueError(f"controller must be one of {list(CONTROLLER_NAMES)}, got {controller!r}")
+        """Switch the control law at run time to a registered one (``CONTROL_LAWS``)."""
+        law = self._laws.get(controller) if isinstance(controller, str) else None
+        if law is None:
+            raise ValueError(f"controller must be one of {list(self._laws)}, "
+                             f"got {controller!r}")
         self._controller = controller
+        self._law = law
 
     def set_estop(self, engaged: bool) -> None:
         """Engage or release the e-stop (/reathm/estop)."""
@@ -254,28 +273,10 @@ class WinchForceController:
         """Run (True) or hold (False) the adaptive prediction horizon of eq. (20)."""
         self.horizon.enabled = bool(enabled)
 
-    def set_prediction_horizon(self, horizon: float) -> None:
-        """Set tau_pred (s, within [0, horizon_max]); the adaptation, if running, continues from it."""
-        self.horizon.reset(horizon)
-
-    @property
-    def predictor(self) -> PolynomialPredictor:
-        return self._predictor
-
     # ---------------------------------------------------------------- helpers
-    def _poly(self, beta: np.ndarray, horizon: float) -> tuple[float, float]:
-        """x_t(tau) beta and x_t_dot(tau) beta (eq. (16) and J-3 footnote 2), Horner's rule."""
-        value = 0.0
-        slope = 0.0
-        for index in range(beta.shape[0] - 1, -1, -1):
-            coefficient = float(beta[index])
-            slope = slope * horizon + value
-            value = value * horizon + coefficient
-        return value, slope
-
     def _uncompensated_model_force(self, drum_angle: float, drum_velocity: float) -> float:
         """x_m beta_m when it is not already in the command (for eqs. (19) and (20))."""
-        if self._controller == "model_correcting" or not self.config.prediction.adaptation_removes_model:
+        if self._law.compensates_model or not self.config.prediction.adaptation_removes_model:
             return 0.0
         return self.model.model_force(drum_angle, drum_velocity)
 
@@ -291,22 +292,25 @@ class WinchForceController:
         if not self.supervisor.note_state(time, drum_angle, shaft_angle, measured_force,
                                           receipt_time):
             return
+        inputs = self._inputs
         elapsed = time - self._state_time if math.isfinite(self._state_time) else 0.0
         history = self._drum_history
         previous_angle = history.last_value
         history.push(time, drum_angle)
-        if history.full:
-            np.dot(self._fit_matrix, history.window, out=self._drum_beta)
-            velocity = float(self._drum_beta[1])
+        full = history.full
+        if full:
+            fit = inputs.drum_fit
+            np.dot(self._fit_matrix, history.window, out=fit)
+            velocity = float(fit[1])
         elif elapsed > 0.0 and math.isfinite(previous_angle):
             velocity = (drum_angle - previous_angle) / elapsed
         else:
             velocity = 0.0
         self._state_time = time
-        self._drum_angle = drum_angle
-        self._drum_velocity = velocity
-        self._shaft_angle = shaft_angle
-        self._force = measured_force
+        inputs.drum_angle = drum_angle
+        inputs.drum_velocity = velocity
+        inputs.prediction_ready = full
+        inputs.measured_force = measured_force
 
         spring = self.spring
         spring.observe(time, drum_angle, shaft_angle, measured_force)
@@ -317,7 +321,7 @@ class WinchForceController:
         corrected_error = force_error - self._uncompensated_model_force(drum_angle, velocity)
         self.delays.observe(time, drum_angle, velocity, shaft_angle, self._last_command,
                             self._command_rate, corrected_error, stiffness)
-        if (self._controller != "feedforward" and not self._safe_mode and history.full
+        if (self._law.predicts and not self._safe_mode and full
                 and math.isfinite(corrected_error)):
             self.horizon.update(elapsed, corrected_error, velocity)
 
@@ -329,8 +333,9 @@ class WinchForceController:
 
         Without ``target_receipt_time`` the receipt time is the time of the call that first
         gave this (stamp, f_c): a caller repeating the last f_c it holds does not refresh it.
-        Any input, finite or not, ends in a command bounded as J-3 eq. (5) requires, or in
-        the safe pretension with the reasons reported (NaN only before any good winch state).
+        Any input, finite or not, and any output of the control law end in a command bounded
+        as J-3 eq. (5) requires, or in the safe pretension with the reasons reported (NaN only
+        before any good winch state).
         """
         supervisor = self.supervisor
         stamp = time if target_time is None else target_time
@@ -347,38 +352,44 @@ class WinchForceController:
         stiffness = self.spring.stiffness
         offset = self.spring.offset
         horizon = self.horizon.value
-        drum_angle = self._drum_angle
+        inputs = self._inputs
+        drum_angle = inputs.drum_angle
         if status.safe_mode:
             reasons = status.reasons
             command = supervisor.safe_command(drum_angle, offset, stiffness)
             position_feedforward = supervisor.last_good_drum_angle
-            target = supervisor.clamp_target(self._target) if math.isfinite(self._target) else math.nan
+            target = (supervisor.clamp_target(self._target) if math.isfinite(self._target)
+                      else math.nan)
         else:
             notes: list[str] = []
             target = supervisor.clamp_target(self._target)
             if target != self._target:
                 notes.append(f"target force {self._target:.4g} N clamped to {target:.4g} N")
-            if self._controller == "feedforward":
-                position_feedforward = drum_angle
-                predicted_velocity = self._drum_velocity
-            elif self._drum_history.full:
-                position_feedforward, predicted_velocity = self._poly(self._drum_beta, horizon)
+            inputs.horizon = horizon
+            inputs.target_force = target
+            position_feedforward, correction, note = self._law.command(inputs)
+            if note:
+                notes.append(note)
+            if math.isfinite(position_feedforward) and math.isfinite(correction):
+                # Whatever the law: theta_fp within max_drum_speed * tau_pred of theta_w.
                 reach = self.config.max_drum_speed * horizon
                 if abs(position_feedforward - drum_angle) > reach:
-                    position_feedforward = min(max(position_feedforward, drum_angle - reach),
-                                               drum_angle + reach)
-                    notes.append(REASON_PREDICTION_CLAMPED)
+                    bounded = min(max(position_feedforward, drum_angle - reach),
+                                  drum_angle + reach)
+                    if bounded != position_feedforward:
+                        position_feedforward = bounded
+                        notes.append(REASON_PREDICTION_CLAMPED)
+                command = position_feedforward + target / stiffness + offset
+                command -= correction / stiffness
+                limited = supervisor.limit_command(command, position_feedforward, offset,
+                                                   stiffness)
+                if limited != command:
+                    notes.append(REASON_COMMAND_LIMITED)
+                command = limited
             else:
+                notes.append(REASON_LAW_NOT_FINITE)
                 position_feedforward = drum_angle
-                predicted_velocity = self._drum_velocity
-                notes.append(REASON_WARMING_UP)
-            command = position_feedforward + target / stiffness + offset
-            if self._controller == "model_correcting":
-                command -= self.model.model_force(position_feedforward, predicted_velocity) / stiffness
-            limited = supervisor.limit_command(command, position_feedforward, offset, stiffness)
-            if limited != command:
-                notes.append(REASON_COMMAND_LIMITED)
-            command = limited
+                command = supervisor.safe_command(drum_angle, offset, stiffness)
             reasons = tuple(notes)
         self._safe_mode = status.safe_mode
 
@@ -391,13 +402,14 @@ class WinchForceController:
             self._last_command = command
         commanded_force = (stiffness * (command - position_feedforward - offset)
                            if math.isfinite(command) else math.nan)
+        measured_force = inputs.measured_force
         return WinchControllerOutput(
             time=time,
             shaft_angle_command=command,
             controller=self._controller,
             target_force=target,
-            measured_force=self._force,
-            force_error=self._force - target,
+            measured_force=measured_force,
+            force_error=measured_force - target,
             spring_stiffness=stiffness,
             spring_offset=offset,
             prediction_horizon=horizon,
@@ -406,7 +418,7 @@ class WinchForceController:
             reasons=reasons,
             drum_angle=drum_angle,
             position_feedforward=position_feedforward,
-            drum_velocity=self._drum_velocity,
+            drum_velocity=inputs.drum_velocity,
             commanded_force=commanded_force,
         )
 

@@ -32,7 +32,6 @@ from reathm_winch_driver.config import (
 __all__ = [
     "saturate_unit",
     "truncated_sign",
-    "model_regressors",
     "WindowedLeastSquares",
     "LimitedParameters",
     "SpringEstimator",
@@ -52,13 +51,6 @@ def truncated_sign(value: float, truncation: float) -> float:
     if abs(value) < truncation:
         return 0.0
     return 1.0 if value > 0.0 else -1.0
-
-
-def model_regressors(drum_angle: float, drum_velocity: float, velocity_saturation: float
-                     ) -> tuple[float, float, float, float]:
-    """x_m = [1, sin theta_w, cos theta_w, sat(theta_w_dot / mu)] of J-3 eq. (21)."""
-    return (1.0, math.sin(drum_angle), math.cos(drum_angle),
-            saturate_unit(drum_velocity / velocity_saturation))
 
 
 def _check_mode(mode: str) -> str:
@@ -97,17 +89,6 @@ class WindowedLeastSquares:
         view = self._regressors[: self._count]
         view.flags.writeable = False
         return view
-
-    @property
-    def response(self) -> np.ndarray:
-        """The buffered responses (same order as ``regressors``), read-only view."""
-        view = self._response[: self._count]
-        view.flags.writeable = False
-        return view
-
-    def clear(self) -> None:
-        self._next = 0
-        self._count = 0
 
     def append(self, regressors: Sequence[float], response: float) -> None:
         """Add one sample, overwriting the oldest once the window is full."""
@@ -177,10 +158,6 @@ class LimitedParameters:
     def item(self, index: int) -> float:
         return float(self._value[index])
 
-    @property
-    def target(self) -> np.ndarray:
-        return self._target.copy()
-
     def set_target(self, target: Sequence[float]) -> None:
         """New target, saturated to [lower, upper]; a non-finite target is ignored (the
         values in use stay bounded and finite whatever the estimate)."""
@@ -195,11 +172,6 @@ class LimitedParameters:
             return
         limit = self._rate * elapsed
         self._value += np.clip(self._target - self._value, -limit, limit)
-
-    def reset(self, value: Sequence[float]) -> None:
-        """Jump to ``value`` (saturated); for initialisation only."""
-        np.clip(np.asarray(value, dtype=float), self._lower, self._upper, out=self._value)
-        self._target[:] = self._value
 
 
 class _Sampler:
@@ -236,7 +208,8 @@ class SpringEstimator:
     procedure cannot identify the spring from a constant deflection.
     """
 
-    def __init__(self, config: SpringEstimatorConfig, nominal_stiffness: float, nominal_offset: float):
+    def __init__(self, config: SpringEstimatorConfig, nominal_stiffness: float,
+                 nominal_offset: float):
         self.config = config
         self.offline = (float(nominal_stiffness), float(nominal_offset))
         self._mode = _check_mode(config.mode)
@@ -394,7 +367,8 @@ class ModelEstimator:
         if beta is None:
             self.status = "least squares failed"
             return
-        self.estimated_coefficients = (float(beta[0]), float(beta[1]), float(beta[2]), float(beta[3]))
+        self.estimated_coefficients = (float(beta[0]), float(beta[1]), float(beta[2]),
+                                       float(beta[3]))
         self.estimated_viscous_damping = float(-beta[4])
         self.status = "estimating"
         self._retarget()
@@ -424,7 +398,7 @@ class DelayEstimator:
         self._speed_count = 0
         self.drum_to_shaft_delay = math.nan          # tau_ws by (18), s
         self.command_to_shaft_delay = math.nan       # tau_cs by (18), s
-        self.force_error_delay = math.nan            # tau_ws by (19) (residual under prediction), s
+        self.force_error_delay = math.nan            # tau_ws by (19) (residual, predicted), s
         self.status = "collecting"
 
     def observe(self, time: float, drum_angle: float, drum_velocity: float, shaft_angle: float,
@@ -465,7 +439,8 @@ class DelayEstimator:
         self.command_to_shaft_delay = self._delay(self._command_to_shaft, minimum)
         if self._force_error.count >= minimum:
             beta = self._force_error.solve()
-            self.force_error_delay = math.nan if beta is None else float(-beta[1] / spring_stiffness)
+            self.force_error_delay = (math.nan if beta is None
+                                      else float(-beta[1] / spring_stiffness))
         self.status = "estimating"
 
 
@@ -484,13 +459,6 @@ class AdaptiveHorizon:
         self.enabled = config.adaptive     # eq. (20) running (switchable at run time)
         self.raw = config.horizon          # tau_pred,0
         self.value = config.horizon        # tau_pred
-
-    def reset(self, horizon: float | None = None) -> None:
-        horizon = self.config.horizon if horizon is None else horizon
-        if not (math.isfinite(horizon) and 0.0 <= horizon <= self.config.horizon_max):
-            raise ValueError(f"horizon must lie in [0, {self.config.horizon_max}] s, got {horizon}")
-        self.raw = horizon
-        self.value = horizon
 
     def update(self, elapsed: float, force_error: float, drum_velocity: float) -> float:
         """Advance the adaptation by ``elapsed`` seconds; returns tau_pred."""

@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 from reathm_winch_driver.config import SafetyConfig
+from reathm_winch_driver.feedforward import shaft_angle_for_force
 
 __all__ = ["SafetyStatus", "SafetySupervisor"]
 
@@ -253,14 +254,17 @@ class SafetySupervisor:
         predicted drum angle for (17) and (21)). A NaN command becomes the safe pretension's
         angle of eq. (7), theta_fp + f_safe / k_theta_r + theta_0, never NaN out.
         """
-        base = position_feedforward + spring_offset
+        def angle_for(force: float) -> float:   # J-3 eq. (7)
+            return shaft_angle_for_force(force, position_feedforward, spring_stiffness,
+                                         spring_offset)
         if math.isnan(shaft_angle_command):
-            shaft_angle_command = base + self.config.safe_pretension / spring_stiffness
-        lower = base + self.config.force_min / spring_stiffness
-        upper = base + self.config.force_max / spring_stiffness
+            shaft_angle_command = angle_for(self.config.safe_pretension)
+        lower = angle_for(self.config.force_min)
+        upper = angle_for(self.config.force_max)
         return min(max(shaft_angle_command, lower), upper)
 
-    def safe_command(self, drum_angle: float, spring_offset: float, spring_stiffness: float) -> float:
+    def safe_command(self, drum_angle: float, spring_offset: float,
+                     spring_stiffness: float) -> float:
         """Safe pretension by J-3 eq. (7): theta_w + f_safe / k_theta_r + theta_0.
 
         Uses ``drum_angle`` if finite, else the last good drum angle; NaN if none is known

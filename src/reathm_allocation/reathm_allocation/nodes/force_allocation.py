@@ -21,7 +21,7 @@ from reathm_allocation.config import allocator_from_params
 from reathm_allocation.kinematics import structure_matrix
 from reathm_common.rig import DOF_NAMES, rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, pose_from_message,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, pose_from_message,
     run_node, wrench_from_message,
 )
 from reathm_msgs.msg import AllocationStatus, CableForces
@@ -35,11 +35,11 @@ def _stamp_key(stamp) -> int:
 
 class ForceAllocationNode(Node):
     def __init__(self) -> None:
-        super().__init__("force_allocation", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("force_allocation", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         self._allocator = allocator_from_params(params, self._rig)
+        check_node_parameters(self, params, owned=("rig", "allocation"))
         self._dofs = list(self._rig.controlled_dofs)
         self._dof_names = [DOF_NAMES[i] for i in self._dofs]
         self._exit_points = self._rig.exit_points

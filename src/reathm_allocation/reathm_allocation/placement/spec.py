@@ -101,6 +101,7 @@ from reathm_common.params import (
     get_choice,
     get_float,
     get_float_array,
+    get_float_per_item,
     get_int,
     get_positive_float,
     get_str,
@@ -168,15 +169,9 @@ def _wrap(function, params, name, *args, **kwargs):
         raise PlacementSpecError(error.key, error.problem) from None
 
 
-def _per_cable(params, name: str, count: int, *, default: Any = None) -> np.ndarray:
-    """One number for every cable, or one per cable."""
-    key = _key(name)
-    if key not in params and default is not None:
-        return np.full(count, float(default))
-    value = params.get(key)
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return np.full(count, _wrap(get_float, params, name))
-    return np.array(_wrap(get_float_array, params, name, length=count))
+def _per_cable(params, name: str, count: int, *, positive: bool = False) -> np.ndarray:
+    """One number for every cable, or one per cable (reathm_common.params.get_float_per_item)."""
+    return np.array(_wrap(get_float_per_item, params, name, count, positive=positive))
 
 
 def _non_negative_array(params, name: str, length: int) -> np.ndarray:
@@ -544,9 +539,7 @@ def _read_cost(params, count: int) -> CableCost:
                                  f"must lie strictly between cost.force_min and cost.force_max, got {preferred.tolist()}")
     values = {}
     for name in ("alpha", "c1", "c2"):
-        values[name] = _per_cable(params, f"cost.{name}", count)
-        if np.any(values[name] <= 0.0):
-            raise PlacementSpecError(_key(f"cost.{name}"), f"must be > 0, got {values[name].tolist()}")
+        values[name] = _per_cable(params, f"cost.{name}", count, positive=True)
     return CableCost(force_min, force_max, preferred, values["alpha"], values["c1"], values["c2"])
 
 

@@ -11,7 +11,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, run_node, stamp_to_seconds,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, run_node, stamp_to_seconds,
     wrench_from_message, wrench_message,
 )
 from reathm_numerical.config import load_reference_from_params
@@ -19,9 +19,10 @@ from reathm_numerical.config import load_reference_from_params
 
 class LoadReferenceNode(Node):
     def __init__(self) -> None:
-        super().__init__("load_reference", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        self._predictor = load_reference_from_params(node_parameters(self))
+        super().__init__("load_reference", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
+        self._predictor = load_reference_from_params(params)
+        check_node_parameters(self, params, owned=("load_reference",))
         self._diagnostics = Diagnostics(self, "delay compensation")
         self._publisher = self.create_publisher(WrenchStamped, "/reathm/load/reference", LOOP_QOS)
         self.create_subscription(WrenchStamped, "/reathm/load/numerical", self._on_load, LOOP_QOS)

@@ -1,7 +1,10 @@
-"""numerical_substructure: pose -> numerically computed load w_I (C-2 eq. 1, optional eq. 13).
+"""numerical_substructure: pose -> numerically computed load w_I (the model that
+numerical.mooring.model selects; linear: C-2 eq. 1, optional eq. 13).
 
 Subscribes /reathm/platform/pose, publishes /reathm/load/numerical stamped with the pose's
-stamp. A non-finite pose is rejected and reported; no load is published for it.
+stamp. The model is stepped at each pose (reathm_numerical.substructure.SubstructureStepper:
+started at the first, velocity by finite difference). A non-finite pose, or one not stamped
+later than the previous, is rejected and reported; no load is published for it.
 """
 from __future__ import annotations
 
@@ -11,17 +14,19 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, pose_from_message, run_node,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, pose_from_message, run_node,
     stamp_to_seconds, wrench_message,
 )
-from reathm_numerical.config import substructure_from_params
+from reathm_numerical.config import substructure_stepper_from_params
 
 
 class NumericalSubstructureNode(Node):
     def __init__(self) -> None:
-        super().__init__("numerical_substructure", allow_undeclared_parameters=True,
+        super().__init__("numerical_substructure",
                          automatically_declare_parameters_from_overrides=True)
-        self._substructure = substructure_from_params(node_parameters(self))
+        params = recorded_parameters(self)
+        self._substructure = substructure_stepper_from_params(params)
+        check_node_parameters(self, params, owned=("numerical",))
         self._diagnostics = Diagnostics(self, "numerical substructure")
         self._publisher = self.create_publisher(WrenchStamped, "/reathm/load/numerical", LOOP_QOS)
         self.create_subscription(PoseStamped, "/reathm/platform/pose", self._on_pose, LOOP_QOS)
@@ -30,11 +35,12 @@ class NumericalSubstructureNode(Node):
 
     def _on_pose(self, message: PoseStamped) -> None:
         try:
-            load = self._substructure.load(stamp_to_seconds(message.header.stamp),
+            load = self._substructure.push(stamp_to_seconds(message.header.stamp),
                                            pose_from_message(message))
         except ValueError as error:
             self._rejected += 1
-            self._diagnostics.report(ERROR, f"pose rejected: {error}", {"rejected": self._rejected})
+            self._diagnostics.report(ERROR, f"pose rejected: {error}",
+                                     {"rejected": self._rejected})
             return
         self._publisher.publish(wrench_message(load, message.header))
         self._diagnostics.report(OK, "computing w_I")

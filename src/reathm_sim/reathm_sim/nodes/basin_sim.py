@@ -6,7 +6,8 @@ noisy, stamped with its acquisition time), /reathm/winch/<name>/state (encoders,
 tensions, for logging). Subscribes /reathm/winch/<name>/command: each theta_c reaches its
 drive when it is received. Sim time 0 is the node's start; stamps are ROS time.
 Holds the barge at the initial offset until the loop is closed, releases it, runs for
-experiment.duration and exits. Service ~/tare zeroes the load cells (reathm_msgs/srv/Tare).
+experiment.duration and exits. Service ~/tare zeroes the load cells of the cables it names,
+all when it names none (reathm_msgs/srv/Tare).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from rclpy.node import Node
 
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, now_seconds, pose_message,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, pose_message,
     run_node, seconds_to_stamp, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
@@ -32,31 +33,35 @@ from reathm_sim.nodes.sequence import follow_sequence
 
 class BasinSimNode(Node):
     def __init__(self) -> None:
-        super().__init__("basin_sim", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("basin_sim", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         config = basin_config_from_params(params)
         plan = experiment_plan_from_params(params)
         substructure = substructure_from_params(params)
+        check_node_parameters(self, params, owned=("rig", "sim", "experiment", "numerical"))
         self._epoch = 0.0  # ROS time of sim time 0, set when the sample clock starts (below)
-        # The twin sees the numerical load at ROS time, like the numerical_substructure node.
-        self._sim = BasinSimulation(config, self._rig,
-                                    lambda time, pose: substructure.load(self._epoch + time, pose))
+        # The twin has its own model, given ROS time like the numerical_substructure node's.
+        self._sim = BasinSimulation(config, self._rig, substructure,
+                                    model_clock=lambda time: self._epoch + time)
         self._sequencer = ExperimentSequencer(plan, self._rig.cable_count)
         self.finished = False
         self.exit_code = 0
         self._rejected_commands = 0
         self._diagnostics = Diagnostics(self, "basin simulator")
-        self._pose_publisher = self.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
-        self._ideal_publisher = self.create_publisher(PoseStamped, "/reathm/sim/ideal_pose", LOOP_QOS)
-        self._forces_publisher = self.create_publisher(CableForces, "/reathm/sim/cable_forces", LOOP_QOS)
+        self._pose_publisher = self.create_publisher(
+            PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+        self._ideal_publisher = self.create_publisher(
+            PoseStamped, "/reathm/sim/ideal_pose", LOOP_QOS)
+        self._forces_publisher = self.create_publisher(
+            CableForces, "/reathm/sim/cable_forces", LOOP_QOS)
         self._state_publishers = []
         for index, name in enumerate(self._rig.cable_names):
             self._state_publishers.append(
                 self.create_publisher(WinchState, f"/reathm/winch/{name}/state", LOOP_QOS))
             self.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
-                                     lambda message, i=index: self._on_command(i, message), LOOP_QOS)
+                                     lambda message, i=index: self._on_command(i, message),
+                                     LOOP_QOS)
         self.create_service(Tare, "~/tare", self._on_tare)
         self._sample_period = 1.0 / config.publish_rate
         self._samples = 0
@@ -85,7 +90,8 @@ class BasinSimNode(Node):
         except ValueError as error:
             self._rejected_commands += 1
             self._diagnostics.report(ERROR, f"drive {self._rig.cable_names[index]} rejected a "
-                                     f"command: {error}", {"rejected_commands": self._rejected_commands})
+                                     f"command: {error}",
+                                     {"rejected_commands": self._rejected_commands})
             return
         self._sequencer.on_command(index, time, message.safe_mode)
 
@@ -99,11 +105,11 @@ class BasinSimNode(Node):
                 "command_age_samples": count})
 
     def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
-        unknown = [name for name in request.cable_names if name not in self._rig.cable_names]
-        if unknown:
-            response.success, response.message = False, f"unknown cables {unknown}"
+        try:
+            offsets = self._sim.tare_load_cells(list(request.cable_names))
+        except ValueError as error:
+            response.success, response.message = False, str(error)
             return response
-        offsets = self._sim.tare_load_cells()
         response.success, response.message = True, "load cells tared"
         response.bias = [float(value) for value in offsets]
         return response
@@ -124,7 +130,8 @@ class BasinSimNode(Node):
     def _publish_sample(self, sim_time: float) -> None:
         stamp = seconds_to_stamp(self._epoch + sim_time)
         for sample in self._sim.pop_pose_samples():
-            self._pose_publisher.publish(pose_message(sample.pose, self._epoch + sample.acquisition_time))
+            self._pose_publisher.publish(
+                pose_message(sample.pose, self._epoch + sample.acquisition_time))
         self._ideal_publisher.publish(pose_message(self._sim.twin_pose, self._epoch + sim_time))
         readings = self._sim.winch_readings()
         for publisher, reading in zip(self._state_publishers, readings):

@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from reathm_common.params import get_bool, get_str, get_str_array
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds, run_node,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, run_node,
     stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchState
@@ -53,9 +53,8 @@ class _ControllerLink:
 
 class ForceProfileNode(Node):
     def __init__(self) -> None:
-        super().__init__("force_profile", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("force_profile", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         scenario = scenario_from_params(params)
         plan = run_plan_from_params(params, scenario)
@@ -65,6 +64,7 @@ class ForceProfileNode(Node):
         self._exit_after_profile = get_bool(params, "force_profile.exit_after_profile", True)
         self._links = [_ControllerLink(self, name) for name in get_str_array(
             params, "force_profile.controller_nodes", ["winch_controller"], min_length=1)]
+        check_node_parameters(self, params, owned=("force_profile",))
         self._start: float | None = None        # stamp of the sample that started the run
         self._started_at = 0.0                  # ROS time then
         self._phase = -1

@@ -20,40 +20,34 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from reathm_common.params import ParameterError, get_float, get_positive_float, get_str
+from reathm_common.params import get_positive_float
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, node_parameters, now_seconds, run_node, seconds_to_stamp,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, run_node, seconds_to_stamp,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
-from reathm_sim.experiment import ExperimentPlan, ExperimentSequencer, Phase
+from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_from_params
 from reathm_sim.nodes.sequence import follow_sequence
 from reathm_sim.one_dof_realtime import RealTimeOneDofRig
 from reathm_sim.one_dof_rig import OneDofRig, one_dof_rig_parameters_from_params
-from reathm_sim.scenario_player import run_plan_from_params
+from reathm_sim.scenario_player import force_controlled_winch, run_plan_from_params
 from reathm_sim.scenarios import scenario_from_params
 
 
 class OneDofSimNode(Node):
     def __init__(self) -> None:
-        super().__init__("one_dof_sim", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("one_dof_sim", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         rig_parameters = one_dof_rig_parameters_from_params(params)
         scenario = scenario_from_params(params)
         plan = run_plan_from_params(params, scenario)
-        self._winch = get_str(params, "cosim.winch", self._rig.cable_names[0])
-        if self._winch not in self._rig.cable_names:
-            raise ParameterError("cosim.winch", f"{self._winch!r} is not a cable of rig "
-                                 f"'{self._rig.name}' (has {list(self._rig.cable_names)})")
+        self._winch = force_controlled_winch(params, self._rig)
         second = next((name for name in self._rig.cable_names if name != self._winch), self._winch)
         step = get_positive_float(params, "winch_controller.control_period", 0.005)
-        self._plan = ExperimentPlan(
-            duration=plan.duration,
-            settle_time=get_positive_float(params, "experiment.settle_time", 1.0),
-            start_timeout=get_positive_float(params, "experiment.start_timeout", 60.0),
-            command_timeout=get_float(params, "experiment.command_timeout", 0.1, minimum=step))
+        self._plan = experiment_plan_from_params(params, duration=plan.duration,
+                                                 command_period=step)
+        check_node_parameters(self, params, owned=("rig", "one_dof_rig", "experiment"))
         rig_model = OneDofRig(rig_parameters, self._rig, np.random.default_rng(scenario.seed),
                               winch_names=(self._winch, second))
         self._sim = RealTimeOneDofRig(rig_model, scenario, step)

@@ -18,25 +18,28 @@ Keys (all below ``can.``; defaults in brackets)::
     can.max_speed [20.0]               rad/s, bus-wide default of can.<winch>.max_speed
     can.eds_dir ['']                   base directory of relative EDS paths
     can.winches                        list of winch names on this bus
-    can.<winch>.node_id                CANopen node id of the winch's CiA 402 drive
-                                       [rig.<winch>.can_node_id]
-    can.<winch>.eds                    EDS of the drive (path, or package://<pkg>/<path>)
+    can.<winch>.node_id                CANopen node id of the winch's CiA 402 drive (the only
+                                       place of a node id: rig.<winch>.can_node_id is refused)
+    can.<winch>.eds                    EDS of the drive (path, or package://<pkg>/<path>: the
+                                       package's share/ directory, :func:`resolve_eds_path`)
     can.<winch>.position_scale         rad per count of 0x607A / 0x6064 (non-zero)
     can.<winch>.position_offset [0.0]  rad, shaft angle at count 0
     can.<winch>.drum_angle.{node_id [drive], eds [drive's], index, subindex [0],
                             scale, offset [0.0]}         rad = raw * scale + offset
     can.<winch>.force.{node_id, eds, index, subindex, scale, offset}   N = raw * scale + offset
-    can.<winch>.safe_pretension    [rig.safe_pretension]          N, strictly inside
+    can.<winch>.safe_pretension    [the rig's safe pretension]    N, strictly inside
                                    (f_min, f_max)
-    can.<winch>.spring_stiffness   [rig.<winch>.spring_stiffness] N/rad, k_theta_r (J-3 eq. 5)
-    can.<winch>.spring_offset      [rig.<winch>.spring_offset, 0] rad, theta_0 (J-3 eq. 7)
+    can.<winch>.spring_stiffness   [the rig winch's]              N/rad, k_theta_r (J-3 eq. 5)
+    can.<winch>.spring_offset      [the rig winch's]              rad, theta_0 (J-3 eq. 7)
     can.<winch>.max_speed [can.max_speed]  rad/s, in (0, 2000]: the fastest the shaft or the
                                    drum can turn. A target moves at most max_speed x
                                    sync_period per cycle; a shaft or drum reading further than
                                    that from the last plausible one is a feedback fault.
-    rig.force_min, rig.force_max   N, f_min and f_max (one value, or one per rig.cable_names);
-                                   the rig's own parsing (reathm_common.rig) when the rig file
-                                   is loaded (rig.name present)
+
+The rig file must be loaded with the bus file: the rig is read only through
+:func:`reathm_common.rig.rig_from_params` (its checks included), which gives f_min and f_max of
+every winch, the safe pretension and the nominal k_theta_r and theta_0; every winch of the bus
+must be a cable of the rig.
 
 Every target shaft angle the bridge sends stays inside the force window of its winch: the
 static term of J-3 eq. (5), f = k_theta_r (theta_s - theta_w - theta_0), within [f_min, f_max]
@@ -49,6 +52,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,13 +65,13 @@ from canopen.objectdictionary import ODArray, ODRecord, ODVariable, ObjectDictio
 from reathm_common.params import (
     ParameterError,
     get_float,
-    get_float_array,
     get_int,
     get_positive_float,
     get_str,
     get_str_array,
 )
-from reathm_common.rig import rig_from_params
+from reathm_common.rig import Rig, rig_from_params
+from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
 
 from . import cia402
 
@@ -157,25 +161,20 @@ class WinchConfig:
     max_speed: float          # rad/s, fastest shaft or drum motion
 
     def safe_shaft_angle(self, drum_angle: float) -> float:
-        """Shaft angle that holds the safe pretension at the given drum angle.
-
-        J-3 eq. (7), theta_c = theta_w + f_c / k_theta_r + theta_0, with f_c the safe pretension:
-        the clockspring deflection that gives that force by the static term of J-3 eq. (5).
-        """
-        return self.shaft_angle_for_force(self.safe_pretension, drum_angle)
-
-    def shaft_angle_for_force(self, force: float, drum_angle: float) -> float:
-        """J-3 eq. (7): theta_s = theta_w + f / k_theta_r + theta_0."""
-        return drum_angle + force / self.spring_stiffness + self.spring_offset
+        """Shaft angle that holds the safe pretension at the given drum angle: J-3 eq. (7),
+        theta_c = theta_w + f_c / k_theta_r + theta_0, with f_c the safe pretension."""
+        return shaft_angle_for_force(self.safe_pretension, drum_angle, self.spring_stiffness,
+                                     self.spring_offset)
 
     def spring_force(self, shaft_angle: float, drum_angle: float) -> float:
         """Static clockspring term of J-3 eq. (5): k_theta_r (theta_s - theta_w - theta_0), N."""
-        return self.spring_stiffness * (shaft_angle - drum_angle - self.spring_offset)
+        return spring_force(shaft_angle, drum_angle, self.spring_stiffness, self.spring_offset)
 
     def target_window_counts(self, drum_angle: float) -> tuple[int, int]:
         """The target positions (counts of 0x607A, lowest first) whose spring force at this
         drum angle lies in [f_min, f_max] (J-3 eq. (5), static term), rounded inwards."""
-        ends = [(self.shaft_angle_for_force(force, drum_angle) - self.position_offset)
+        ends = [(shaft_angle_for_force(force, drum_angle, self.spring_stiffness,
+                                       self.spring_offset) - self.position_offset)
                 / self.position_scale for force in (self.force_min, self.force_max)]
         low, high = min(ends), max(ends)
         return math.ceil(low - 1e-9), math.floor(high + 1e-9)
@@ -240,21 +239,53 @@ class BridgeConfig:
         raise KeyError(f"no node {node_id} on this bus")
 
 
-def resolve_eds_path(value: str, key: str, eds_dir: str = "") -> Path:
-    """Turn an EDS parameter into a path: absolute, ``package://<python package>/<file>``, or
-    relative to ``can.eds_dir`` (else to the working directory)."""
-    if value.startswith("package://"):
-        package, _, relative = value[len("package://"):].partition("/")
+def resolve_package_url(value: str, key: str) -> Path:
+    """The file of a ``package://<package>/<relative path>`` URL.
+
+    Through the ament index when it is there and knows the package (a colcon install: the
+    package's share/ directory, ``ament_index_python.get_package_share_directory``); else, or
+    when the file is not in share/, the Python package's own folder (a venv or the source
+    tree). The first candidate that exists wins; when none does, the first is returned (and the
+    caller reports it as not found). An unknown package is a ParameterError naming ``key``.
+    """
+    package, _, relative = value[len("package://"):].partition("/")
+    if not package or not relative:
+        raise ParameterError(key, f"{value!r} is not package://<package>/<path>")
+    candidates: list[Path] = []
+    try:
+        from ament_index_python.packages import (PackageNotFoundError,
+                                                 get_package_share_directory)
+    except ImportError:   # no ROS: the venv
+        pass
+    else:
         try:
-            spec = importlib.util.find_spec(package)
-        except (ImportError, ValueError):
-            spec = None
-        if spec is None or not spec.submodule_search_locations:
-            raise ParameterError(key, f"python package '{package}' of {value!r} not found")
-        return Path(list(spec.submodule_search_locations)[0]) / relative
-    path = Path(value).expanduser()
+            candidates.append(Path(get_package_share_directory(package)) / relative)
+        except (PackageNotFoundError, ValueError, OSError):   # OSError: no AMENT_PREFIX_PATH
+            pass
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None and spec.submodule_search_locations:
+        candidates.append(Path(list(spec.submodule_search_locations)[0]) / relative)
+    if not candidates:
+        raise ParameterError(key, f"package '{package}' of {value!r} not found (neither in the "
+                                  "ament index nor as a Python package)")
+    for path in candidates:
+        if path.is_file():
+            return path
+    return candidates[0]
+
+
+def resolve_eds_path(value: str, key: str, eds_dir: str = "") -> Path:
+    """Turn an EDS parameter into a path: absolute, ``package://<package>/<file>``
+    (:func:`resolve_package_url`), or relative to ``can.eds_dir`` (else to the working
+    directory)."""
+    if value.startswith("package://"):
+        return resolve_package_url(value, key)
+    path = Path(os.path.expanduser(value))
     if not path.is_absolute() and eds_dir:
-        path = Path(eds_dir).expanduser() / path
+        path = Path(os.path.expanduser(eds_dir)) / path
     return path
 
 
@@ -318,7 +349,8 @@ def _object_source(params: Mapping[str, Any], prefix: str, winch: str, drive_nod
                                                 f"0x{variable.data_type:X}) in the EDS {path}")
     if not variable.readable or not variable.pdo_mappable:
         raise ParameterError(f"{prefix}.index", f"{where} must be readable and PDO-mappable, "
-                                                f"the EDS {path} says access '{variable.access_type}'"
+                                                f"the EDS {path} says access "
+                                                f"'{variable.access_type}'"
                                                 f", PDOMapping={int(variable.pdo_mappable)}")
     scale = get_float(params, f"{prefix}.scale")
     if scale == 0.0:
@@ -328,53 +360,30 @@ def _object_source(params: Mapping[str, Any], prefix: str, winch: str, drive_nod
                         bit_length=len(variable))
 
 
-def rig_force_bounds(params: Mapping[str, Any], names: list[str] | tuple[str, ...]
+def rig_force_bounds(rig: Rig, names: list[str] | tuple[str, ...]
                      ) -> dict[str, tuple[float, float]]:
-    """(f_min, f_max) of each winch, N, from ``rig.force_min`` and ``rig.force_max``.
-
-    With the rig file loaded (``rig.name`` present) the rig's own parsing reads and checks
-    them (:func:`reathm_common.rig.rig_from_params`); otherwise each is one number or one per
-    ``rig.cable_names``. Either way 0 < f_min < f_max, and every winch must be a rig cable
-    when the bounds are given per cable.
-    """
-    if "rig.name" in params:
-        rig = rig_from_params(params)
-        bounds = {}
-        for name in names:
-            if name not in rig.cable_names:
-                raise ParameterError("can.winches", f"winch '{name}' is not a cable of rig "
-                                                    f"'{rig.name}' (has {list(rig.cable_names)})")
-            index = rig.cable_names.index(name)
-            bounds[name] = (float(rig.force_min[index]), float(rig.force_max[index]))
-        return bounds
-    per_key: dict[str, dict[str, float]] = {}
-    for key in ("rig.force_min", "rig.force_max"):
-        if key not in params:
-            raise ParameterError(key, "missing: every target the bridge sends is bounded by the "
-                                      "rig's force range (load the rig file)")
-        value = params[key]
-        if isinstance(value, (list, tuple)):
-            cables = get_str_array(params, "rig.cable_names", min_length=1)
-            values = get_float_array(params, key, length=len(cables))
-            for name in names:
-                if name not in cables:
-                    raise ParameterError(key, f"is given per cable, and winch '{name}' is not "
-                                              f"in rig.cable_names {list(cables)}")
-            per_key[key] = {name: values[cables.index(name)] for name in names}
-        else:
-            single = get_float(params, key)
-            per_key[key] = {name: single for name in names}
+    """(f_min, f_max) of each winch of the bus, N, from the rig (read and checked by
+    :func:`reathm_common.rig.rig_from_params`: 0 < f_min < f_max). Every winch of the bus must
+    be a cable of the rig."""
     bounds = {}
     for name in names:
-        force_min, force_max = per_key["rig.force_min"][name], per_key["rig.force_max"][name]
-        if force_min <= 0.0:
-            raise ParameterError("rig.force_min", f"must be > 0 (a cable can only pull), "
-                                                  f"got {force_min:g} N for {name}")
-        if force_max <= force_min:
-            raise ParameterError("rig.force_max", f"must exceed rig.force_min, got "
-                                                  f"{force_max:g} <= {force_min:g} N for {name}")
-        bounds[name] = (force_min, force_max)
+        if name not in rig.cable_names:
+            raise ParameterError("can.winches", f"winch '{name}' is not a cable of rig "
+                                                f"'{rig.name}' (has {list(rig.cable_names)})")
+        index = rig.cable_names.index(name)
+        bounds[name] = (float(rig.force_min[index]), float(rig.force_max[index]))
     return bounds
+
+
+def _refuse_rig_node_ids(params: Mapping[str, Any]) -> None:
+    """The CAN node id of a drive is ``can.<winch>.node_id`` only: the former rig key is
+    refused, naming its replacement, so that two files cannot disagree about it."""
+    for key in sorted(params):
+        if key.startswith("rig.") and key.endswith(".can_node_id"):
+            winch = key[len("rig."):-len(".can_node_id")]
+            raise ParameterError(key, f"no longer read: the node id of a drive is "
+                                      f"can.{winch}.node_id, in the bus file (config/can/*.yaml)"
+                                      "; remove it from the rig file")
 
 
 def _first_present(params: Mapping[str, Any], keys: list[str]) -> str:
@@ -434,7 +443,8 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
     feedback_timeout = get_positive_float(params, "can.feedback_timeout", 0.1)
     if feedback_timeout <= sync_period:
         raise ParameterError("can.feedback_timeout",
-                             f"must exceed can.sync_period ({sync_period}), got {feedback_timeout}")
+                             f"must exceed can.sync_period ({sync_period}), "
+                             f"got {feedback_timeout}")
     command_timeout = get_positive_float(params, "can.command_timeout", 0.1)
     eds_dir = params.get("can.eds_dir", "") or ""
     if not isinstance(eds_dir, str):
@@ -443,31 +453,32 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
 
     safe_ramp_speed = get_positive_float(params, "can.safe_ramp_speed", 5.0)
     names = get_str_array(params, "can.winches", min_length=1)
-    force_bounds = rig_force_bounds(params, names)
+    _refuse_rig_node_ids(params)
+    rig = rig_from_params(params)
+    force_bounds = rig_force_bounds(rig, names)
     dictionaries: dict[int, ObjectDictionary] = {}
     node_eds: dict[int, tuple[Path, str]] = {}
     drive_nodes: dict[int, str] = {}
     winches: list[WinchConfig] = []
     for name in names:
         prefix = f"can.{name}"
-        node_id = get_int(params, _first_present(params, [f"{prefix}.node_id",
-                                                          f"rig.{name}.can_node_id"]),
-                          minimum=1, maximum=127)
+        node_id = get_int(params, f"{prefix}.node_id", minimum=1, maximum=127)
         if node_id in drive_nodes:
             raise ParameterError(f"{prefix}.node_id",
                                  f"node {node_id} is already the drive of {drive_nodes[node_id]}")
         if node_id in node_eds:
             raise ParameterError(f"{prefix}.node_id",
-                                 f"node {node_id} is already a sensor node ('{node_eds[node_id][1]}')")
+                                 f"node {node_id} is already a sensor node "
+                                 f"('{node_eds[node_id][1]}')")
         drive_nodes[node_id] = name
         eds_key = f"{prefix}.eds"
         eds_path = resolve_eds_path(get_str(params, eds_key), eds_key, eds_dir)
         dictionary = load_object_dictionary(eds_path, node_id, eds_key)
         for index, what in _REQUIRED_DRIVE_OBJECTS.items():
             if index not in dictionary:
-                raise ParameterError(eds_key, f"EDS {eds_path} of {name} (node {node_id}) has no "
-                                              f"0x{index:04X} {what}, needed for cyclic synchronous "
-                                              "position mode")
+                raise ParameterError(eds_key, f"EDS {eds_path} of {name} (node {node_id}) has "
+                                              f"no 0x{index:04X} {what}, needed for cyclic "
+                                              "synchronous position mode")
         dictionaries[node_id] = dictionary
         node_eds[node_id] = (eds_path, eds_key)
         position_scale = get_float(params, f"{prefix}.position_scale")
@@ -477,18 +488,18 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
                               dictionaries, node_eds)
         force = _object_source(params, f"{prefix}.force", name, node_id, eds_key, eds_dir,
                                dictionaries, node_eds)
-        pretension_key = _first_present(params, [f"{prefix}.safe_pretension", "rig.safe_pretension"])
-        stiffness_key = _first_present(params, [f"{prefix}.spring_stiffness",
-                                                f"rig.{name}.spring_stiffness"])
-        offset_key = _first_present(params, [f"{prefix}.spring_offset", f"rig.{name}.spring_offset"])
+        rig_winch = rig.winch(name)
+        pretension_key = f"{prefix}.safe_pretension"
         force_min, force_max = force_bounds[name]
-        safe_pretension = get_positive_float(params, pretension_key)
+        safe_pretension = get_positive_float(params, pretension_key, rig.safe_pretension)
         if not force_min < safe_pretension < force_max:
-            raise ParameterError(pretension_key,
+            raise ParameterError(pretension_key if pretension_key in params
+                                 else "rig.safe_pretension",
                                  f"{safe_pretension:g} N must lie strictly inside (f_min, f_max) "
                                  f"= ({force_min:g}, {force_max:g}) N of {name} (rig.force_min, "
                                  "rig.force_max): safe pretension is held inside the bounds")
-        spring_stiffness = get_positive_float(params, stiffness_key)
+        spring_stiffness = get_positive_float(params, f"{prefix}.spring_stiffness",
+                                              rig_winch.spring_stiffness)
         speed_key = _first_present(params, [f"{prefix}.max_speed", "can.max_speed"])
         max_speed = get_float(params, speed_key, 20.0, minimum=0.0, maximum=MAX_SPEED_LIMIT)
         if max_speed <= 0.0:
@@ -515,7 +526,8 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
             drum_angle=drum, force=force,
             safe_pretension=safe_pretension,
             spring_stiffness=spring_stiffness,
-            spring_offset=get_float(params, offset_key, 0.0),
+            spring_offset=get_float(params, f"{prefix}.spring_offset",
+                                    rig_winch.spring_offset),
             force_min=force_min, force_max=force_max, max_speed=max_speed))
     for node_id, (_, key) in node_eds.items():
         if node_id == master_node_id:

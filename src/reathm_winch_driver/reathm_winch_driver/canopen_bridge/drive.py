@@ -255,7 +255,8 @@ class NodeLink:
                 for index, subindex, bits in plan[position]:
                     if pdo_map.add_variable(index, subindex, bits) is None:
                         raise BringUpError(self.config.drive_of, self.node_id, step,
-                                           f"object 0x{index:04X}:{subindex:02X} is not in the EDS")
+                                           f"object 0x{index:04X}:{subindex:02X} is not in "
+                                           "the EDS")
                 pdo_map.cob_id = pdo_map.predefined_cob_id or pdo_map.cob_id
                 pdo_map.trans_type = _SYNCHRONOUS_EVERY_SYNC
                 pdo_map.enabled = True

@@ -17,13 +17,12 @@ start (``can.init_on_start``, default true) and then:
   names the drive and the step that failed.
 
 Node keys besides the bridge's (canopen_bridge/config.py): ``can.init_on_start`` [true],
-``can.drum_velocity_window`` [5] drum encoder samples behind d theta_w / dt,
-``can.emulate_drives`` [false].
+``can.drum_velocity_window`` [5] drum encoder samples behind d theta_w / dt.
 
-With ``can.emulate_drives: true`` the node first starts emulated drives in-process on
-python-can's virtual bus (J-3 configuration 1 behind each: reathm_sim.emulated_drives, keys
-``can.emulation.*``), which is how ``make demo-can`` runs without hardware. On shutdown every
-drive is shut down (CiA 402 shutdown, NMT pre-operational) and SYNC stops.
+This node drives real hardware only (``can.emulate_drives: true`` is refused): emulated drives
+start from the simulator's side, ``reathm_sim``'s ``emulated_canopen_bridge`` (this node with
+the drives emulated in its process, for ``make demo-can``), through :meth:`_start_drives`. On
+shutdown every drive is shut down (CiA 402 shutdown, NMT pre-operational) and SYNC stops.
 """
 from __future__ import annotations
 
@@ -35,9 +34,10 @@ import time
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from reathm_common.params import get_bool, get_int
+from reathm_common.known_keys import check_known_keys
+from reathm_common.params import ParameterError, get_bool, get_int
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds, run_node,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, describe_node_parameters, now_seconds, run_node,
     seconds_to_stamp,
 )
 from reathm_msgs.msg import WinchCommand, WinchState
@@ -53,20 +53,18 @@ _STATUS_PERIOD = 1.0    # s, bus and drive status values
 
 class CanopenBridgeNode(Node):
     def __init__(self) -> None:
-        super().__init__("canopen_bridge", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("canopen_bridge", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         config = bridge_config_from_params(params)
-        emulate = get_bool(params, "can.emulate_drives", False)
         init_on_start = get_bool(params, "can.init_on_start", True)
         velocity_window = get_int(params, "can.drum_velocity_window", 5, minimum=2, maximum=100)
         self._closing = threading.Event()
-        self._rack = None
-        if emulate:
-            from reathm_sim.emulated_drives import emulated_winches_from_params, start_emulated_drives
-            self._rack = start_emulated_drives(config.channel,
-                                               emulated_winches_from_params(params, config))
+        self._rack = self._start_drives(params, config)
+        emulate = self._rack is not None
         try:
+            # Every key read (the emulation's too): unknown keys stop the node before the bus
+            # (the descriptors follow once the bridge runs: declaring them takes a while).
+            check_known_keys(params, params.asked, ("rig", "can"))
             self._bus = open_bus(config)
             self._bridge = CanopenBridge(self._bus, config)
         except Exception:
@@ -105,6 +103,17 @@ class CanopenBridgeNode(Node):
             self._bus_diagnostics.report(WARN, "drives not brought up: call ~/init")
         self._forward_events()
         self._update_status()
+        describe_node_parameters(self, params)
+
+    def _start_drives(self, params, config):
+        """What answers on the bus besides real drives, started before the bus opens (closed
+        on shutdown: ``.close()``); None here, the drives are real. reathm_sim's
+        emulated_canopen_bridge starts emulated drives."""
+        if get_bool(params, "can.emulate_drives", False):
+            raise ParameterError("can.emulate_drives", "this node drives real hardware; "
+                                 "emulated drives run in reathm_sim's emulated_canopen_bridge "
+                                 "(ros2 run reathm_sim emulated_canopen_bridge)")
+        return None
 
     def _bring_up(self) -> None:
         """bridge.start(); a failure stays the bus's standing ERROR (naming drive and step)

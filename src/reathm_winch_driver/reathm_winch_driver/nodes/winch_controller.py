@@ -10,7 +10,9 @@ sample (the drive's clock), and a watchdog runs it when the state stops too, so 
 still ends in a reported safe pretension. The controller, the horizon adaptation of eq. (20)
 and the estimator modes switch at run time through the parameters
 ``winch_controller.controller``, ``winch_controller.prediction.adaptive``,
-``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``.
+``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``; a
+change of any other parameter is refused as read-only
+(reathm_winch_driver.config.apply_runtime_parameters).
 """
 from __future__ import annotations
 
@@ -25,11 +27,14 @@ from std_msgs.msg import Bool
 
 from reathm_common.params import get_str
 from reathm_common.ros import (
-    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, node_parameters, now_seconds,
+    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
     run_node, seconds_to_stamp, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchControllerState, WinchState
-from reathm_winch_driver.config import controller_config_from_params
+from reathm_common.rig import rig_from_params
+from reathm_winch_driver.config import (
+    apply_runtime_parameters, controller_config_from_params, runtime_parameter_names,
+)
 from reathm_winch_driver.controllers import WinchForceController
 
 _WATCHDOG_PERIOD = 0.02  # s
@@ -38,11 +43,15 @@ _MEASURED = re.compile(r"\s*\([^)]*\)")  # parenthesised figures in a reason
 
 class WinchControllerNode(Node):
     def __init__(self) -> None:
-        super().__init__("winch_controller", allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
-        params = node_parameters(self)
+        super().__init__("winch_controller", automatically_declare_parameters_from_overrides=True)
+        params = recorded_parameters(self)
         self._winch = get_str(params, "winch_name")
         config = controller_config_from_params(params, self._winch)
+        # The other winches' own keys (winch_controller.<winch>.*) are their nodes' to check.
+        others = [key for key in params for name in rig_from_params(params).cable_names
+                  if name != self._winch and key.startswith(f"winch_controller.{name}.")]
+        check_node_parameters(self, params, owned=("rig", "winch_controller", "winch_name"),
+                              runtime=runtime_parameter_names(self._winch), known=others)
         self._controller = WinchForceController(config)
         self._control_period = config.control_period
         self._cable_index: int | None = None
@@ -125,17 +134,10 @@ class WinchControllerNode(Node):
             self._diagnostics.report(OK, f"force control ({output.controller})")
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        switches = {"winch_controller.controller": self._controller.select,
-                    "winch_controller.prediction.adaptive": self._controller.set_adaptive_horizon,
-                    "winch_controller.spring_estimator.mode": self._controller.set_spring_estimator_mode,
-                    "winch_controller.model_estimator.mode": self._controller.set_model_estimator_mode}
-        for parameter in parameters:
-            if parameter.name in switches:
-                try:
-                    switches[parameter.name](parameter.value)
-                except ValueError as error:
-                    return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
+        result = apply_runtime_parameters(self._controller, self._winch,
+                                          [(parameter.name, parameter.value)
+                                           for parameter in parameters])
+        return SetParametersResult(successful=result.successful, reason=result.reason)
 
 
 def main(args: list[str] | None = None) -> int:

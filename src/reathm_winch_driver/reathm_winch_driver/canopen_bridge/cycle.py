@@ -1,0 +1,136 @@
+"""The bridge's cycle thread (part of :class:`~.bridge.CanopenBridge`).
+
+One thread at ``can.sync_period``: supervision (heartbeat consumer, stale TPDO feedback), the
+policy's decision and targets (:mod:`.policy`), RPDO 1 of every drive, then SYNC, and every
+``can.master_heartbeat_period`` the bridge's heartbeat. The cycle never dies: an error is
+reported once and the next cycle runs.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+
+import can
+
+from .diagnostics import DiagnosticLevel
+from .drive import NMT_OPERATIONAL
+from .status import BridgePhase
+
+__all__ = ["Cycle"]
+
+logger = logging.getLogger("reathm_winch_driver.canopen_bridge.bridge")
+
+
+class Cycle:
+    """The cycle of :class:`~.bridge.CanopenBridge` (a part of it)."""
+
+    def _start_cycle_thread(self) -> None:
+        self._stop_cycle.clear()
+        self._cycle_thread = threading.Thread(target=self._run_cycles, daemon=True,
+                                              name="canopen-bridge-cycle")
+        self._cycle_thread.start()
+
+    def _run_cycles(self) -> None:
+        period = self.config.sync_period
+        heartbeat_every = (max(1, int(round(self.config.master_heartbeat_period / period)))
+                           if self.config.master_heartbeat_period > 0.0 else 0)
+        next_time = time.monotonic()
+        while not self._stop_cycle.is_set():
+            try:
+                index = self._cycle_once(heartbeat_every)
+            except Exception as error:   # never let the cycle die: report and go on
+                index = self._cycle_count
+                self._internal_error(error)
+            for callback in list(self._cycle_callbacks):
+                try:
+                    callback(index)
+                except Exception as error:
+                    self._internal_error(error)
+            next_time += period
+            delay = next_time - time.monotonic()
+            if delay < -period:
+                with self._lock:
+                    self._overruns += 1
+                if delay < -5.0 * period:
+                    next_time = time.monotonic()
+            if delay > 0.0:
+                self._stop_cycle.wait(delay)
+
+    def _cycle_once(self, heartbeat_every: int) -> int:
+        now = time.monotonic()
+        with self._lock:
+            if self._supervising:
+                self._supervise(now)
+            following = self._policy.update(self._phase is BridgePhase.RUNNING)
+            self._policy.update_targets(following)
+            sending: list[tuple[int, bytes]] = []
+            for drive in self._drives.values():
+                try:
+                    frame = drive.output_frame()
+                except RuntimeError as error:
+                    self._internal_error(error)
+                    continue
+                if frame is not None:
+                    sending.append(frame)
+            self._log.flush_repeats(now)
+            index = self._cycle_count
+            # Counted before it is sent: a TPDO answering this SYNC is in the new interval.
+            self._syncs_sent += 1
+            heartbeat_due = heartbeat_every and index % heartbeat_every == 0
+        try:
+            for cob_id, data in sending:
+                self._network.send_message(cob_id, data)
+            self._network.sync.transmit()
+            if heartbeat_due:
+                self._network.send_message(0x700 + self.config.master_node_id, [NMT_OPERATIONAL])
+        except (can.CanError, RuntimeError) as error:
+            self._bus_failure("transmit failed", error)
+        else:
+            if self._bus_error.startswith("transmit"):
+                with self._lock:
+                    self._bus_error = ""
+                    self._log.report(DiagnosticLevel.WARN, None,
+                                 "bus transmit works again; faults stay latched until recover()")
+        with self._lock:
+            self._cycle_count += 1
+            self._changed.notify_all()
+        return index
+
+
+    def _supervise(self, now: float) -> None:
+        config = self.config
+        for link in self._links.values():
+            if (link.started and not link.heartbeat_lost and link.heartbeat_time is not None
+                    and now - link.heartbeat_time > config.heartbeat_timeout):
+                link.heartbeat_lost = True
+                age = now - link.heartbeat_time
+                for name in self._winches_of_node[link.node_id]:
+                    self._fault(name, f"heartbeat {link.node_id}",
+                                f"lost heartbeat of {link.label}: none for {age:.3f} s "
+                                f"(timeout {config.heartbeat_timeout} s)")
+        for drive in self._drives.values():
+            stale = [(age, what) for age, what in (
+                (drive.feedback_age(now), f"statusword/position of node {drive.link.node_id}"),
+                (drive.drum_age(now), f"drum angle {drive.config.drum_angle.label}"),
+                (drive.force_age(now), f"force {drive.config.force.label}"))
+                if config.feedback_timeout < age < math.inf]
+            if stale:
+                oldest = max(age for age, _ in stale)
+                names = ", ".join(what for _, what in stale)
+                self._fault(drive.name, f"stale {names}",
+                            f"stale feedback: no TPDO with {names} for {oldest:.3f} s "
+                            f"(timeout {config.feedback_timeout} s)")
+
+
+    def _internal_error(self, error: Exception) -> None:
+        text = f"{type(error).__name__}: {error}"
+        with self._lock:
+            if text in self._internal_errors:
+                return
+            self._internal_errors.add(text)
+            logger.exception("canopen bridge cycle error")
+            self._log.report(DiagnosticLevel.ERROR, None,
+                             f"internal error in the CAN cycle: {text}")
+

@@ -1,0 +1,363 @@
+"""The bridge's safety policy, without threads or a bus: safe pretension, latching, following.
+
+:class:`SafePretensionPolicy` decides, from what the bridge knows of its winches, whether the
+commands are followed or every winch is held at safe pretension, and computes every target
+the cycle sends. It reads the time only from its injected ``clock`` (``time.monotonic`` in
+the bridge), reports through an injected ``report(level, winch, message)`` and raises a
+latched fault of one winch through ``fault(winch, kind, message)``; so it is tested with a
+fake clock and plain records (``test/test_canopen_policy.py``). It is not thread-safe: the
+bridge calls it under its lock.
+
+The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
+
+* safe pretension, J-3 eq. (7) with f_c the safe pretension, theta_c = theta_w + f_safe /
+  k_theta_r + theta_0 at the last plausible drum angle, is held on every winch while a fault
+  is latched (:meth:`latch`, until the bridge recovers: :meth:`clear_latch`, :meth:`resume`),
+  while the input is bad (:meth:`input_fault`: a rejected command, or a winch whose command is
+  older than ``can.command_timeout``; not latched: over once every winch has a fresh command
+  newer than the bad one), and until every winch has a command after start or recovery;
+* every target moves from the last target sent by at most one rate-limited step
+  (``max_speed`` x ``sync_period``, ``safe_ramp_speed`` towards safe pretension) towards a
+  desired target clamped into the force window at the last plausible drum angle (the static
+  term of J-3 eq. (5) within [f_min, f_max]); a drive not in OPERATION ENABLED is sent its
+  plausible actual position (clamped into the window once the bridge had enabled it);
+* a shaft or drum sample further from the last plausible one than ``max_speed`` allows in the
+  time between (at least one SYNC period, at most ``can.feedback_timeout``) is refused and
+  latched; a second sample of a signal within one SYNC interval that moved is dropped.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Protocol
+
+from . import cia402
+from .config import BridgeConfig, WinchConfig
+from .diagnostics import DiagnosticLevel
+from .errors import CommandError
+
+__all__ = ["SafePretensionPolicy", "WinchRecord", "INT32_MIN", "INT32_MAX"]
+
+#: Range of the target position 0x607A (an INTEGER32).
+INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+
+SHAFT, DRUM = "shaft angle", "drum angle"
+
+
+class WinchRecord(Protocol):
+    """What the policy reads and writes of one winch (the bridge's :class:`.drive.WinchDrive`).
+
+    The policy writes ``command_angle``, ``command_time``, ``holding_safe``,
+    ``target_counts``, the plausible references and ``implausible``; the bridge's bring-up
+    writes ``enabled`` and ``supervised``; ``cia402_state`` is the drive's last statusword."""
+
+    name: str
+    config: WinchConfig
+    command_angle: float
+    command_time: float | None      # clock time of the last accepted command
+    enabled: bool                   # brought to OPERATION ENABLED by the bridge
+    supervised: bool                # CiA 402 faults of this drive are watched
+    holding_safe: bool
+    target_counts: int | None       # last target sent (None: nothing may be sent yet)
+    shaft_reference: int | None     # last plausible shaft position, counts
+    shaft_reference_time: float
+    shaft_reference_sync: int
+    drum_reference: float           # last plausible drum angle, rad
+    drum_reference_time: float
+    drum_reference_sync: int
+    implausible: dict[str, str]     # signal -> why its last sample was refused
+
+    @property
+    def cia402_state(self) -> cia402.Cia402State: ...
+
+
+Report = Callable[[DiagnosticLevel, "str | None", str], object]
+Fault = Callable[[str, str, str], None]
+
+
+class SafePretensionPolicy:
+    """Safe pretension, latch and following policy of one bus (module docstring).
+
+    ``drives``: the winch records by name (the policy keeps the mapping, not a copy).
+    State, read by the bridge: ``accepting`` (False while a latched fault waits for
+    recovery), ``latched_reason``, ``input_fault_reason``, ``following``, and the counters
+    ``limited_commands``, ``implausible_samples``, ``dropped_samples``.
+    """
+
+    def __init__(self, config: BridgeConfig, drives: Mapping[str, WinchRecord], *,
+                 report: Report, fault: Fault, clock: Callable[[], float] = time.monotonic):
+        self.config = config
+        self._drives = drives
+        self._report = report
+        self._fault = fault
+        self.clock = clock
+        self.reset()
+
+    def reset(self) -> None:
+        """A new session (start()): nothing accepted, nothing latched, nothing counted."""
+        self.accepting = False
+        self.latched_reason = ""
+        self.input_fault_reason = ""
+        self.input_fault_time = -math.inf   # commands must be newer than this
+        self.following = False
+        self.limited_commands = 0           # commands clamped into the window or rate-limited
+        self.implausible_samples = 0        # samples refused as faster than max_speed
+        self.dropped_samples = 0            # second samples of a signal in one SYNC interval
+
+    # ---------------------------------------------------------------- acceptance
+    def start_accepting(self) -> None:
+        """Bring-up done: commands are accepted unless a fault latched meanwhile."""
+        self.accepting = not self.latched_reason
+
+    def refuse(self) -> None:
+        """Commands refused (halt, shutdown, a recovery in progress)."""
+        self.accepting = False
+
+    def clear_latch(self) -> None:
+        """A recovery starts: the latched fault is cleared, commands stay refused."""
+        self.accepting = False
+        self.latched_reason = ""
+
+    def resume(self) -> None:
+        """Recovered: commands accepted again, followed once every winch has one newer than
+        now."""
+        self.accepting = True
+        self.input_fault_time = self.clock()
+        self.input_fault_reason = ""
+
+    def stop(self) -> None:
+        self.accepting = False
+        self.following = False
+
+    # ---------------------------------------------------------------- commands
+    def accept_commands(self, shaft_angles: Mapping[str, object], running: bool) -> bool:
+        """Take commanded shaft angles theta_c (rad) of some winches; True when they are
+        followed (``running``: the bridge is RUNNING). An unknown winch raises CommandError;
+        a non-finite angle, or one outside the 32-bit target range, raises CommandError after
+        an input fault (every winch to safe pretension); then no angle is taken."""
+        now = self.clock()
+        for name in shaft_angles:
+            if name not in self._drives:
+                raise CommandError(name, f"no such winch on this bus (has {list(self._drives)})")
+        values: dict[str, float] = {}
+        for name, angle in shaft_angles.items():
+            problem = ""
+            try:
+                value = float(angle)
+            except (TypeError, ValueError):
+                value, problem = math.nan, f"not a number: {angle!r}"
+            if not problem and not math.isfinite(value):
+                problem = f"not finite: {value}"
+            if not problem:
+                counts = self._drives[name].config.counts_from_shaft_angle(value)
+                if not INT32_MIN <= counts <= INT32_MAX:
+                    problem = f"{value} rad is outside the 32-bit target position range"
+            if problem:
+                self.input_fault(f"rejected command for {name}: {problem}")
+                raise CommandError(name, problem)
+            values[name] = value
+        for name, value in values.items():
+            drive = self._drives[name]
+            drive.command_angle = value
+            drive.command_time = now
+        return self.following_possible(running, now)
+
+    def following_possible(self, running: bool, now: float | None = None) -> bool:
+        """Whether every winch may follow its command at ``now`` (default: the clock)."""
+        if not running or not self.accepting or self.latched_reason:
+            return False
+        now = self.clock() if now is None else now
+        for drive in self._drives.values():
+            if (drive.command_time is None or drive.command_time <= self.input_fault_time
+                    or now - drive.command_time > self.config.command_timeout
+                    or not drive.enabled):
+                return False
+        return True
+
+    def update(self, running: bool) -> bool:
+        """Whether every winch follows its command this cycle (else: safe pretension). A
+        winch whose command went stale while following is an input fault."""
+        now = self.clock()
+        running = running and self.accepting and not self.latched_reason
+        following = running and self.following_possible(True, now)
+        if running and self.following and not following and not self.input_fault_reason:
+            stale = [drive.name for drive in self._drives.values()
+                     if drive.command_time is None
+                     or now - drive.command_time > self.config.command_timeout]
+            self.input_fault(f"stale command for {', '.join(stale)}: none for more than "
+                             f"{self.config.command_timeout} s")
+        if following and not self.following:
+            self.input_fault_reason = ""
+            self._report(DiagnosticLevel.OK, None, "following commands on every winch")
+        self.following = following
+        for drive in self._drives.values():
+            drive.holding_safe = not following
+        return following
+
+    def reason(self, phase: str, running: bool) -> str:
+        """Why safe pretension is held ("" while following); ``phase`` names the bridge's."""
+        if self.following:
+            return ""
+        if self.latched_reason:
+            return self.latched_reason
+        if self.input_fault_reason:
+            return self.input_fault_reason
+        if not running:
+            return f"bridge {phase}"
+        return "waiting for a fresh command of every winch"
+
+    # ---------------------------------------------------------------- safe pretension
+    def stop_following(self) -> None:
+        """Safe pretension from the next cycle on (the cycle recomputes it every period)."""
+        self.following = False
+        for drive in self._drives.values():
+            drive.holding_safe = True
+
+    def latch(self, reason: str) -> None:
+        """A fault: safe pretension on every winch, commands refused until recovery; the
+        first reason is kept and reported with the safe angle of every winch."""
+        self.accepting = False
+        self.stop_following()
+        if self.latched_reason:
+            return
+        self.latched_reason = reason
+        targets = []
+        for drive in self._drives.values():
+            drum = drive.drum_reference
+            if math.isfinite(drum):
+                targets.append(f"{drive.name} -> {drive.config.safe_shaft_angle(drum):.4f} rad")
+        self._report(DiagnosticLevel.WARN, None,
+                     f"safe pretension on every winch ({reason}); commands refused until "
+                     f"recover(); {', '.join(targets)}")
+
+    def input_fault(self, reason: str) -> None:
+        """Bad or stale input: safe pretension until every winch has a newer, fresh command."""
+        self.input_fault_reason = reason
+        self.input_fault_time = self.clock()
+        self.stop_following()
+        self._report(DiagnosticLevel.ERROR if "rejected" in reason else DiagnosticLevel.WARN,
+                     None, f"{reason}; safe pretension on every winch until fresh commands")
+
+    # ---------------------------------------------------------------- targets
+    def update_targets(self, following: bool) -> None:
+        """This cycle's target of every winch (:meth:`update_target`)."""
+        for drive in self._drives.values():
+            self.update_target(drive, following)
+
+    def update_target(self, drive: WinchRecord, following: bool) -> None:
+        """This cycle's target of one drive, bounded whatever the feedback says: the desired
+        target is clamped into the force window at the last plausible drum angle (J-3 eq.
+        (5), static term), and the target moves towards it from the last target sent by at
+        most one rate-limited step."""
+        last = drive.target_counts
+        if last is None:
+            return   # nothing is sent before position and drum were read (start_from)
+        config = drive.config
+        period = self.config.sync_period
+        drum = drive.drum_reference
+        window = config.target_window_counts(drum)
+        step = config.counts_step(config.max_speed, period)
+        if drive.cia402_state is not cia402.Cia402State.OPERATION_ENABLED:
+            # Resume from where the drive is (bumpless enable), as far as it plausibly is; a
+            # drive the bridge had enabled may still act on the target: keep it in the window.
+            desired = drive.shaft_reference
+            if drive.supervised:
+                desired = min(max(desired, window[0]), window[1])
+        elif following:
+            desired = config.counts_from_shaft_angle(drive.command_angle)
+            clamped = min(max(desired, window[0]), window[1])
+            if clamped != desired or abs(clamped - last) > step:
+                self.limited_commands += 1
+                self._report(DiagnosticLevel.WARN, drive.name,
+                             f"command of {drive.name} limited: its target moves at most "
+                             f"{config.max_speed:g} rad/s and stays in the force window "
+                             f"[{config.force_min:g}, {config.force_max:g}] N at the drum angle")
+            desired = clamped
+        else:
+            desired = min(max(config.counts_from_shaft_angle(config.safe_shaft_angle(drum)),
+                              window[0]), window[1])
+            step = config.counts_step(self.config.safe_ramp_speed, period)
+        desired = min(max(desired, INT32_MIN), INT32_MAX)   # 0x607A is an INTEGER32
+        drive.target_counts = last + min(step, max(-step, desired - last))
+
+    # ---------------------------------------------------------------- feedback
+    def start_from(self, drive: WinchRecord, position_counts: int, drum_angle: float,
+                   sync_index: int) -> None:
+        """Bring-up read the drive's position and drum angle (by SDO): the first target is
+        the position (enabling does not jump), and both are the first plausible references
+        every later sample is judged against."""
+        now = self.clock()
+        drive.target_counts = int(position_counts)
+        drive.shaft_reference = int(position_counts)
+        drive.shaft_reference_time = drive.drum_reference_time = now
+        drive.shaft_reference_sync = drive.drum_reference_sync = sync_index
+        drive.drum_reference = float(drum_angle)
+
+    def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
+                       shaft_counts: int | None = None, drum_angle: float | None = None,
+                       source: str = "", latching: bool = True) -> bool:
+        """Judge one sample of a drive's shaft position (counts) and / or drum angle (rad),
+        received at ``received`` (clock time) in SYNC interval ``sync_index``, from ``source``
+        (named in the fault). None may have moved further than max_speed allows since the
+        last plausible ones (at least one SYNC period, at most the feedback timeout). All
+        plausible: they become the references (True). Else the references stay, the sample is
+        refused, reported and (``latching``: the bridge is up) latched as a fault of the
+        winch. A second sample of a signal in one SYNC interval that moved is dropped (counted
+        in ``dropped_samples``). Before :meth:`start_from` nothing is judged or taken."""
+        if drive.shaft_reference is None:
+            return False
+        config = drive.config
+        # (signal, value, reference, reference time, resolution, rad per unit, unit -> rad,
+        #  SYNC interval of the reference)
+        samples = []
+        if shaft_counts is not None:
+            samples.append((SHAFT, shaft_counts, drive.shaft_reference,
+                            drive.shaft_reference_time, 2, abs(config.position_scale),
+                            config.shaft_angle_from_counts, drive.shaft_reference_sync))
+        if drum_angle is not None:
+            samples.append((DRUM, drum_angle, drive.drum_reference, drive.drum_reference_time,
+                            2.0 * abs(config.drum_angle.scale), 1.0, float,
+                            drive.drum_reference_sync))
+        refused = {}
+        repeated = []
+        for signal, value, reference, since, resolution, scale, to_rad, reference_sync in samples:
+            elapsed = min(max(received - since, self.config.sync_period),
+                          self.config.feedback_timeout)
+            reach = config.max_speed * elapsed / scale + resolution
+            if not math.isfinite(value) or abs(value - reference) > reach:
+                refused[signal] = (f"{to_rad(value):.6g} rad, {abs(value - reference) * scale:.4g}"
+                                   f" rad from the last plausible {to_rad(reference):.6g} rad, "
+                                   f"more than {config.max_speed:g} rad/s allows in "
+                                   f"{elapsed * 1e3:.1f} ms")
+            elif reference_sync == sync_index and abs(value - reference) > resolution:
+                # A second sample of this signal within one SYNC interval that moved: a drive
+                # answers each SYNC once, so motion credit is given once per SYNC (a burst of
+                # plausible-looking frames cannot walk the reference faster than max_speed).
+                repeated.append(signal)
+        if not refused and repeated:
+            self.dropped_samples += 1
+            self._report(DiagnosticLevel.WARN, drive.name,
+                         f"{' and '.join(repeated)} of {drive.name} sampled twice in one SYNC "
+                         f"interval: the later sample dropped")
+            return False
+        if not refused:
+            for signal, value, *_rest in samples:
+                if signal == SHAFT:
+                    drive.shaft_reference, drive.shaft_reference_time = int(value), received
+                    drive.shaft_reference_sync = sync_index
+                else:
+                    drive.drum_reference, drive.drum_reference_time = float(value), received
+                    drive.drum_reference_sync = sync_index
+                drive.implausible.pop(signal, None)
+            return True
+        self.implausible_samples += 1
+        drive.implausible.update(refused)
+        for signal, why in refused.items():
+            self._report(DiagnosticLevel.WARN, drive.name,
+                         f"implausible {signal} of {drive.name} refused (faster than "
+                         f"{config.max_speed:g} rad/s)")
+            if latching:
+                self._fault(drive.name, f"implausible {signal}",
+                            f"feedback fault: implausible {signal} {why} ({source})")
+        return False

@@ -1,0 +1,330 @@
+"""SafePretensionPolicy of the CAN bridge on its own: a fake clock and plain winch records, no
+threads, no bus, no emulator. Safe pretension (J-3 eq. (7)), latching and recovery, input
+faults (bad and stale commands), the bounded targets (force window of J-3 eq. (5), rate limit)
+and the plausibility of the feedback."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import pytest
+
+from reathm_sim.cia402_emulator import WINCH_DRIVE_EDS
+from reathm_winch_driver.canopen_bridge import (
+    BridgeConfig,
+    Cia402State,
+    CommandError,
+    DiagnosticLevel,
+    WinchConfig,
+    bridge_config_from_params,
+)
+from reathm_winch_driver.canopen_bridge.policy import INT32_MAX, SafePretensionPolicy
+from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
+
+from test_canopen_bridge import rig_params
+
+SCALE = 1e-4               # rad per count of the shaft encoder
+DRUM_SCALE = 1e-3          # rad per count of the drum encoder
+SAFE, F_MIN, F_MAX = 10.0, 1.0, 50.0    # N
+STIFFNESS, OFFSET = 8.0, 0.05           # N/rad, rad
+MAX_SPEED, SAFE_RAMP = 20.0, 5.0        # rad/s
+PERIOD = 0.005             # s, SYNC period
+COMMAND_TIMEOUT, FEEDBACK_TIMEOUT = 0.1, 0.1   # s
+NAMES = ("winch_1", "winch_2")
+
+
+def make_config() -> BridgeConfig:
+    params = {"can.interface": "virtual", "can.channel": "policy", "can.winches": list(NAMES),
+              "can.sync_period": PERIOD, "can.command_timeout": COMMAND_TIMEOUT,
+              "can.feedback_timeout": FEEDBACK_TIMEOUT, "can.safe_ramp_speed": SAFE_RAMP,
+              "can.max_speed": MAX_SPEED,
+              **rig_params(cables=NAMES, safe_pretension=SAFE, force_min=F_MIN,
+                           force_max=F_MAX, spring_stiffness=STIFFNESS, spring_offset=OFFSET)}
+    for node_id, name in enumerate(NAMES, start=1):
+        params.update({f"can.{name}.node_id": node_id, f"can.{name}.eds": str(WINCH_DRIVE_EDS),
+                       f"can.{name}.position_scale": SCALE,
+                       f"can.{name}.drum_angle.index": 0x2100,
+                       f"can.{name}.drum_angle.scale": DRUM_SCALE,
+                       f"can.{name}.force.index": 0x2110, f"can.{name}.force.scale": 0.001})
+    return bridge_config_from_params(params)
+
+
+CONFIG = make_config()
+
+
+@dataclass
+class Record:
+    """A winch as the policy sees it (the bridge's WinchDrive has the same fields)."""
+
+    name: str
+    config: WinchConfig
+    command_angle: float = math.nan
+    command_time: float | None = None
+    enabled: bool = True
+    supervised: bool = True
+    holding_safe: bool = True
+    target_counts: int | None = None
+    shaft_reference: int | None = None
+    shaft_reference_time: float = -math.inf
+    shaft_reference_sync: int = -1
+    drum_reference: float = math.nan
+    drum_reference_time: float = -math.inf
+    drum_reference_sync: int = -1
+    implausible: dict[str, str] = field(default_factory=dict)
+    cia402_state: Cia402State = Cia402State.OPERATION_ENABLED
+
+
+class Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class Harness:
+    """The policy over two winch records at fixed drums, with what it reported and latched."""
+
+    def __init__(self, drums=(0.1, -0.2)):
+        self.clock = Clock()
+        self.drives = {name: Record(name, CONFIG.winch(name)) for name in NAMES}
+        self.events: list[tuple[DiagnosticLevel, str | None, str]] = []
+        self.faults: list[tuple[str, str, str]] = []
+        self.policy = SafePretensionPolicy(
+            CONFIG, self.drives, clock=self.clock,
+            report=lambda level, winch, message: self.events.append((level, winch, message)),
+            fault=self.fault)
+        self.sync = 0
+        for drive, drum in zip(self.drives.values(), drums):
+            # the shaft where the spring is relaxed: f = 0, below f_min (a slack cable)
+            counts = drive.config.counts_from_shaft_angle(drum + OFFSET)
+            self.policy.start_from(drive, counts, drum, self.sync)
+        self.policy.start_accepting()
+
+    def fault(self, winch: str, kind: str, message: str) -> None:
+        self.faults.append((winch, kind, message))
+        self.policy.latch(f"{winch}: {message}")
+
+    def cycle(self, running: bool = True) -> bool:
+        """One SYNC period: the decision and every target, then the clock moves on."""
+        following = self.policy.update(running)
+        self.policy.update_targets(following)
+        self.clock.now += PERIOD
+        self.sync += 1
+        return following
+
+    def target(self, name: str) -> float:
+        return self.drives[name].config.shaft_angle_from_counts(self.drives[name].target_counts)
+
+    def force(self, name: str) -> float:
+        """The spring force the target asks for at the drum angle (J-3 eq. (5), static)."""
+        drive = self.drives[name]
+        return spring_force(self.target(name), drive.drum_reference, STIFFNESS, OFFSET)
+
+    def said(self, level: DiagnosticLevel, *words: str) -> bool:
+        return any(event[0] == level and all(word in event[2] for word in words)
+                   for event in self.events)
+
+
+def safe_angle(drum: float) -> float:
+    return drum + SAFE / STIFFNESS + OFFSET
+
+
+def test_the_bridge_and_the_supervisor_share_the_eq7_helper():
+    assert shaft_angle_for_force(SAFE, 0.3, STIFFNESS, OFFSET) == 0.3 + SAFE / STIFFNESS + OFFSET
+    assert CONFIG.winch("winch_1").safe_shaft_angle(0.3) == shaft_angle_for_force(
+        SAFE, 0.3, STIFFNESS, OFFSET)
+    assert spring_force(shaft_angle_for_force(7.0, -0.4, STIFFNESS, OFFSET), -0.4, STIFFNESS,
+                        OFFSET) == pytest.approx(7.0, abs=1e-12)
+
+
+def test_without_commands_every_winch_ramps_to_safe_pretension_at_the_safe_ramp():
+    rig = Harness()
+    step = SAFE_RAMP * PERIOD
+    previous = {name: rig.target(name) for name in NAMES}
+    for _ in range(400):
+        assert not rig.cycle()
+        for name in NAMES:
+            assert abs(rig.target(name) - previous[name]) <= step + SCALE
+            # starts slack (below f_min) and only moves towards the window
+            assert rig.force(name) <= F_MAX
+            previous[name] = rig.target(name)
+    for name, drive in rig.drives.items():
+        assert drive.holding_safe
+        assert rig.target(name) == pytest.approx(safe_angle(drive.drum_reference), abs=SCALE)
+    assert rig.policy.reason("running", True) == "waiting for a fresh command of every winch"
+
+
+def test_commands_are_followed_once_every_winch_has_one():
+    rig = Harness()
+    for _ in range(400):
+        rig.cycle()
+    assert not rig.policy.accept_commands({"winch_1": safe_angle(0.1) + 0.2}, running=True)
+    assert not rig.cycle()            # winch_2 has no command yet
+    commands = {"winch_1": safe_angle(0.1) + 0.2, "winch_2": safe_angle(-0.2) - 0.3}
+    for _ in range(40):
+        assert rig.policy.accept_commands(commands, running=True)
+        assert rig.cycle()
+    assert rig.said(DiagnosticLevel.OK, "following commands on every winch")
+    for name, angle in commands.items():
+        assert rig.target(name) == pytest.approx(angle, abs=SCALE)
+        assert not rig.drives[name].holding_safe
+    assert rig.policy.reason("running", True) == ""
+    # Not running (halted, starting): never followed, whatever the commands.
+    assert not rig.policy.accept_commands(commands, running=False)
+    assert not rig.cycle(running=False)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, "x", INT32_MAX * SCALE * 2])
+def test_a_bad_command_is_refused_and_sends_every_winch_to_safe_pretension(bad):
+    rig = Harness()
+    good = {"winch_1": safe_angle(0.1), "winch_2": safe_angle(-0.2)}
+    for _ in range(400):
+        rig.policy.accept_commands(good, running=True)
+        rig.cycle()
+    assert rig.policy.following
+    kept = rig.drives["winch_1"].command_angle
+    with pytest.raises(CommandError):
+        rig.policy.accept_commands({"winch_2": good["winch_2"], "winch_1": bad}, running=True)
+    assert rig.drives["winch_1"].command_angle == kept    # nothing of that call was taken
+    assert not rig.policy.following and all(d.holding_safe for d in rig.drives.values())
+    assert "rejected command for winch_1" in rig.policy.reason("running", True)
+    assert rig.said(DiagnosticLevel.ERROR, "rejected command for winch_1")
+    assert not rig.cycle()
+    # Not latched: fresh commands of every winch, newer than the bad one, are followed.
+    rig.clock.now += PERIOD
+    assert rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+
+
+def test_an_unknown_winch_is_refused_without_a_fault():
+    rig = Harness()
+    with pytest.raises(CommandError, match="no such winch"):
+        rig.policy.accept_commands({"winch_9": 1.0}, running=True)
+    assert rig.policy.input_fault_reason == ""
+
+
+def test_a_stale_command_is_an_input_fault_and_fresh_commands_end_it():
+    rig = Harness()
+    good = {"winch_1": safe_angle(0.1), "winch_2": safe_angle(-0.2)}
+    rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+    # winch_2 goes silent: followed until its command is older than the timeout, not after
+    cycles = 0
+    while rig.policy.following:
+        rig.policy.accept_commands({"winch_1": good["winch_1"]}, running=True)
+        rig.cycle()
+        cycles += 1
+        assert cycles < 100
+    assert cycles == pytest.approx(COMMAND_TIMEOUT / PERIOD, abs=2)
+    assert "stale command for winch_2" in rig.policy.reason("running", True)
+    assert rig.said(DiagnosticLevel.WARN, "stale command for winch_2")
+    rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+    assert rig.policy.reason("running", True) == ""
+
+
+def test_a_latched_fault_holds_safe_pretension_until_recovery_and_fresh_commands():
+    rig = Harness()
+    good = {"winch_1": safe_angle(0.1) + 1.0, "winch_2": safe_angle(-0.2) + 1.0}
+    for _ in range(400):
+        rig.policy.accept_commands(good, running=True)
+        rig.cycle()
+    rig.fault("winch_2", "cia402", "drive in FAULT")
+    assert not rig.policy.accepting
+    assert rig.said(DiagnosticLevel.WARN, "safe pretension on every winch", "winch_2: drive in "
+                    "FAULT", "recover()", "winch_1 -> ")
+    # The first reason stays; commands are refused, every winch ramps to safe pretension.
+    rig.policy.latch("bus error: later")
+    assert rig.policy.latched_reason == "winch_2: drive in FAULT"
+    for _ in range(400):
+        assert not rig.policy.accept_commands(good, running=True)
+        assert not rig.cycle()
+    for name, drive in rig.drives.items():
+        assert rig.target(name) == pytest.approx(safe_angle(drive.drum_reference), abs=SCALE)
+    # Recovery: the latch cleared, then safe pretension until commands newer than recovery.
+    rig.policy.clear_latch()
+    assert not rig.cycle()
+    rig.policy.resume()
+    assert not rig.cycle()            # the last commands are older than the recovery
+    rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+
+
+def test_a_command_outside_the_force_window_is_clamped_and_rate_limited():
+    rig = Harness()
+    far = {"winch_1": 1e3, "winch_2": -1e3}     # asks for far beyond f_max / below f_min
+    step = MAX_SPEED * PERIOD
+    for _ in range(2000):
+        before = {name: rig.target(name) for name in NAMES}
+        rig.policy.accept_commands(far, running=True)
+        rig.cycle()
+        for name in NAMES:
+            assert abs(rig.target(name) - before[name]) <= step + SCALE
+    assert rig.force("winch_1") == pytest.approx(F_MAX, abs=STIFFNESS * SCALE)
+    assert rig.force("winch_2") == pytest.approx(F_MIN, abs=STIFFNESS * SCALE)
+    assert F_MIN - 1e-9 <= rig.force("winch_2") and rig.force("winch_1") <= F_MAX + 1e-9
+    assert rig.policy.limited_commands > 0
+    assert rig.said(DiagnosticLevel.WARN, "command of winch_1 limited")
+
+
+def test_a_drive_not_enabled_is_sent_its_position_inside_the_window():
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    drive.cia402_state = Cia402State.FAULT
+    # the drive plausibly sits far above the window: the target goes to the window's top
+    drive.shaft_reference = drive.config.counts_from_shaft_angle(safe_angle(0.1) + 100.0)
+    for _ in range(3000):
+        rig.cycle()
+    assert rig.force("winch_1") == pytest.approx(F_MAX, abs=STIFFNESS * SCALE)
+    # while the bridge brings it up (not supervised) the target follows it: bumpless
+    drive.supervised = False
+    drive.shaft_reference = drive.target_counts + 10
+    rig.cycle()
+    assert drive.target_counts == drive.shaft_reference
+
+
+def test_implausible_feedback_is_refused_and_latched():
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft, drum = drive.shaft_reference, drive.drum_reference
+    rig.clock.now += PERIOD
+    rig.sync += 1
+    reach = MAX_SPEED * PERIOD       # rad in one SYNC period
+    near = shaft + int(0.5 * reach / SCALE)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=near,
+                                     drum_angle=drum + 0.5 * reach, source="node 1")
+    assert (drive.shaft_reference, drive.drum_reference) == (near, drum + 0.5 * reach)
+    # a second sample within the same SYNC interval that moved: dropped, not latched
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=near + 50, source="node 1")
+    assert rig.policy.dropped_samples == 1 and drive.shaft_reference == near
+    assert not rig.faults
+    # a drum jump faster than max_speed: refused, reference kept, latched naming the source
+    rig.clock.now += PERIOD
+    rig.sync += 1
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drum + 10.0, source="node 1")
+    assert drive.drum_reference == drum + 0.5 * reach
+    assert "drum angle" in drive.implausible
+    assert rig.policy.implausible_samples == 1
+    assert rig.faults and rig.faults[0][:2] == ("winch_1", "implausible drum angle")
+    assert "(node 1)" in rig.faults[0][2]
+    assert rig.policy.latched_reason.startswith("winch_1: feedback fault: implausible drum")
+    # a plausible sample again clears the mark (the latch stays until recovery)
+    rig.clock.now += PERIOD
+    rig.sync += 1
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, drum_angle=drum)
+    assert not drive.implausible and rig.policy.latched_reason
+
+
+def test_feedback_refused_while_down_is_not_latched_and_nothing_is_judged_before_bring_up():
+    rig = Harness()
+    drive = rig.drives["winch_2"]
+    rig.clock.now += PERIOD
+    assert not rig.policy.check_feedback(drive, rig.clock.now, 1, shaft_counts=10 ** 8,
+                                         latching=False)
+    assert not rig.faults and "shaft angle" in drive.implausible
+    fresh = Record("winch_1", CONFIG.winch("winch_1"))
+    assert not rig.policy.check_feedback(fresh, rig.clock.now, 1, shaft_counts=5)
+    assert fresh.shaft_reference is None and rig.policy.implausible_samples == 1

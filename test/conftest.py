@@ -3,6 +3,7 @@ and the DDS tier (``ros`` marker) runs where ROS 2 is set up and is skipped, wit
 where the set-up is ROS-free (tools/ros_setup.py)."""
 from __future__ import annotations
 
+import ast
 import contextlib
 import fcntl
 import functools
@@ -137,3 +138,17 @@ def write_parameter_file(path: Path, parameters: dict, section: str = "/**") -> 
     path.write_text(yaml.dump({section: {"ros__parameters": parameters}}, Dumper=Dumper,
                               sort_keys=False))
     return path
+
+
+def absolute_imports(tree: ast.AST) -> list[tuple[int, str]]:
+    """(line, top-level module) of every absolute import in a parsed Python file."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        else:
+            continue
+        found.extend((node.lineno, name.split(".")[0]) for name in names)
+    return found

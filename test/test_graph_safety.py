@@ -290,6 +290,11 @@ def test_parameters_are_described_and_a_change_that_cannot_take_effect_is_refuse
         assert answers[0].successful, answers[0].reason
         assert not answers[1].successful and "read-only" in answers[1].reason
         assert not answers[2].successful
+        # A run-time switch the files leave at its default is there to be set.
+        adaptive = call(change, SetParameters.Request(parameters=[
+            parameter("winch_controller.prediction.adaptive",
+                      type=ParameterType.PARAMETER_BOOL, bool_value=True)])).results[0]
+        assert adaptive.successful, adaptive.reason
     finally:
         graph.close()
         stop(process)

@@ -10,7 +10,7 @@ import sys
 import pytest
 import yaml
 
-from reathm_common.known_keys import CONFIG_SECTIONS, check_known_keys, closest_key, load_known
+from reathm_common.known_keys import CONFIG_SECTIONS, check_known_keys, closest_key
 from reathm_common.params import (
     KeyRecorder, ParameterError, get_choice, get_float, get_int, load_parameter_files,
 )
@@ -23,6 +23,14 @@ RIG = REPO / "config/rigs/barge_configuration_2.yaml"
 EXPERIMENT = REPO / "config/experiments/barge_surge_decay.yaml"
 ONE_DOF_RIG = REPO / "config/rigs/one_dof_rig.yaml"
 TEST_09 = REPO / "config/scenarios/test_09_controller_comparison.yaml"
+
+
+def load_known(params, owned, loader):
+    """Run ``loader`` on a recorder of ``params``, then the unknown-key check (as the nodes do)."""
+    recorder = KeyRecorder(params)
+    result = loader(recorder)
+    check_known_keys(params, recorder.asked, owned)
+    return result, recorder
 
 
 def test_the_recorder_knows_every_key_asked_present_or_not_and_its_spec():

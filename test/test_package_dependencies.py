@@ -24,7 +24,7 @@ import sys
 import pytest
 from catkin_pkg.package import parse_package
 
-from conftest import REPO
+from conftest import REPO, absolute_imports
 
 #: Third-party Python modules -> rosdep keys.
 ROSDEP_KEYS = {
@@ -76,15 +76,8 @@ def imported_modules(package: str) -> dict[str, set[str]]:
         relative = path.relative_to(root)
         if relative.parts[0] in ("build", "install") or relative == relative.parent / "setup.py":
             continue
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            else:
-                continue
-            for name in names:
-                modules.setdefault(name.split(".")[0], set()).add(relative.as_posix())
+        for _, module in absolute_imports(ast.parse(path.read_text(), str(path))):
+            modules.setdefault(module, set()).add(relative.as_posix())
     return modules
 
 

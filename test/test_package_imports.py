@@ -11,11 +11,10 @@ reathm_msgs (interfaces only) is below every Python package.
 from __future__ import annotations
 
 import ast
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import REPO, absolute_imports
 
 #: Layer of every package: a package may import its own and those of lower layers only.
 LAYERS = {
@@ -31,17 +30,8 @@ LAYERS = {
 
 def imported_packages(tree: ast.AST) -> list[tuple[int, str]]:
     """(line, top-level name) of every absolute import of a reathm_* module in the tree."""
-    found = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names = [node.module]
-        else:
-            continue
-        found.extend((node.lineno, name.split(".")[0]) for name in names
-                     if name.startswith("reathm_"))
-    return found
+    return [(line, module) for line, module in absolute_imports(tree)
+            if module.startswith("reathm_")]
 
 
 def upward_imports(package: str, tree: ast.AST) -> list[str]:

@@ -228,6 +228,7 @@ def test_a_far_position_feedforward_is_kept_within_max_drum_speed_of_the_drum(mo
 def test_a_non_finite_term_from_a_law_holds_the_safe_pretension(monkeypatch, terms):
     output = _warm(_with_law(monkeypatch, **terms))
     assert REASON_LAW_NOT_FINITE in output.reasons
+    assert output.safe_mode   # reported as the safe pretension it is (WinchCommand.safe_mode)
     assert output.shaft_angle_command == pytest.approx(DRUM + F_SAFE / STIFFNESS + OFFSET)
     assert output.commanded_force == pytest.approx(F_SAFE)
     assert output.position_feedforward == DRUM

@@ -35,6 +35,7 @@ from reathm_common.params import (
     get_float_per_item,
     get_int,
     get_positive_float,
+    note_known,
 )
 from reathm_common.rig import Rig, rig_from_params
 
@@ -86,9 +87,8 @@ def allocator_from_params(params: Mapping[str, Any], rig: Rig | None = None) -> 
 
     slack_weights = None
     slack_options: dict[str, float] = {}
-    # Known keys even while disabled (kept in a file for when it is enabled).
-    for key in ("weights", "quadratic", "linear", "smoothing"):
-        _ = f"allocation.slack.{key}" in params
+    note_known(params, [f"allocation.slack.{key}"
+                        for key in ("weights", "quadratic", "linear", "smoothing")])
     if get_bool(params, "allocation.slack.enabled", False):
         slack_weights = np.array(get_float_per_item(params, "allocation.slack.weights", dof_count,
                                                     positive=True))

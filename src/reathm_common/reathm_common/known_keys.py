@@ -1,10 +1,11 @@
 """Unknown parameter keys: a misspelt key fails at start-up, naming it and the closest known key.
 
 Every loader (``*_from_params``) reads its keys through :mod:`reathm_common.params`, asking
-for each optional key whether it is there. Run on a :class:`KeyRecorder`, a loader therefore
-leaves behind the set of keys it knows (present or not) and, for the keys read through a typed
-getter, their :class:`ParameterSpec` (type, range, default): the schema its validation
-implements. :func:`load_known` runs a loader that way and then checks what was given:
+for each optional key whether it is there. Run on a
+:class:`~reathm_common.params.KeyRecorder`, a loader therefore leaves behind the set of keys it
+knows (present or not) and, for the keys read through a typed getter, their
+:class:`~reathm_common.params.ParameterSpec` (type, range, default): the schema its validation
+implements. :func:`check_known_keys` then checks what was given against what was asked:
 
 * a key of a section the caller owns (``owned``, e.g. ``("rig", "allocation")`` for the
   force_allocation node) that the loader did not ask for is unknown: a misspelling of an
@@ -17,19 +18,19 @@ implements. :func:`load_known` runs a loader that way and then checks what was g
 
 The error is a :class:`~reathm_common.params.ParameterError` naming the key, with the
 closest known key (difflib ratio >= 0.6) when there is one, so a node stops with exit code 2
-(``reathm_common.ros.run_node``) and a CLI with exit 2, as for any other bad value.
+(``reathm_common.ros.run_node``) and a CLI with exit 2, as for any other bad value. The nodes
+call it through ``reathm_common.ros.check_node_parameters``; reathm-cosim and the in-process
+loop (``reathm_sim.hybrid_loop``) directly, before they run.
 """
 from __future__ import annotations
 
 import difflib
-from collections.abc import Callable, Iterable, Mapping
-from typing import Any, TypeVar
+from collections.abc import Iterable, Mapping
+from typing import Any
 
-from reathm_common.params import KeyRecorder, ParameterError
+from reathm_common.params import ParameterError
 
-__all__ = ["CONFIG_SECTIONS", "section_of", "check_known_keys", "load_known", "closest_key"]
-
-T = TypeVar("T")
+__all__ = ["CONFIG_SECTIONS", "section_of", "check_known_keys", "closest_key"]
 
 #: Every top-level section of the parameter files, and who reads it.
 CONFIG_SECTIONS: Mapping[str, str] = {
@@ -94,16 +95,3 @@ def check_known_keys(params: Mapping[str, Any], known: Iterable[str],
             raise _unknown(key, candidates)
         if section in owned:
             raise _unknown(key, known)
-
-
-def load_known(params: Mapping[str, Any], owned: Iterable[str],
-               load: Callable[[Mapping[str, Any]], T]) -> tuple[T, KeyRecorder]:
-    """Run ``load`` on a :class:`KeyRecorder` of ``params``, then :func:`check_known_keys`.
-
-    Returns what ``load`` returned and the recorder (its ``asked`` keys and ``specs``, e.g.
-    for a node's parameter descriptors). A bad value raises from ``load`` first; an unknown
-    key raises after a successful load."""
-    recorder = KeyRecorder(params)
-    result = load(recorder)
-    check_known_keys(params, recorder.asked, owned)
-    return result, recorder

@@ -20,6 +20,7 @@ __all__ = [
     "ParameterError",
     "ParameterSpec",
     "KeyRecorder",
+    "note_known",
     "load_parameter_file",
     "load_parameter_files",
     "flatten",
@@ -266,6 +267,14 @@ class KeyRecorder(Mapping[str, Any]):
 
     def __len__(self) -> int:
         return len(self._params)
+
+
+def note_known(params: Mapping[str, Any], keys: Sequence[str]) -> None:
+    """Ask for ``keys`` without reading them: the optional keys of a feature that is disabled,
+    kept in a file for when it is enabled, count as known to the unknown-key check
+    (:mod:`reathm_common.known_keys`) although nothing reads them now."""
+    for key in keys:
+        _ = key in params
 
 
 def _note(params: Mapping[str, Any], key: str, kind: str, default: Any, **details: Any) -> None:

@@ -32,8 +32,9 @@ from reathm_common.rotations import euler_from_quaternion, quaternion_from_euler
 __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
     "node_parameters", "recorded_parameters", "check_node_parameters",
-    "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp", "now_seconds",
-    "Diagnostics", "run_node", "become_realtime", "REALTIME_PRIORITY_VARIABLE", "quaternion_from_euler", "euler_from_quaternion",
+    "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp",
+    "now_seconds", "Diagnostics", "run_node", "become_realtime", "REALTIME_PRIORITY_VARIABLE",
+    "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
 

@@ -52,6 +52,7 @@ from types import MappingProxyType
 from typing import Any
 
 from reathm_common.params import (
+    note_known,
     ParameterError,
     get_bool,
     get_choice,
@@ -96,8 +97,8 @@ def _linear_mooring(params: Mapping[str, Any]) -> SubstructureFactory:
             raise ParameterError(f"{key}[{index}]", f"must be >= 0, got {value}")
     mooring = LinearMooring(tuple(stiffness))
     excitation = None
-    # Known keys even while disabled (kept in a file for when it is enabled).
-    _ask(params, "numerical.excitation.", ("frequency", "amplitude", "phase"))
+    note_known(params, [f"numerical.excitation.{name}"
+                        for name in ("frequency", "amplitude", "phase")])
     if get_bool(params, "numerical.excitation.enabled", False):
         excitation = HarmonicExcitation(
             frequency=_frequency(params, "numerical.excitation.frequency"),
@@ -132,13 +133,6 @@ def substructure_stepper_from_params(params: Mapping[str, Any]) -> SubstructureS
     """The model of the ``numerical.*`` keys driven by the pose stream (velocity by finite
     difference): what the ``numerical_substructure`` node and the in-process loop run."""
     return SubstructureStepper(substructure_from_params(params))
-
-
-def _ask(params: Mapping[str, Any], prefix: str, names: tuple[str, ...]) -> None:
-    """Ask for the optional keys ``prefix + name`` without reading them, so that the
-    unknown-key check (reathm_common.known_keys) counts them as known."""
-    for name in names:
-        _ = prefix + name in params
 
 
 def _frequency(params: Mapping[str, Any], key: str) -> float:

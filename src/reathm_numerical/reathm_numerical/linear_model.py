@@ -79,9 +79,8 @@ class LinearMooringModel:
         if time < self._time:
             raise ValueError(f"time {time!r} s is before the model's time {self._time!r} s "
                              f"(only restore() goes back)")
-        eta = validate_pose(pose)
         validate_velocity(velocity)
-        wrench = self.mooring.load(eta)
+        wrench = self.mooring.load(pose)   # checks the pose
         if self.excitation is not None:
             wrench += self.excitation.load(time)
         self._time = time

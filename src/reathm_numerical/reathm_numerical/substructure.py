@@ -150,7 +150,7 @@ class SubstructureStepper:
     def push(self, time: float, pose: Sequence[float] | np.ndarray) -> np.ndarray:
         """w_I for the pose sample acquired at ``time`` (s), shape (6,)."""
         time = validate_time(time)
-        eta = validate_pose(pose)
+        eta = validate_pose(pose).copy()   # kept: the caller may reuse its buffer
         if self._last_time is None:
             velocity = np.zeros(6)
             self.model.start(time, eta, velocity)

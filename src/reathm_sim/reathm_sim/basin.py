@@ -28,8 +28,8 @@ twin at rest), and each step takes a checkpoint at t_k, evaluates stages 2-4 as 
 from it (restore, step to the stage time with the stage pose and d eta / dt) and then
 commits one step to t_k + h with the new state, whose load is stage 1 of the next step. For a
 model whose load depends only on the time and the pose (C-2 eq. (1) with eq. (13)) this is
-RK4 with the load evaluated at every stage; a stateful model is stepped five times per 1 ms
-step (once per stage plus the commit), each from the state at t_k.
+RK4 with the load evaluated at every stage; a stateful model is stepped four times per 1 ms
+step (stages 2-4 plus the commit), each from the state at t_k.
 
 Start: both platforms are held at ``initial_pose`` at rest and each drive holds the shaft angle
 that gives ``initial_pretension`` there. :meth:`release` frees both at the same instant.
@@ -74,6 +74,7 @@ ModelClock = Callable[[float], float]
 MAX_STEP = 0.001
 
 _PLANAR = (0, 1, 5)
+_PLANAR_INDEX = np.array(_PLANAR)
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,7 @@ class BasinSimulation:
         self.config = config
         self.rig = rig
         self._ideal_model = ideal_model
+        self._twin_model_name = f"the twin's model {type(ideal_model).__name__}"
         self._model_clock = model_clock if model_clock is not None else float
         self._twin_wrench = np.zeros(3)     # planar load on the twin at its present state
         self._step = float(config.step)
@@ -281,8 +283,7 @@ class BasinSimulation:
     def _twin_model_step(self, model_time: float, state: np.ndarray) -> np.ndarray:
         """The twin's model stepped to ``model_time`` at a planar state: [Fx, Fy, Mz]."""
         wrench = self._ideal_model.step(model_time, _pose6(state), _pose_rate6(state))
-        return check_wrench(wrench, f"the twin's model {type(self._ideal_model).__name__}"
-                            )[list(_PLANAR)]
+        return check_wrench(wrench, self._twin_model_name)[_PLANAR_INDEX]
 
     def _advance_twin(self, time: float, new_time: float) -> None:
         """One RK4 step of the twin from ``time`` to ``new_time`` (module docstring: stages 2-4
@@ -300,7 +301,8 @@ class BasinSimulation:
             stage += 1
             if stage == 1:                  # the state at `time`: its load is committed
                 return self._twin_wrench
-            model.restore(saved)
+            if stage > 2:                   # stage 2 starts from the checkpoint as it is
+                model.restore(saved)
             return self._twin_model_step(self._model_clock(stage_time), np.concatenate((eta, nu)))
 
         self._twin_state = self._model.rk4_step(time, self._twin_state, self._step, stage_load)

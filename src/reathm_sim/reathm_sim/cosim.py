@@ -54,6 +54,7 @@ from reathm_common.params import (
     get_str,
     load_parameter_file,
     load_parameter_files,
+    note_known,
 )
 from reathm_common.rig import Rig, rig_from_params
 
@@ -69,7 +70,12 @@ from reathm_sim.scenarios import (
     check_target_force,
     scenario_from_params,
 )
-from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig, controller_config_from_params
+from reathm_winch_driver.config import (
+    CONTROLLER_NAMES,
+    WinchControllerConfig,
+    controller_config_from_params,
+    other_winch_keys,
+)
 from reathm_winch_driver.controllers import WinchForceController
 
 __all__ = ["RunLog", "load_scenario_parameters", "simulate_run", "analyse_run", "run_scenario",
@@ -466,7 +472,7 @@ def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = No
     key of the sections this tool reads (:data:`OWNED_SECTIONS`; the closest known key
     suggested, reathm_common.known_keys) raises ParameterError (exit 2)."""
     params = KeyRecorder(params)
-    _ = "cosim.rig_file" in params   # read by load_scenario_parameters: known
+    note_known(params, ["cosim.rig_file"])   # read by load_scenario_parameters
     scenario = scenario_from_params(params)
     rig = rig_from_params(params)
     rig_parameters = one_dof_rig_parameters_from_params(params)
@@ -481,9 +487,8 @@ def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = No
         _controller_config(params, winch, plan)
     max_error_limit = (get_float(params, "cosim.max_error_limit", minimum=0.0)
                        if "cosim.max_error_limit" in params else None)
-    others = [key for key in params for name in rig.cable_names
-              if name != winch and key.startswith(f"winch_controller.{name}.")]
-    check_known_keys(params, params.asked | set(others), OWNED_SECTIONS)
+    check_known_keys(params, params.asked | other_winch_keys(params, rig, winch),
+                     OWNED_SECTIONS)
     check_run_inputs(scenario, plans, rig, winch, config.control_period, settle_time)
     # Built once here so that a bad initial force fails before any run is simulated.
     OneDofRig(rig_parameters, rig, np.random.default_rng(0),

@@ -86,7 +86,7 @@ from reathm_common.params import (
     get_int,
     get_positive_float,
 )
-from reathm_common.rig import rig_from_params
+from reathm_common.rig import Rig, rig_from_params
 
 from reathm_winch_driver.control_laws import CONTROL_LAWS, control_law_names
 
@@ -113,6 +113,7 @@ __all__ = [
     "ParameterChangeResult",
     "runtime_parameter",
     "runtime_parameter_names",
+    "other_winch_keys",
     "apply_runtime_parameters",
 ]
 
@@ -493,6 +494,7 @@ class RuntimeParameter:
     check: Callable[[Mapping[str, Any], str], Any]   # (params, key) -> value, as at start-up
     apply: Callable[[WinchForceController, Any], None]
     description: str
+    initial: Callable[[WinchControllerConfig], Any]   # the value the start-up config took
 
 
 #: The settings a run-time change applies, by key below ``winch_controller.`` (given either as
@@ -502,19 +504,23 @@ RUNTIME_PARAMETERS: Mapping[str, RuntimeParameter] = MappingProxyType({
     "controller": RuntimeParameter(
         lambda params, key: get_choice(params, key, control_law_names()),
         lambda controller, value: controller.select(value),
-        "the control law (a name registered in control_laws.CONTROL_LAWS)"),
+        "the control law (a name registered in control_laws.CONTROL_LAWS)",
+        lambda config: config.controller),
     "prediction.adaptive": RuntimeParameter(
         get_bool,
         lambda controller, value: controller.set_adaptive_horizon(value),
-        "run or hold the adaptive prediction horizon of J-3 eq. (20)"),
+        "run or hold the adaptive prediction horizon of J-3 eq. (20)",
+        lambda config: config.prediction.adaptive),
     "spring_estimator.mode": RuntimeParameter(
         lambda params, key: get_choice(params, key, ESTIMATOR_MODES),
         lambda controller, value: controller.set_spring_estimator_mode(value),
-        "adapt | freeze | offline for k_theta_r and theta_0 (J-3 IV-D c)"),
+        "adapt | freeze | offline for k_theta_r and theta_0 (J-3 IV-D c)",
+        lambda config: config.spring_estimator.mode),
     "model_estimator.mode": RuntimeParameter(
         lambda params, key: get_choice(params, key, ESTIMATOR_MODES),
         lambda controller, value: controller.set_model_estimator_mode(value),
-        "adapt | freeze | offline for beta_m (J-3 IV-D c)"),
+        "adapt | freeze | offline for beta_m (J-3 IV-D c)",
+        lambda config: config.model_estimator.mode),
 })
 
 
@@ -524,6 +530,14 @@ class ParameterChangeResult:
 
     successful: bool
     reason: str = ""
+
+
+def other_winch_keys(params: Mapping[str, Any], rig: Rig, winch_name: str) -> set[str]:
+    """The keys of ``params`` that only another winch's controller reads
+    (``winch_controller.<other winch>.*``): known, but that node's to check."""
+    prefixes = tuple(f"winch_controller.{name}." for name in rig.cable_names
+                     if name != winch_name)
+    return {key for key in params if key.startswith(prefixes)}
 
 
 def runtime_parameter_names(winch_name: str) -> tuple[str, ...]:

@@ -354,6 +354,7 @@ class WinchForceController:
         horizon = self.horizon.value
         inputs = self._inputs
         drum_angle = inputs.drum_angle
+        law_fault = False
         if status.safe_mode:
             reasons = status.reasons
             command = supervisor.safe_command(drum_angle, offset, stiffness)
@@ -390,8 +391,10 @@ class WinchForceController:
                 notes.append(REASON_LAW_NOT_FINITE)
                 position_feedforward = drum_angle
                 command = supervisor.safe_command(drum_angle, offset, stiffness)
+                law_fault = True
             reasons = tuple(notes)
-        self._safe_mode = status.safe_mode
+        safe_mode = status.safe_mode or law_fault
+        self._safe_mode = safe_mode
 
         if math.isfinite(command) and math.isfinite(time):
             history = self._command_history
@@ -414,7 +417,7 @@ class WinchForceController:
             spring_offset=offset,
             prediction_horizon=horizon,
             model_coefficients=self.model.coefficients,
-            safe_mode=status.safe_mode,
+            safe_mode=safe_mode,
             reasons=reasons,
             drum_angle=drum_angle,
             position_feedforward=position_feedforward,

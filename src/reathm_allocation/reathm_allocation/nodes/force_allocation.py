@@ -21,8 +21,8 @@ from reathm_allocation.config import allocator_from_params
 from reathm_allocation.kinematics import structure_matrix
 from reathm_common.rig import DOF_NAMES, rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, pose_from_message,
-    run_node, wrench_from_message,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters,
+    pose_from_message, run_node, wrench_from_message,
 )
 from reathm_msgs.msg import AllocationStatus, CableForces
 

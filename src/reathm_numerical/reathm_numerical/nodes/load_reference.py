@@ -11,8 +11,8 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, run_node, stamp_to_seconds,
-    wrench_from_message, wrench_message,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, run_node,
+    stamp_to_seconds, wrench_from_message, wrench_message,
 )
 from reathm_numerical.config import load_reference_from_params
 

@@ -14,8 +14,8 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, pose_from_message, run_node,
-    stamp_to_seconds, wrench_message,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters,
+    pose_from_message, run_node, stamp_to_seconds, wrench_message,
 )
 from reathm_numerical.config import substructure_stepper_from_params
 

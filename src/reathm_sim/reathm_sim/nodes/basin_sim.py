@@ -19,8 +19,8 @@ from rclpy.node import Node
 
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, pose_message,
-    run_node, seconds_to_stamp, stamp_to_seconds,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
+    pose_message, run_node, seconds_to_stamp, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
 from reathm_msgs.srv import Tare

@@ -27,8 +27,8 @@ from rclpy.parameter import Parameter
 from reathm_common.params import get_bool, get_str, get_str_array
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, run_node,
-    stamp_to_seconds,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters,
+    now_seconds, run_node, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchState
 from reathm_sim.scenario_player import ScenarioPlayer, SettingChange, run_plan_from_params

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from reathm_common.params import get_positive_float
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds, run_node, seconds_to_stamp,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
+    run_node, seconds_to_stamp,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
 from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_from_params

@@ -37,8 +37,8 @@ from std_srvs.srv import Trigger
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import ParameterError, get_bool, get_int
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, describe_node_parameters, now_seconds, run_node,
-    seconds_to_stamp,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, describe_node_parameters,
+    now_seconds, run_node, seconds_to_stamp,
 )
 from reathm_msgs.msg import WinchCommand, WinchState
 from reathm_winch_driver.canopen_bridge import (

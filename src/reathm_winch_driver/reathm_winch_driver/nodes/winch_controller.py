@@ -21,19 +21,20 @@ import re
 import sys
 
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from reathm_common.params import get_str
 from reathm_common.ros import (
-    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
-    run_node, seconds_to_stamp, stamp_to_seconds,
+    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters,
+    check_node_parameters, now_seconds, run_node, seconds_to_stamp, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchControllerState, WinchState
 from reathm_common.rig import rig_from_params
 from reathm_winch_driver.config import (
-    apply_runtime_parameters, controller_config_from_params, runtime_parameter_names,
+    RUNTIME_PARAMETERS, apply_runtime_parameters, controller_config_from_params, other_winch_keys,
+    runtime_parameter_names,
 )
 from reathm_winch_driver.controllers import WinchForceController
 
@@ -47,11 +48,10 @@ class WinchControllerNode(Node):
         params = recorded_parameters(self)
         self._winch = get_str(params, "winch_name")
         config = controller_config_from_params(params, self._winch)
-        # The other winches' own keys (winch_controller.<winch>.*) are their nodes' to check.
-        others = [key for key in params for name in rig_from_params(params).cable_names
-                  if name != self._winch and key.startswith(f"winch_controller.{name}.")]
         check_node_parameters(self, params, owned=("rig", "winch_controller", "winch_name"),
-                              runtime=runtime_parameter_names(self._winch), known=others)
+                              runtime=runtime_parameter_names(self._winch),
+                              known=other_winch_keys(params, rig_from_params(params),
+                                                     self._winch))
         self._controller = WinchForceController(config)
         self._control_period = config.control_period
         self._cable_index: int | None = None
@@ -66,6 +66,13 @@ class WinchControllerNode(Node):
         self.create_subscription(CableForces, "/reathm/cables/target", self._on_target, LOOP_QOS)
         self.create_subscription(Bool, "/reathm/estop", self._on_estop, LATCHED_QOS)
         self.create_timer(_WATCHDOG_PERIOD, self._on_watchdog)
+        # The run-time switches exist even where the files leave them at their defaults, so
+        # that `ros2 param set` finds them (undeclared names are refused).
+        for key, setting in RUNTIME_PARAMETERS.items():
+            name = f"winch_controller.{key}"
+            if not self.has_parameter(name):
+                self.declare_parameter(name, setting.initial(config),
+                                       ParameterDescriptor(description=setting.description))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diagnostics.report(WARN, "safe pretension until winch state and f_c arrive",
                                  {"controller": self._controller.controller})

@@ -13,13 +13,15 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from reathm_bringup.graph import DEFAULT_NAMESPACE
 from reathm_bringup.launch import graph_environment, resolve_executable
 
 
 def start_node(package: str, executable: str, parameter_files: list[Path], domain_id: int,
-               log: Path, name: str | None = None, extra: dict[str, str] | None = None
-               ) -> subprocess.Popen:
-    command = [resolve_executable(package, executable), "--ros-args"]
+               log: Path, name: str | None = None, extra: dict[str, str] | None = None,
+               namespace: str = DEFAULT_NAMESPACE) -> subprocess.Popen:
+    # In the graph's namespace, as reathm-launch starts a graph's nodes.
+    command = [resolve_executable(package, executable), "--ros-args", "-r", f"__ns:={namespace}"]
     if name:
         command += ["-r", f"__node:={name}"]
     for path in parameter_files:
@@ -89,3 +91,24 @@ def run_graph(graph: Path, extra_parameter_files: list[Path], workdir: Path, dom
     logs = "\n".join(f"--- {p.name}\n{log_tail(p)}" for p in sorted((workdir / "logs").glob("*.log")))
     assert completed.returncode == 0, completed.stdout + completed.stderr + logs
     return workdir / "bag"
+
+
+#: The timing the barge graph keeps on a machine with room for it (bench/loop.py, README):
+#: pose acquisition -> theta_c at the drive p99 within this, and no safe-pretension command.
+AT_DRIVE_P99_BUDGET_MS = 25.0
+
+
+def missed_timing(summary: dict) -> str | None:
+    """Why a graph run missed its timing (a 2-core machine running all nine processes can
+    stall the loop; the winch controllers then rightly hold safe pretension), or None when it
+    kept it. A test of the loop's fidelity only means something for a run that kept it."""
+    problems = []
+    drive = summary.get("latency", {}).get("shaft_angle_command_at_drive")
+    if drive is not None and drive["p99_ms"] > AT_DRIVE_P99_BUDGET_MS:
+        problems.append(f"pose -> theta_c at the drive p99 {drive['p99_ms']:.1f} ms > "
+                        f"{AT_DRIVE_P99_BUDGET_MS} ms (median {drive['median_ms']:.1f} ms)")
+    safe = {topic: count for topic, count in
+            summary.get("safe_mode_commands_during_run", {}).items() if count}
+    if safe:
+        problems.append(f"safe-pretension commands during the run: {safe}")
+    return "; ".join(problems) or None

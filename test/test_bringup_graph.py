@@ -1,7 +1,7 @@
 """reathm_bringup.graph: the graph layout expands per-cable nodes and validates its keys."""
 import pytest
 
-from reathm_bringup.graph import load_graph
+from reathm_bringup.graph import launch_entries, load_graph
 from reathm_common.params import ParameterError
 
 from conftest import write_parameter_file
@@ -79,3 +79,39 @@ def test_the_launch_file_only_maps_the_loaders_entries(repo):
                 and node.module == "reathm_bringup.graph" for alias in node.names}
     assert {"launch_entries", "load_graph"} <= imported
     assert "for_each_cable" not in path.read_text()   # the expansion lives in the loader
+
+
+@pytest.mark.parametrize("namespace, valid", [
+    (None, True), ("/basin_a", True), ("/basin_a/rig_2", True),
+    ("basin_a", False), ("/2basin", False), ("/basin-a", False), ("/", False), ("/a//b", False),
+])
+def test_every_node_and_entry_runs_in_the_graphs_namespace(repo, tmp_path, namespace, valid):
+    rig = repo / "config/rigs/barge_configuration_2.yaml"
+    graph = {"graph": {"name": "g", "parameter_files": [str(rig)], "nodes": ["a", "b"],
+                       "a": {"package": "p", "executable": "e", "role": "r"},
+                       "b": {"package": "p", "executable": "e", "role": "r",
+                             "for_each_cable": True}}}
+    if namespace is not None:
+        graph["graph"]["namespace"] = namespace
+    path = write_parameter_file(tmp_path / "g.yaml", graph, "reathm_launch")
+    if not valid:
+        with pytest.raises(ParameterError, match="graph.namespace"):
+            load_graph(path)
+        return
+    layout = load_graph(path)
+    expected = namespace or "/reathm"
+    assert layout.namespace == expected
+    for node in layout.nodes:
+        arguments = node.ros_arguments(layout.parameter_files)
+        assert arguments[arguments.index(f"__ns:={expected}") - 1] == "-r"
+    assert {entry.namespace for entry in launch_entries(layout)} == {expected}
+
+
+def test_a_misspelt_layout_key_names_the_right_one(repo, tmp_path):
+    rig = repo / "config/rigs/barge_configuration_2.yaml"
+    graph = {"graph": {"name": "g", "parameter_files": [str(rig)], "nodes": ["a"],
+                       "namespce": "/basin_a",
+                       "a": {"package": "p", "executable": "e", "role": "r"}}}
+    path = write_parameter_file(tmp_path / "g.yaml", graph, "reathm_launch")
+    with pytest.raises(ParameterError, match="did you mean 'graph.namespace'"):
+        load_graph(path)

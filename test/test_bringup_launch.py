@@ -29,8 +29,10 @@ def test_role_starts_only_its_nodes_and_they_run(repo, tmp_path):
         seen = []
         probe.node.create_subscription(WrenchStamped, "/reathm/load/numerical", seen.append, LOOP_QOS)
         poses = probe.node.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+        stamps = iter(5.0 + 0.005 * index for index in range(10 ** 6))   # a new sample each
         probe.spin_until(lambda: bool(seen), 30, "w_I from the launched numerical node",
-                         during=lambda: poses.publish(pose_message([0.1, 0, 0, 0, 0, 0], 5.0)))
+                         during=lambda: poses.publish(pose_message([0.1, 0, 0, 0, 0, 0],
+                                                                   next(stamps))))
         assert seen[-1].wrench.force.x == pytest.approx(-1.6)
         names = sorted(path.stem for path in tmp_path.glob("*.log"))
         assert names == ["numerical_substructure"]

@@ -19,7 +19,9 @@ from reathm_winch_driver.canopen_bridge import (
     bridge_config_from_params,
 )
 from reathm_winch_driver.canopen_bridge.policy import INT32_MAX, SafePretensionPolicy
+from reathm_winch_driver.config import SafetyConfig
 from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
+from reathm_winch_driver.supervisor import SafetySupervisor
 
 from test_canopen_bridge import rig_params
 
@@ -136,18 +138,53 @@ def test_the_bridge_and_the_supervisor_share_the_eq7_helper():
         SAFE, 0.3, STIFFNESS, OFFSET)
     assert spring_force(shaft_angle_for_force(7.0, -0.4, STIFFNESS, OFFSET), -0.4, STIFFNESS,
                         OFFSET) == pytest.approx(7.0, abs=1e-12)
+    # The controller's SafetySupervisor, with the same bounds, stiffness and offset, holds the
+    # same safe pretension (eq. (7)) and the same force window (eq. (5)) as the bridge.
+    supervisor = SafetySupervisor(SafetyConfig(force_min=F_MIN, force_max=F_MAX,
+                                               safe_pretension=SAFE))
+    for name in NAMES:
+        winch = CONFIG.winch(name)
+        for drum in (0.3, -0.4, 0.0, 12.5):
+            assert supervisor.safe_command(drum, OFFSET, STIFFNESS) == winch.safe_shaft_angle(drum)
+            assert supervisor.limit_command(math.nan, drum, OFFSET, STIFFNESS) == \
+                winch.safe_shaft_angle(drum)
+            lower = supervisor.limit_command(-math.inf, drum, OFFSET, STIFFNESS)
+            upper = supervisor.limit_command(math.inf, drum, OFFSET, STIFFNESS)
+            assert spring_force(lower, drum, STIFFNESS, OFFSET) == pytest.approx(F_MIN, abs=1e-9)
+            assert spring_force(upper, drum, STIFFNESS, OFFSET) == pytest.approx(F_MAX, abs=1e-9)
+            low, high = winch.target_window_counts(drum)
+            # the bridge's window is the supervisor's [lower, upper], rounded inwards to counts
+            assert lower - 1e-9 <= winch.shaft_angle_from_counts(low) < lower + SCALE
+            assert upper - SCALE < winch.shaft_angle_from_counts(high) <= upper + 1e-9
+            # and a command inside it is left alone by both
+            inside = winch.safe_shaft_angle(drum) + 0.3
+            assert supervisor.limit_command(inside, drum, OFFSET, STIFFNESS) == inside
+            assert low <= winch.counts_from_shaft_angle(inside) <= high
 
 
 def test_without_commands_every_winch_ramps_to_safe_pretension_at_the_safe_ramp():
     rig = Harness()
     step = SAFE_RAMP * PERIOD
     previous = {name: rig.target(name) for name in NAMES}
+    safe = {name: safe_angle(drive.drum_reference) for name, drive in rig.drives.items()}
+    for name in NAMES:
+        assert rig.force(name) < F_MIN                # starts slack
     for _ in range(400):
         assert not rig.cycle()
         for name in NAMES:
             assert abs(rig.target(name) - previous[name]) <= step + SCALE
             # starts slack (below f_min) and only moves towards the window
             assert rig.force(name) <= F_MAX
+            moved = rig.target(name) - previous[name]
+            assert moved * (safe[name] - previous[name]) >= 0.0     # never away from it
+            assert abs(safe[name] - rig.target(name)) <= abs(safe[name] - previous[name])
+            if abs(safe[name] - previous[name]) > step + SCALE:
+                # a full rate-limited step per SYNC while far, no overshoot when near
+                assert abs(moved) >= step - SCALE
+            # so the force only rises, from slack up to the safe pretension, never beyond it
+            before = spring_force(previous[name], rig.drives[name].drum_reference, STIFFNESS,
+                                  OFFSET)
+            assert before - 1e-9 <= rig.force(name) <= SAFE + STIFFNESS * SCALE
             previous[name] = rig.target(name)
     for name, drive in rig.drives.items():
         assert drive.holding_safe
@@ -184,15 +221,53 @@ def test_a_bad_command_is_refused_and_sends_every_winch_to_safe_pretension(bad):
         rig.cycle()
     assert rig.policy.following
     kept = rig.drives["winch_1"].command_angle
+    kept_2 = (rig.drives["winch_2"].command_angle, rig.drives["winch_2"].command_time)
+    kept_time = rig.drives["winch_1"].command_time
+    assert rig.clock.now > kept_2[1]     # a command taken now would change the command time
     with pytest.raises(CommandError):
-        rig.policy.accept_commands({"winch_2": good["winch_2"], "winch_1": bad}, running=True)
+        # winch_2 (checked first) gets a different, good angle: all or nothing, not taken
+        rig.policy.accept_commands({"winch_2": good["winch_2"] + 0.1, "winch_1": bad},
+                                   running=True)
     assert rig.drives["winch_1"].command_angle == kept    # nothing of that call was taken
+    assert rig.drives["winch_1"].command_time == kept_time
+    assert (rig.drives["winch_2"].command_angle, rig.drives["winch_2"].command_time) == kept_2
     assert not rig.policy.following and all(d.holding_safe for d in rig.drives.values())
     assert "rejected command for winch_1" in rig.policy.reason("running", True)
     assert rig.said(DiagnosticLevel.ERROR, "rejected command for winch_1")
     assert not rig.cycle()
     # Not latched: fresh commands of every winch, newer than the bad one, are followed.
     rig.clock.now += PERIOD
+    assert rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+
+
+def test_only_commands_newer_than_the_input_fault_end_it():
+    rig = Harness()
+    good = {"winch_1": safe_angle(0.1), "winch_2": safe_angle(-0.2)}
+    rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+    fault_time = rig.clock.now
+    with pytest.raises(CommandError):
+        rig.policy.accept_commands({"winch_1": math.nan}, running=True)
+    assert rig.policy.input_fault_time == fault_time
+    # Stamped exactly at the fault time (the clock did not move): not newer, still held.
+    assert not rig.policy.accept_commands(good, running=True)
+    assert rig.drives["winch_1"].command_time == fault_time
+    assert not rig.policy.following_possible(True, fault_time)
+    assert not rig.cycle()
+    assert "rejected command for winch_1" in rig.policy.reason("running", True)
+    # One winch newer than the fault is not enough: winch_2's command is still the old one.
+    assert not rig.policy.accept_commands({"winch_1": good["winch_1"]}, running=True)
+    assert not rig.cycle()
+    # Every winch newer than the fault: followed again, the input fault is over.
+    assert rig.clock.now > fault_time
+    assert rig.policy.accept_commands(good, running=True)
+    assert rig.cycle()
+    assert rig.policy.reason("running", True) == ""
+    # The same boundary after a recovery: a command stamped at resume() is not newer.
+    rig.policy.resume()
+    assert not rig.policy.accept_commands(good, running=True)
+    assert not rig.cycle()
     assert rig.policy.accept_commands(good, running=True)
     assert rig.cycle()
 
@@ -328,3 +403,117 @@ def test_feedback_refused_while_down_is_not_latched_and_nothing_is_judged_before
     fresh = Record("winch_1", CONFIG.winch("winch_1"))
     assert not rig.policy.check_feedback(fresh, rig.clock.now, 1, shaft_counts=5)
     assert fresh.shaft_reference is None and rig.policy.implausible_samples == 1
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])
+def test_a_non_finite_feedback_sample_is_refused_and_never_the_reference(signal, value):
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft, drum = drive.shaft_reference, drive.drum_reference
+    rig.clock.now += PERIOD
+    rig.sync += 1
+    sample = {"shaft_counts": value} if signal == "shaft angle" else {"drum_angle": value}
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, source="node 1",
+                                         **sample)
+    assert (drive.shaft_reference, drive.drum_reference) == (shaft, drum)
+    assert drive.shaft_reference_time == drive.drum_reference_time == 100.0
+    assert signal in drive.implausible and rig.policy.implausible_samples == 1
+    assert rig.faults and rig.faults[0][:2] == ("winch_1", f"implausible {signal}")
+    assert rig.policy.latched_reason.startswith(f"winch_1: feedback fault: implausible {signal}")
+    # with a plausible other signal in the same sample: neither is taken
+    other = {"drum_angle": drum + 0.01} if signal == "shaft angle" else {"shaft_counts": shaft + 10}
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample, **other)
+    assert (drive.shaft_reference, drive.drum_reference) == (shaft, drum)
+    # the old reference still judges: a sample near it is plausible, the target stays bounded
+    rig.clock.now += PERIOD
+    rig.sync += 1
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft + 10,
+                                     drum_angle=drum + 0.01)
+    assert (drive.shaft_reference, drive.drum_reference) == (shaft + 10, drum + 0.01)
+    assert not rig.cycle()
+    assert math.isfinite(rig.target("winch_1"))
+
+
+@pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])
+def test_after_a_long_gap_a_jump_is_still_bounded_by_the_feedback_timeout(signal):
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft, drum = drive.shaft_reference, drive.drum_reference
+    rig.clock.now += 100 * FEEDBACK_TIMEOUT      # no sample for a long time
+    rig.sync += 1
+    cap = MAX_SPEED * FEEDBACK_TIMEOUT           # rad: the most credited, however long the gap
+
+    def sample(jump: float) -> dict:
+        if signal == "shaft angle":
+            return {"shaft_counts": shaft + int(round(jump / SCALE))}
+        return {"drum_angle": drum + jump}
+    # 1.5 x the cap (far less than max_speed x the gap): refused and latched
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, source="node 1",
+                                         **sample(1.5 * cap))
+    assert (drive.shaft_reference, drive.drum_reference) == (shaft, drum)
+    assert rig.faults and rig.faults[0][:2] == ("winch_1", f"implausible {signal}")
+    assert f"in {FEEDBACK_TIMEOUT * 1e3:.1f} ms" in rig.faults[0][2]
+    # within the cap (more than one SYNC period allows): plausible
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0.9 * cap))
+    assert drive.implausible == {}
+
+
+def test_a_drive_the_bridge_has_not_enabled_is_sent_its_plausible_position():
+    rig = Harness()
+    drive, other = rig.drives["winch_1"], rig.drives["winch_2"]
+    # being brought up: not enabled by the bridge, not supervised, not OPERATION ENABLED; it
+    # sits slack, below the force window (f = 0 < f_min)
+    drive.enabled, drive.supervised = False, False
+    drive.cia402_state = Cia402State.SWITCH_ON_DISABLED
+    low, _high = drive.config.target_window_counts(drive.drum_reference)
+    assert drive.shaft_reference < low
+    commands = {"winch_1": safe_angle(0.1) + 0.5, "winch_2": safe_angle(-0.2) + 0.5}
+    step = drive.config.counts_step(MAX_SPEED, PERIOD)
+    assert not rig.cycle()
+    assert drive.target_counts == drive.shaft_reference
+    for _ in range(20):
+        # fresh commands of every winch, and the drive creeps plausibly: none is followed
+        assert not rig.policy.accept_commands(commands, running=True)
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=drive.shaft_reference + 50)
+        assert not rig.cycle()
+        assert drive.target_counts == drive.shaft_reference      # not clamped, no command
+        assert drive.holding_safe and other.holding_safe and not rig.policy.following
+    assert drive.target_counts < low
+    assert "waiting for a fresh command" in rig.policy.reason("running", True)
+    # an implausible sample is no position to send: the target stays at the plausible one
+    plausible = drive.shaft_reference
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=plausible + 10 ** 6, latching=False)
+    assert not rig.cycle()
+    assert drive.target_counts == plausible
+    # enabled by the bridge: the commands are followed (within the window, rate-limited)
+    drive.implausible.clear()
+    drive.enabled, drive.supervised = True, True
+    drive.cia402_state = Cia402State.OPERATION_ENABLED
+    assert rig.policy.accept_commands(commands, running=True)
+    assert rig.cycle()
+    assert drive.target_counts == plausible + step     # from its position, one step at most
+
+
+def test_the_first_target_after_start_is_the_drives_position():
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    config = drive.config
+    # bring-up read a position far above the window and away from safe pretension
+    position = config.counts_from_shaft_angle(safe_angle(0.3) + 7.0)
+    rig.policy.start_from(drive, position, 0.3, rig.sync)
+    assert drive.target_counts == drive.shaft_reference == position     # enabling: no jump
+    assert drive.drum_reference == 0.3
+    low, high = config.target_window_counts(0.3)
+    assert position > high
+    # the first cycle moves from there by one safe-ramp step towards the window
+    assert not rig.cycle()
+    assert drive.target_counts == position - config.counts_step(SAFE_RAMP, PERIOD)
+    # a drive not yet enabled is sent the position itself
+    fresh = Record("winch_1", config, enabled=False, supervised=False,
+                   cia402_state=Cia402State.READY_TO_SWITCH_ON)
+    rig.policy.start_from(fresh, position, 0.3, rig.sync)
+    rig.policy.update_target(fresh, False)
+    assert fresh.target_counts == position

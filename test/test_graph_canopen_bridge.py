@@ -73,7 +73,7 @@ class BridgeProbe(DdsProbe):
         return self.states[name][-1] if self.states[name] else None
 
     def call(self, service: str) -> Trigger.Response:
-        client = self.node.create_client(Trigger, f"/canopen_bridge/{service}")
+        client = self.node.create_client(Trigger, f"/reathm/canopen_bridge/{service}")
         self.spin_until(client.service_is_ready, 20.0, f"service ~/{service}")
         future = client.call_async(Trigger.Request())
         self.spin_until(future.done, 20.0, f"the response of ~/{service}")

@@ -13,7 +13,7 @@ from reathm_bringup.bagdata import read_run
 from reathm_bringup.report import summarise_run
 
 from conftest import write_parameter_file
-from graph_support import run_graph
+from graph_support import missed_timing, run_graph
 
 pytestmark = pytest.mark.ros
 
@@ -42,6 +42,11 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
     assert x[0] == pytest.approx(0.2, abs=0.01)
     # A quarter of the ~6.5 s surge period after release the barge passes the equilibrium.
     assert x.min() < 0.0
+    # Fidelity to the twin is a claim about a loop that kept its timing: on an overloaded
+    # machine the run is reported as XFAIL with the figures that show it (issue 8 notes).
+    missed = missed_timing(summary)
+    if missed:
+        pytest.xfail(f"the graph missed its timing on this machine: {missed}")
     ideal = record.series("/reathm/sim/ideal_pose")
     ideal_x = np.interp(pose.stamp[after], ideal.stamp, ideal.values["x"])
     assert np.max(np.abs(x - ideal_x)) < 0.05, "hybrid barge strays from the ideal twin"

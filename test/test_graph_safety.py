@@ -258,7 +258,7 @@ def test_parameters_are_described_and_a_change_that_cannot_take_effect_is_refuse
                          extra={"winch_name": "winch_1"})
     graph = DdsProbe(domain_id)
     try:
-        service = "/winch_controller_winch_1"
+        service = "/reathm/winch_controller_winch_1"
         describe = graph.node.create_client(DescribeParameters, f"{service}/describe_parameters")
         change = graph.node.create_client(SetParameters, f"{service}/set_parameters")
         graph.spin_until(lambda: describe.service_is_ready() and change.service_is_ready(),

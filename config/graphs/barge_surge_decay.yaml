@@ -6,6 +6,9 @@ reathm_launch:
   ros__parameters:
     graph:
       name: barge_surge_decay
+      # Namespace of every node and topic (default /reathm): another rig or experiment on the
+      # same ROS domain takes its own, e.g. /basin_b.
+      namespace: /reathm
       # Parameter files every node gets, in order (paths relative to this file).
       parameter_files: [../rigs/barge_configuration_2.yaml, ../experiments/barge_surge_decay.yaml]
       nodes: [basin_sim, numerical_substructure, load_reference, force_allocation, winch_controller]

@@ -24,11 +24,13 @@ def _graph_nodes(context):
     record = LaunchConfiguration("record").perform(context)
     if record:
         actions.append(Node(package="reathm_bringup", executable="reathm-record",
-                            name="reathm_recorder", arguments=["--output", record],
+                            name="reathm_recorder", namespace=layout.namespace,
+                            arguments=["--output", record],
                             parameters=[str(path) for path in layout.parameter_files],
                             output="screen"))
     for entry in launch_entries(layout, role):
         actions.append(Node(package=entry.package, executable=entry.executable, name=entry.name,
+                            namespace=entry.namespace,
                             parameters=list(entry.parameter_files) + [entry.parameters],
                             additional_env=entry.environment, output="screen"))
     return actions

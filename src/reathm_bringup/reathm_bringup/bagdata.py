@@ -20,12 +20,19 @@ from rosbags.highlevel import AnyReader
 from reathm_bringup.bagtypes import reathm_typestore
 
 __all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "yaw_from_quaternion",
-           "PARAMETERS_KEY", "TRANSPORT_KEY"]
+           "PARAMETERS_KEY", "TRANSPORT_KEY", "NAMESPACE_KEY", "ANALYSIS_NAMESPACE"]
 
 PARAMETERS_KEY = "reathm.parameters"
 #: How the run's messages travelled: "dds" (the node graph, reathm-record) or "in-process"
 #: (reathm_bringup.inprocess); a bag without the key was recorded from the DDS graph.
 TRANSPORT_KEY = "reathm.transport"
+#: The namespace the run's nodes and topics had (graph.namespace); a bag without the key was
+#: recorded under the default, /reathm.
+NAMESPACE_KEY = "reathm.namespace"
+#: The analysis (report, tracking) names topics as under this namespace: :func:`read_run`
+#: maps the topics of a run recorded under another one onto it (RunRecord.namespace keeps
+#: the recorded one), so one report reads every run.
+ANALYSIS_NAMESPACE = "/reathm"
 
 
 @dataclass
@@ -58,6 +65,7 @@ class DiagnosticRecord:
 class RunRecord:
     parameters: dict[str, Any]
     transport: str = "dds"
+    namespace: str = ANALYSIS_NAMESPACE     # of the recorded graph
     topics: dict[str, Series] = field(default_factory=dict)
     diagnostics: list[DiagnosticRecord] = field(default_factory=list)
     message_counts: dict[str, int] = field(default_factory=dict)
@@ -66,6 +74,15 @@ class RunRecord:
         if topic not in self.topics:
             raise KeyError(f"the bag has no messages on {topic} (has {sorted(self.topics)})")
         return self.topics[topic]
+
+
+def _analysis_topic(topic: str, namespace: str) -> str:
+    """``topic`` of a graph under ``namespace`` as the analysis names it
+    (:data:`ANALYSIS_NAMESPACE`); global topics (/diagnostics) stay as they are."""
+    prefix = namespace.rstrip("/") + "/"
+    if namespace != ANALYSIS_NAMESPACE and topic.startswith(prefix):
+        return ANALYSIS_NAMESPACE + "/" + topic[len(prefix):]
+    return topic
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -128,8 +145,10 @@ def read_run(bag: str | Path) -> RunRecord:
         if PARAMETERS_KEY in custom_data:
             record.parameters = json.loads(custom_data[PARAMETERS_KEY])
         record.transport = custom_data.get(TRANSPORT_KEY, "dds")
+        record.namespace = custom_data.get(NAMESPACE_KEY, ANALYSIS_NAMESPACE)
         for connection in reader.connections:
-            record.message_counts[connection.topic] = connection.msgcount
+            record.message_counts[_analysis_topic(connection.topic, record.namespace)] = \
+                connection.msgcount
         for connection, timestamp, raw in reader.messages():
             message = reader.deserialize(raw, connection.msgtype)
             log_time = timestamp * 1e-9
@@ -141,10 +160,11 @@ def read_run(bag: str | Path) -> RunRecord:
                         log_time, status.name, level, status.message,
                         {pair.key: pair.value for pair in status.values}))
                 continue
+            topic = _analysis_topic(connection.topic, record.namespace)
             if not hasattr(message, "header"):
-                rows[connection.topic].append((log_time, math.nan, _row(message, connection.msgtype)))
+                rows[topic].append((log_time, math.nan, _row(message, connection.msgtype)))
                 continue
-            rows[connection.topic].append((log_time, _stamp(message), _row(message, connection.msgtype)))
+            rows[topic].append((log_time, _stamp(message), _row(message, connection.msgtype)))
     for topic, entries in rows.items():
         entries.sort(key=lambda entry: entry[0])
         columns: dict[str, np.ndarray] = {}

@@ -5,15 +5,24 @@ ROS-free: reads the layout file (a ROS 2 parameter YAML for the ``reathm_launch`
 process's command line (for ``reathm-launch``) or launch entry (for ``ros2 launch
 reathm_bringup reathm.launch.py``, which only maps :func:`launch_entries` onto launch_ros
 ``Node`` actions), and the environment every node gets (:func:`node_environment`).
+
+Every node of a graph runs in the graph's namespace ``graph.namespace`` (default
+:data:`DEFAULT_NAMESPACE`, ``/reathm``): the nodes name their topics relative to it
+(``platform/pose``, ``winch/<name>/state``), so two rigs or experiments with their own
+namespaces share a ROS domain without hearing each other; only ``/diagnostics`` is global, as
+ROS has it.
 """
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from reathm_common.known_keys import check_known_keys
 from reathm_common.params import (
+    KeyRecorder,
     ParameterError,
     get_bool,
     get_int,
@@ -26,7 +35,24 @@ from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 from reathm_common.rig import rig_from_params
 
 __all__ = ["NodeSpec", "GraphLayout", "LaunchEntry", "load_graph", "launch_entries",
-           "node_environment", "REALTIME_PRIORITY_VARIABLE"]
+           "node_environment", "namespace_from_params", "DEFAULT_NAMESPACE",
+           "REALTIME_PRIORITY_VARIABLE"]
+
+#: The namespace of a graph's nodes and topics unless ``graph.namespace`` says otherwise.
+DEFAULT_NAMESPACE = "/reathm"
+#: A fully qualified ROS 2 namespace: /token(/token)*, each token a letter then [A-Za-z0-9_].
+_NAMESPACE = re.compile(r"/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*")
+
+
+def namespace_from_params(params: Mapping[str, Any]) -> str:
+    """``graph.namespace``: a fully qualified ROS 2 namespace (default ``/reathm``)."""
+    namespace = get_str(params, "graph.namespace", DEFAULT_NAMESPACE)
+    if not _NAMESPACE.fullmatch(namespace):
+        raise ParameterError("graph.namespace", f"must be a ROS 2 namespace such as /reathm or "
+                                                f"/basin_a/rig (/ then tokens of letters, digits "
+                                                f"and _, each starting with a letter), got "
+                                                f"{namespace!r}")
+    return namespace
 
 
 @dataclass(frozen=True)
@@ -39,9 +65,10 @@ class NodeSpec:
     role: str
     extra_parameters: tuple[tuple[str, str], ...] = ()   # -p name:=value pairs
     realtime_priority: int = 0    # SCHED_FIFO priority (1-99) of the process; 0 = normal
+    namespace: str = DEFAULT_NAMESPACE
 
     def ros_arguments(self, parameter_files: Sequence[Path]) -> list[str]:
-        arguments = ["--ros-args", "-r", f"__node:={self.name}"]
+        arguments = ["--ros-args", "-r", f"__node:={self.name}", "-r", f"__ns:={self.namespace}"]
         for path in parameter_files:
             arguments += ["--params-file", str(path)]
         for key, value in self.extra_parameters:
@@ -56,6 +83,7 @@ class GraphLayout:
     nodes: tuple[NodeSpec, ...]
     until_exit: str | None
     recorder_priority: int = 0    # SCHED_FIFO priority of the recorder; 0 = normal
+    namespace: str = DEFAULT_NAMESPACE   # of every node, the recorder's too
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -80,7 +108,8 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
     ``extra_parameter_files`` come after the layout's own (so they override them), e.g. a
     shortened experiment for a test run."""
     path = Path(path)
-    params: Mapping[str, Any] = load_parameter_file(path, "reathm_launch")
+    given = load_parameter_file(path, "reathm_launch")
+    params = KeyRecorder(given)
     name = get_str(params, "graph.name")
     parameter_files = tuple((path.parent / file).resolve()
                             for file in get_str_array(params, "graph.parameter_files", min_length=1))
@@ -89,6 +118,7 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
         if not file.is_file():
             raise ParameterError("graph.parameter_files", f"no such file: {file}")
     shared = load_parameter_files(parameter_files)
+    namespace = namespace_from_params(params)
     nodes: list[NodeSpec] = []
     for entry in get_str_array(params, "graph.nodes", min_length=1):
         prefix = f"graph.{entry}."
@@ -99,14 +129,17 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
         if get_bool(params, prefix + "for_each_cable", False):
             for cable in rig_from_params(shared).cable_names:
                 nodes.append(NodeSpec(f"{entry}_{cable}", package, executable, role,
-                                      (("winch_name", cable),), priority))
+                                      (("winch_name", cable),), priority, namespace))
         else:
-            nodes.append(NodeSpec(entry, package, executable, role, (), priority))
+            nodes.append(NodeSpec(entry, package, executable, role, (), priority, namespace))
     until_exit = params.get("graph.until_exit")
     if until_exit is not None and until_exit not in {node.name for node in nodes}:
         raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
-    recorder_priority = get_int(params, "graph.recorder_realtime_priority", 0, minimum=0, maximum=99)
-    return GraphLayout(name, parameter_files, tuple(nodes), until_exit, recorder_priority)
+    recorder_priority = get_int(params, "graph.recorder_realtime_priority", 0, minimum=0,
+                                maximum=99)
+    check_known_keys(given, params.asked, ("graph",))   # a misspelt key names the right one
+    return GraphLayout(name, parameter_files, tuple(nodes), until_exit, recorder_priority,
+                       namespace)
 
 
 @dataclass(frozen=True)
@@ -119,6 +152,7 @@ class LaunchEntry:
     parameter_files: tuple[str, ...]     # in order: later files override earlier ones
     parameters: dict[str, str]           # -p name:=value overrides (e.g. winch_name)
     environment: dict[str, str]          # additional environment (real-time priority)
+    namespace: str = DEFAULT_NAMESPACE
 
 
 def launch_entries(layout: GraphLayout, role: str | None = None) -> list[LaunchEntry]:
@@ -130,7 +164,8 @@ def launch_entries(layout: GraphLayout, role: str | None = None) -> list[LaunchE
                        if spec.realtime_priority else {})
         entries.append(LaunchEntry(spec.package, spec.executable, spec.name,
                                    tuple(str(path) for path in layout.parameter_files),
-                                   dict(spec.extra_parameters), environment))
+                                   dict(spec.extra_parameters), environment,
+                                   spec.namespace))
     return entries
 
 

@@ -138,7 +138,8 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
     try:
         if record is not None:
             command = [resolve_executable("reathm_bringup", "reathm-record"), "--output", str(record),
-                       "--ros-args", "-r", "__node:=reathm_recorder"]
+                       "--ros-args", "-r", "__node:=reathm_recorder",
+                       "-r", f"__ns:={layout.namespace}"]
             for path in layout.parameter_files:
                 command += ["--params-file", str(path)]
             processes.start("reathm_recorder", command, layout.recorder_priority)

@@ -1,4 +1,5 @@
-"""reathm-record: record every /reathm topic and /diagnostics into a rosbag2 MCAP bag.
+"""reathm-record: record every topic of its namespace (the graph's, /reathm by default) and
+/diagnostics into a rosbag2 MCAP bag.
 
 rosbag2 is not available from the Jazzy wheels, so this node subscribes with ``raw=True`` and
 hands the CDR bytes unchanged to the ``rosbags`` writer (rosbag2 format version 9, MCAP
@@ -18,14 +19,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from reathm_bringup.bagdata import PARAMETERS_KEY, TRANSPORT_KEY
+from reathm_bringup.bagdata import NAMESPACE_KEY, PARAMETERS_KEY, TRANSPORT_KEY
 from reathm_bringup.bagtypes import reathm_typestore
 from reathm_common.ros import node_parameters, run_node
 
 __all__ = ["RecorderNode", "main"]
-
-RECORDED_PREFIXES = ("/reathm/", "/diagnostics")
-
 
 def _message_class(type_name: str):
     package, _, name = type_name.split("/")
@@ -40,6 +38,11 @@ class RecorderNode(Node):
         self._writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_custom_data(PARAMETERS_KEY, json.dumps(node_parameters(self), sort_keys=True))
         self._writer.set_custom_data(TRANSPORT_KEY, "dds")
+        # Every topic of the graph's namespace (the recorder's own, -r __ns:=) and /diagnostics.
+        namespace = self.get_namespace()
+        self._writer.set_custom_data(NAMESPACE_KEY, namespace)
+        self._recorded_prefixes = (namespace.rstrip("/") + "/", "/diagnostics")
+        self._estop_topic = self.resolve_topic_name("estop")
         self._writer.open()
         self._connections = {}
         self._recorded_subscriptions = []
@@ -50,7 +53,7 @@ class RecorderNode(Node):
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._connections or not topic.startswith(RECORDED_PREFIXES):
+            if topic in self._connections or not topic.startswith(self._recorded_prefixes):
                 continue
             type_name = types[0]
             try:
@@ -61,7 +64,7 @@ class RecorderNode(Node):
                 continue
             # Best effort takes both best-effort and reliable publishers; the latched e-stop
             # needs a reliable, transient-local reader to get its last value.
-            latched = topic == "/reathm/estop"
+            latched = topic == self._estop_topic
             qos = QoSProfile(depth=1000,
                              reliability=(ReliabilityPolicy.RELIABLE if latched
                                           else ReliabilityPolicy.BEST_EFFORT),

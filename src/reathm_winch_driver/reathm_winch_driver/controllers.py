@@ -59,6 +59,7 @@ from reathm_winch_driver.estimators import (
     ModelEstimator,
     SpringEstimator,
 )
+from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
 from reathm_winch_driver.supervisor import SafetySupervisor
 
 __all__ = [
@@ -380,8 +381,8 @@ class WinchForceController:
                     if bounded != position_feedforward:
                         position_feedforward = bounded
                         notes.append(REASON_PREDICTION_CLAMPED)
-                command = position_feedforward + target / stiffness + offset
-                command -= correction / stiffness
+                command = shaft_angle_for_force(target - correction, position_feedforward,
+                                                stiffness, offset)   # J-3 eq. (7)/(17)/(21)
                 limited = supervisor.limit_command(command, position_feedforward, offset,
                                                    stiffness)
                 if limited != command:
@@ -403,7 +404,7 @@ class WinchForceController:
                 np.dot(self._fit_matrix, history.window, out=self._command_beta)
                 self._command_rate = float(self._command_beta[1])
             self._last_command = command
-        commanded_force = (stiffness * (command - position_feedforward - offset)
+        commanded_force = (spring_force(command, position_feedforward, stiffness, offset)
                            if math.isfinite(command) else math.nan)
         measured_force = inputs.measured_force
         return WinchControllerOutput(

@@ -28,6 +28,7 @@ from reathm_winch_driver.config import (
     PredictionConfig,
     SpringEstimatorConfig,
 )
+from reathm_winch_driver.feedforward import spring_force
 
 __all__ = [
     "saturate_unit",
@@ -344,7 +345,8 @@ class ModelEstimator:
                 force: float, spring_stiffness: float, spring_offset: float) -> None:
         """Feed one winch state sample with the spring values in use (finite values only)."""
         if self._sampler.sample_due(time):
-            residual = force - spring_stiffness * (shaft_angle - drum_angle - spring_offset)
+            residual = force - spring_force(shaft_angle, drum_angle, spring_stiffness,
+                                            spring_offset)
             self._window.append((math.sin(drum_angle), math.cos(drum_angle),
                                  saturate_unit(drum_velocity / self.velocity_saturation),
                                  drum_velocity), residual)

@@ -48,10 +48,10 @@ class ForceAllocationNode(Node):
         self._warm_start = None
         self._counts = {"solves": 0, "rejected": 0, "not_converged": 0, "slacked": 0}
         self._diagnostics = Diagnostics(self, "force allocation")
-        self._forces_publisher = self.create_publisher(CableForces, "/reathm/cables/target", LOOP_QOS)
-        self._status_publisher = self.create_publisher(AllocationStatus, "/reathm/allocation/status", LOOP_QOS)
-        self.create_subscription(PoseStamped, "/reathm/platform/pose", self._on_pose, LOOP_QOS)
-        self.create_subscription(WrenchStamped, "/reathm/load/reference", self._on_reference, LOOP_QOS)
+        self._forces_publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
+        self._status_publisher = self.create_publisher(AllocationStatus, "allocation/status", LOOP_QOS)
+        self.create_subscription(PoseStamped, "platform/pose", self._on_pose, LOOP_QOS)
+        self.create_subscription(WrenchStamped, "load/reference", self._on_reference, LOOP_QOS)
         self._diagnostics.report(OK, "waiting for pose and w_ref", self._counts)
 
     def _on_pose(self, message: PoseStamped) -> None:

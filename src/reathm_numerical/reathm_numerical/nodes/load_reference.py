@@ -24,8 +24,8 @@ class LoadReferenceNode(Node):
         self._predictor = load_reference_from_params(params)
         check_node_parameters(self, params, owned=("load_reference",))
         self._diagnostics = Diagnostics(self, "delay compensation")
-        self._publisher = self.create_publisher(WrenchStamped, "/reathm/load/reference", LOOP_QOS)
-        self.create_subscription(WrenchStamped, "/reathm/load/numerical", self._on_load, LOOP_QOS)
+        self._publisher = self.create_publisher(WrenchStamped, "load/reference", LOOP_QOS)
+        self.create_subscription(WrenchStamped, "load/numerical", self._on_load, LOOP_QOS)
         self._rejected = 0
         self._diagnostics.report(OK, "waiting for w_I", {"horizon_s": self._predictor.horizon})
 

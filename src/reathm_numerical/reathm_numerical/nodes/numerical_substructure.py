@@ -28,8 +28,8 @@ class NumericalSubstructureNode(Node):
         self._substructure = substructure_stepper_from_params(params)
         check_node_parameters(self, params, owned=("numerical",))
         self._diagnostics = Diagnostics(self, "numerical substructure")
-        self._publisher = self.create_publisher(WrenchStamped, "/reathm/load/numerical", LOOP_QOS)
-        self.create_subscription(PoseStamped, "/reathm/platform/pose", self._on_pose, LOOP_QOS)
+        self._publisher = self.create_publisher(WrenchStamped, "load/numerical", LOOP_QOS)
+        self.create_subscription(PoseStamped, "platform/pose", self._on_pose, LOOP_QOS)
         self._rejected = 0
         self._diagnostics.report(OK, "waiting for poses", {"rejected": 0})
 

@@ -50,16 +50,16 @@ class BasinSimNode(Node):
         self._rejected_commands = 0
         self._diagnostics = Diagnostics(self, "basin simulator")
         self._pose_publisher = self.create_publisher(
-            PoseStamped, "/reathm/platform/pose", LOOP_QOS)
+            PoseStamped, "platform/pose", LOOP_QOS)
         self._ideal_publisher = self.create_publisher(
-            PoseStamped, "/reathm/sim/ideal_pose", LOOP_QOS)
+            PoseStamped, "sim/ideal_pose", LOOP_QOS)
         self._forces_publisher = self.create_publisher(
-            CableForces, "/reathm/sim/cable_forces", LOOP_QOS)
+            CableForces, "sim/cable_forces", LOOP_QOS)
         self._state_publishers = []
         for index, name in enumerate(self._rig.cable_names):
             self._state_publishers.append(
-                self.create_publisher(WinchState, f"/reathm/winch/{name}/state", LOOP_QOS))
-            self.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
+                self.create_publisher(WinchState, f"winch/{name}/state", LOOP_QOS))
+            self.create_subscription(WinchCommand, f"winch/{name}/command",
                                      lambda message, i=index: self._on_command(i, message),
                                      LOOP_QOS)
         self.create_service(Tare, "~/tare", self._on_tare)

@@ -43,7 +43,7 @@ class _ControllerLink:
 
     def __init__(self, node: Node, name: str):
         self.name = name
-        self.client = node.create_client(SetParameters, f"/{name}/set_parameters")
+        self.client = node.create_client(SetParameters, f"{name}/set_parameters")
         self.pending: list[SettingChange] = []
         self.in_flight = None
         self.in_flight_changes: list[SettingChange] = []
@@ -72,9 +72,9 @@ class ForceProfileNode(Node):
         self.finished = False
         self.exit_code = 0
         self._diagnostics = Diagnostics(self, "target force profile")
-        self._publisher = self.create_publisher(CableForces, "/reathm/cables/target", LOOP_QOS)
+        self._publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
         for cable in cables:
-            self.create_subscription(WinchState, f"/reathm/winch/{cable}/state",
+            self.create_subscription(WinchState, f"winch/{cable}/state",
                                      lambda message, c=cable: self._on_state(c, message), LOOP_QOS)
         self.create_timer(_SERVICE_PERIOD, self._on_timer)
         self._diagnostics.report(WARN, f"scenario {scenario.name} run {plan.name}: waiting for "

@@ -59,10 +59,10 @@ class OneDofSimNode(Node):
         self._rejected_commands = 0
         self._diagnostics = Diagnostics(self, "1-DOF rig simulator")
         self._state_publisher = self.create_publisher(
-            WinchState, f"/reathm/winch/{self._winch}/state", LOOP_QOS)
-        self._forces_publisher = self.create_publisher(CableForces, "/reathm/sim/cable_forces",
+            WinchState, f"winch/{self._winch}/state", LOOP_QOS)
+        self._forces_publisher = self.create_publisher(CableForces, "sim/cable_forces",
                                                        LOOP_QOS)
-        self.create_subscription(WinchCommand, f"/reathm/winch/{self._winch}/command",
+        self.create_subscription(WinchCommand, f"winch/{self._winch}/command",
                                  self._on_command, LOOP_QOS)
         # Sim time 0 is now, so the timer fires just after each sample instant k T_d.
         self._epoch = now_seconds(self)

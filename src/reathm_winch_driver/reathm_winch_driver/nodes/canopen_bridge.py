@@ -86,8 +86,8 @@ class CanopenBridgeNode(Node):
         self._state_publishers = {}
         for name in self._names:
             self._state_publishers[name] = self.create_publisher(
-                WinchState, f"/reathm/winch/{name}/state", LOOP_QOS)
-            self.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
+                WinchState, f"winch/{name}/state", LOOP_QOS)
+            self.create_subscription(WinchCommand, f"winch/{name}/command",
                                      lambda message, n=name: self._on_command(n, message), LOOP_QOS)
         self.create_service(Trigger, "~/init", self._on_init)
         self.create_service(Trigger, "~/halt", self._on_halt)

@@ -59,12 +59,12 @@ class WinchControllerNode(Node):
         self._target_stamp = Time()
         self._last_cycle = -math.inf
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
-        prefix = f"/reathm/winch/{self._winch}"
+        prefix = f"winch/{self._winch}"
         self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command", LOOP_QOS)
         self._state_publisher = self.create_publisher(WinchControllerState, f"{prefix}/controller", LOOP_QOS)
         self.create_subscription(WinchState, f"{prefix}/state", self._on_state, LOOP_QOS)
-        self.create_subscription(CableForces, "/reathm/cables/target", self._on_target, LOOP_QOS)
-        self.create_subscription(Bool, "/reathm/estop", self._on_estop, LATCHED_QOS)
+        self.create_subscription(CableForces, "cables/target", self._on_target, LOOP_QOS)
+        self.create_subscription(Bool, "estop", self._on_estop, LATCHED_QOS)
         self.create_timer(_WATCHDOG_PERIOD, self._on_watchdog)
         # The run-time switches exist even where the files leave them at their defaults, so
         # that `ros2 param set` finds them (undeclared names are refused).

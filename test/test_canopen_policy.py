@@ -517,3 +517,30 @@ def test_the_first_target_after_start_is_the_drives_position():
     rig.policy.start_from(fresh, position, 0.3, rig.sync)
     rig.policy.update_target(fresh, False)
     assert fresh.target_counts == position
+
+
+def test_an_answer_that_came_a_sync_late_leaves_the_next_one_a_step_more():
+    """A drive answers each SYNC once: when two samples land in one SYNC interval, one of them
+    answered the SYNC before and came late. The next sample, one period on, may then be two
+    steps from the reference (the drive moved over two SYNCs), but not three; a burst of such
+    repeats credits no more than that one step."""
+    for burst in (1, 20):
+        rig = Harness()
+        drive = rig.drives["winch_1"]
+        shaft = drive.shaft_reference
+        step = int(MAX_SPEED * PERIOD / SCALE)          # counts the drive moves in one SYNC
+        rig.clock.now += PERIOD
+        rig.sync += 1
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + step)
+        for _ in range(burst):                           # the same interval again: dropped
+            assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                                 shaft_counts=shaft + 2 * step)
+        assert drive.shaft_reference == shaft + step and not rig.faults
+        rig.clock.now += PERIOD
+        rig.sync += 1
+        assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                             shaft_counts=shaft + 4 * step, latching=False)
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + 3 * step), burst
+        assert drive.shaft_reference == shaft + 3 * step

@@ -23,7 +23,9 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   plausible actual position (clamped into the window once the bridge had enabled it);
 * a shaft or drum sample further from the last plausible one than ``max_speed`` allows in the
   time between (at least one SYNC period, at most ``can.feedback_timeout``) is refused and
-  latched; a second sample of a signal within one SYNC interval that moved is dropped.
+  latched; a second sample of a signal within one SYNC interval that moved is dropped, and
+  the reference counts as one SYNC period older (one of the two answered the SYNC before and
+  came late, so the next sample may be a step further).
 """
 from __future__ import annotations
 
@@ -336,6 +338,14 @@ class SafePretensionPolicy:
                 # plausible-looking frames cannot walk the reference faster than max_speed).
                 repeated.append(signal)
         if not refused and repeated:
+            # A drive answers each SYNC once, so one of the two answered an earlier SYNC and
+            # arrived late: the reference is at least one SYNC period older than this sample,
+            # and the next sample may have moved one step more (a burst ages it no further).
+            earliest = received - self.config.sync_period
+            if SHAFT in repeated:
+                drive.shaft_reference_time = min(drive.shaft_reference_time, earliest)
+            if DRUM in repeated:
+                drive.drum_reference_time = min(drive.drum_reference_time, earliest)
             self.dropped_samples += 1
             self._report(DiagnosticLevel.WARN, drive.name,
                          f"{' and '.join(repeated)} of {drive.name} sampled twice in one SYNC "

@@ -101,6 +101,7 @@ endif
 bench: setup
 	$(BIN)/python bench/allocation.py
 	$(BIN)/python bench/winch_controller.py
+	$(BIN)/python bench/basin.py
 ifeq ($(ROS_MODE),none)
 	@echo "bench/loop.py: skipped, it measures the DDS graph (ROS-free set-up)"
 else

@@ -70,6 +70,21 @@ def test_every_topic_flows_at_its_rate(short_run):
     assert any(d.name.startswith("basin_sim") for d in record.diagnostics)
 
 
+def test_log_times_are_the_dds_reception_times(short_run):
+    """The recorder logs each message when DDS received it, not when the recorder (polling
+    every 20 ms, at normal priority under a real-time graph) got round to writing it: a
+    message is logged after its stamp and, on any machine that keeps the loop alive, well
+    within a quarter second of it (a recorder that logged its own write time lagged
+    1.6 s median on an overloaded 2-core VM)."""
+    _, record = short_run
+    for topic in ("/reathm/platform/pose", "/reathm/winch/winch_1/state", "/reathm/cables/target"):
+        series = record.series(topic)
+        age = series.log_time - series.stamp
+        assert np.all(np.diff(series.log_time) >= 0.0), f"{topic}: log times out of order"
+        assert np.all(age > 0.0), f"{topic}: logged before its stamp"
+        assert np.median(age) < 0.25, f"{topic}: logged {np.median(age):.3f} s after its stamp"
+
+
 def test_forces_stay_within_the_rig_bounds(short_run):
     _, record = short_run
     forces = summarise_run(record)["forces"]

@@ -17,8 +17,8 @@ def test_planar_hot_path_matches_cable_vectors(repo):
     for _ in range(20):
         x, y, yaw = rng.uniform([-1.0, -0.8, -0.4], [1.0, 0.8, 0.4])
         u, v, r = rng.normal(0.0, 0.2, 3)
-        unit_x, unit_y, lengths, lever_x, lever_y, rates = sim._cable_kinematics(
-            np.array([x, y, yaw, u, v, r]))
+        unit_x, unit_y, lengths, lever_x, lever_y, rates = np.array(sim._cable_kinematics(
+            np.array([x, y, yaw, u, v, r]))).T
         pose = np.array([x, y, 0.0, 0.0, 0.0, yaw])
         units, expected_lengths, levers = cable_vectors(pose, rig.exit_points, rig.anchors)
         np.testing.assert_allclose(unit_x, units[:, 0], atol=1e-12)

@@ -21,7 +21,7 @@ def simulate(model, state, load, duration, step=0.002):
 
 def spring(stiffness):
     k = np.asarray(stiffness, dtype=float)
-    return lambda time, eta, nu: -k * eta
+    return lambda time, state: -k * np.asarray(state[:3])
 
 
 def crossing_times(times, signal):
@@ -81,7 +81,7 @@ def test_energy_decays_with_damping_and_is_conserved_without():
 
 def test_coriolis_and_munk_terms_conserve_kinetic_energy():
     model = PlatformModel(UNDAMPED)
-    no_load = lambda time, eta, nu: np.zeros(3)
+    no_load = lambda time, state: np.zeros(3)
     _, states = simulate(model, [0, 0, 0, 0.3, 0.1, 0.2], no_load, 5.0)
     energies = [model.kinetic_energy(s[3:]) for s in states]
     assert np.ptp(energies) < 1e-10
@@ -93,7 +93,7 @@ def test_wrench_in_basin_frame_is_rotated_into_the_body():
                                [0.0, -1.0, 0.5], atol=1e-15)
     # Yawed 90 degrees, a basin-x force pushes the hull sideways: sway inertia m + a_v.
     model = PlatformModel(UNDAMPED)
-    force = lambda time, eta, nu: np.array([2.0, 0.0, 0.0])
+    force = lambda time, state: np.array([2.0, 0.0, 0.0])
     _, states = simulate(model, [0, 0, math.pi / 2, 0, 0, 0], force, 1.0, step=0.01)
     assert states[-1, 0] == pytest.approx(0.5 * 2.0 / UNDAMPED.inertia[1] * 1.0 ** 2, rel=1e-9)
     assert abs(states[-1, 1]) < 1e-12

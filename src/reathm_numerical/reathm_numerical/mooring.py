@@ -37,7 +37,7 @@ def validate_six(values: Sequence[float] | np.ndarray, name: str, components: st
     if array.shape != (6,):
         raise ValueError(f"{name} must have shape (6,) = {components}, "
                          f"got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not all(map(math.isfinite, array.tolist())):   # ~4x np.isfinite(..).all() on 6 values
         raise ValueError(f"{name} must be finite, got {array.tolist()}")
     return array
 

@@ -104,7 +104,7 @@ def validate_velocity(velocity: Sequence[float] | np.ndarray) -> np.ndarray:
 def check_wrench(wrench: object, source: str) -> np.ndarray:
     """A model's output as a finite float array of shape (6,), or ValueError naming ``source``."""
     array = np.asarray(wrench, dtype=float)
-    if array.shape != (6,) or not np.all(np.isfinite(array)):
+    if array.shape != (6,) or not all(map(math.isfinite, array.tolist())):
         raise ValueError(f"{source} must return a finite 6-vector wrench, got {wrench!r}")
     return array
 

@@ -180,9 +180,11 @@ class BasinSimulation:
         self._model = PlatformModel(config.platform)
         self._exit_points = rig.exit_points
         self._anchors = rig.anchors
-        self._exit_x, self._exit_y = self._exit_points[:, 0].copy(), self._exit_points[:, 1].copy()
-        self._anchor_x, self._anchor_y = self._anchors[:, 0].copy(), self._anchors[:, 1].copy()
-        self._span_z_sq = (self._exit_points[:, 2] - self._anchors[:, 2]) ** 2
+        # Per cable (exit x, exit y, anchor x, anchor y, vertical span squared), as floats.
+        self._cable_geometry = tuple(
+            (float(exit_point[0]), float(exit_point[1]), float(anchor[0]), float(anchor[1]),
+             float(exit_point[2] - anchor[2]) ** 2)
+            for exit_point, anchor in zip(self._exit_points, self._anchors))
         self._steps_taken = 0
         self._released = False
         self._release_time: float | None = None
@@ -207,8 +209,8 @@ class BasinSimulation:
             plant.hold(plant.static_shaft_angle(pretension))
             plants.append(plant)
         self._plants = tuple(plants)
-        self._length_rates = np.zeros(rig.cable_count)
-        self._length_accelerations = np.zeros(rig.cable_count)
+        self._length_rates = [0.0] * rig.cable_count           # l_dot at the last step, m/s
+        self._length_accelerations = [0.0] * rig.cable_count   # its finite difference, m/s^2
         self._mocap.sample_interval(0.0, _pose6(self._state), 0.0, _pose6(self._state))
 
     # ------------------------------------------------------------------ inputs
@@ -245,42 +247,44 @@ class BasinSimulation:
             self._release_time = self.time
 
     # ------------------------------------------------------------------ dynamics
-    def _cable_kinematics(self, state: np.ndarray):
+    def _cable_kinematics(self, state: Sequence[float]) -> list[tuple[float, ...]]:
         """Cable geometry (eq. 2.4) and length rates at a planar state (x, y, psi, u, v, r).
 
         The platform only moves in the plane (z = roll = pitch = 0), so p_e = p + R_z(psi) r^b
         and this is :func:`reathm_allocation.kinematics.cable_vectors` at that pose, written
-        out for the 1 ms hot path (a test checks the two agree). Returns the planar components
-        (unit_x, unit_y, lengths, lever_x, lever_y, rates), each of shape (n,).
+        out on floats for the 1 ms hot path (a test checks the two agree). Returns per cable,
+        in rig order, the planar (unit_x, unit_y, length, lever_x, lever_y, length_rate).
         """
-        x, y, psi, u, v, r = state.tolist()
+        x, y, psi, u, v, r = (float(value) for value in state)
         c, s = math.cos(psi), math.sin(psi)
-        lever_x = c * self._anchor_x - s * self._anchor_y
-        lever_y = s * self._anchor_x + c * self._anchor_y
-        span_x = self._exit_x - x - lever_x
-        span_y = self._exit_y - y - lever_y
-        lengths = np.sqrt(span_x * span_x + span_y * span_y + self._span_z_sq)
-        if lengths.min() < MINIMUM_CABLE_LENGTH:
-            raise KinematicsError(f"a cable has zero length at pose {(x, y, psi)}")
-        unit_x = span_x / lengths
-        unit_y = span_y / lengths
-        # p_e_dot = p_dot + omega x r^a with omega = (0, 0, r); l_dot = -u_i . p_e_dot
-        rates = -(unit_x * (c * u - s * v - r * lever_y) + unit_y * (s * u + c * v + r * lever_x))
-        return unit_x, unit_y, lengths, lever_x, lever_y, rates
+        velocity_x, velocity_y = c * u - s * v, s * u + c * v      # p_dot in {a}
+        cables = []
+        for exit_x, exit_y, anchor_x, anchor_y, span_z_sq in self._cable_geometry:
+            lever_x = c * anchor_x - s * anchor_y
+            lever_y = s * anchor_x + c * anchor_y
+            span_x = exit_x - x - lever_x
+            span_y = exit_y - y - lever_y
+            length = math.sqrt(span_x * span_x + span_y * span_y + span_z_sq)
+            if length < MINIMUM_CABLE_LENGTH:
+                raise KinematicsError(f"a cable has zero length at pose {(x, y, psi)}")
+            unit_x, unit_y = span_x / length, span_y / length
+            # p_e_dot = p_dot + omega x r^a with omega = (0, 0, r); l_dot = -u_i . p_e_dot
+            rate = -(unit_x * (velocity_x - r * lever_y) + unit_y * (velocity_y + r * lever_x))
+            cables.append((unit_x, unit_y, length, lever_x, lever_y, rate))
+        return cables
 
-    def _hybrid_load(self, time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        unit_x, unit_y, lengths, lever_x, lever_y, rates = self._cable_kinematics(
-            np.concatenate((eta, nu)))
-        forces = np.array([plant.force_value(time, length, rate, accel)
-                           for plant, length, rate, accel in
-                           zip(self._plants, lengths.tolist(), rates.tolist(),
-                               self._length_accelerations.tolist())])
-        force_x = forces * unit_x
-        force_y = forces * unit_y
-        return np.array([force_x.sum(), force_y.sum(),
-                         (lever_x * force_y - lever_y * force_x).sum()])
+    def _hybrid_load(self, time: float, state: Sequence[float]) -> tuple[float, float, float]:
+        """[Fx, Fy, Mz] of w = sum_i f_i [u_i; r_i^a x u_i] (eq. 2.4) at a stage state."""
+        force_x = force_y = moment_z = 0.0
+        for (unit_x, unit_y, length, lever_x, lever_y, rate), plant, acceleration in zip(
+                self._cable_kinematics(state), self._plants, self._length_accelerations):
+            force = plant.force_value(time, length, rate, acceleration)
+            force_x += force * unit_x
+            force_y += force * unit_y
+            moment_z += force * (lever_x * unit_y - lever_y * unit_x)
+        return force_x, force_y, moment_z
 
-    def _twin_model_step(self, model_time: float, state: np.ndarray) -> np.ndarray:
+    def _twin_model_step(self, model_time: float, state: Sequence[float]) -> np.ndarray:
         """The twin's model stepped to ``model_time`` at a planar state: [Fx, Fy, Mz]."""
         wrench = self._ideal_model.step(model_time, _pose6(state), _pose_rate6(state))
         return check_wrench(wrench, self._twin_model_name)[_PLANAR_INDEX]
@@ -291,19 +295,19 @@ class BasinSimulation:
         model = self._ideal_model
         if model is None:
             self._twin_state = self._model.rk4_step(time, self._twin_state, self._step,
-                                                    lambda *_: np.zeros(3))
+                                                    lambda *_: (0.0, 0.0, 0.0))
             return
         saved = model.checkpoint()
         stage = 0
 
-        def stage_load(stage_time: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        def stage_load(stage_time: float, state: Sequence[float]) -> np.ndarray:
             nonlocal stage
             stage += 1
             if stage == 1:                  # the state at `time`: its load is committed
                 return self._twin_wrench
             if stage > 2:                   # stage 2 starts from the checkpoint as it is
                 model.restore(saved)
-            return self._twin_model_step(self._model_clock(stage_time), np.concatenate((eta, nu)))
+            return self._twin_model_step(self._model_clock(stage_time), state)
 
         self._twin_state = self._model.rk4_step(time, self._twin_state, self._step, stage_load)
         model.restore(saved)
@@ -312,18 +316,22 @@ class BasinSimulation:
     def _advance_one_step(self) -> None:
         time = self.time
         new_time = (self._steps_taken + 1) * self._step
-        old_pose = _pose6(self._state)
+        previous_state = self._state
         if self._released:
             self._state = self._model.rk4_step(time, self._state, self._step, self._hybrid_load)
             self._advance_twin(time, new_time)
-        _, _, lengths, _, _, rates = self._cable_kinematics(self._state)
-        self._length_accelerations = (rates - self._length_rates) / self._step
-        self._length_rates = rates
-        for plant, length, rate, accel in zip(self._plants, lengths, rates,
-                                              self._length_accelerations):
-            plant.step(new_time, float(length), float(rate), float(accel))
+        rates, accelerations = [], []
+        for (_, _, length, _, _, rate), previous_rate, plant in zip(
+                self._cable_kinematics(self._state), self._length_rates, self._plants):
+            acceleration = (rate - previous_rate) / self._step
+            plant.step(new_time, length, rate, acceleration)
+            rates.append(rate)
+            accelerations.append(acceleration)
+        self._length_rates, self._length_accelerations = rates, accelerations
         self._steps_taken += 1
-        self._mocap.sample_interval(time, old_pose, new_time, _pose6(self._state))
+        if self._mocap.due_by(new_time):
+            self._mocap.sample_interval(time, _pose6(previous_state), new_time,
+                                        _pose6(self._state))
 
     def advance_to(self, time: float) -> float:
         """Integrate in fixed steps up to the last grid point <= ``time`` and return sim.time.

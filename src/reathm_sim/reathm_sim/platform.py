@@ -32,8 +32,8 @@ import numpy as np
 
 __all__ = ["PlatformParameters", "PlatformModel", "planar_wrench_to_body", "LoadFunction"]
 
-#: A planar load: (time [s], eta (x, y, psi), nu (u, v, r)) -> [Fx, Fy, Mz] in {a}.
-LoadFunction = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+#: A planar load: (time [s], state (x, y, psi, u, v, r) as 6 floats) -> (Fx, Fy, Mz) in {a}.
+LoadFunction = Callable[[float, Sequence[float]], Sequence[float]]
 
 
 def _nonnegative_triple(name: str, values: Sequence[float]) -> tuple[float, float, float]:
@@ -101,39 +101,59 @@ class PlatformModel:
         self._inertia = parameters.inertia
         self._mass = parameters.mass
         self._added_u, self._added_v, _ = parameters.added_mass
-        self._damping = np.array(parameters.damping)
+        self._damping_values = tuple(parameters.damping)
+        self._inertia_values = tuple(float(value) for value in self._inertia)
 
     def kinetic_energy(self, velocity: np.ndarray) -> float:
         """0.5 nu^T (M_RB + M_A) nu, J."""
         velocity = np.asarray(velocity, dtype=float)
         return 0.5 * float(np.sum(self._inertia * velocity ** 2))
 
-    def acceleration(self, velocity: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def acceleration(self, velocity: Sequence[float], tau: Sequence[float]) -> np.ndarray:
         """nu_dot = (M_RB + M_A)^-1 (tau - C_RB(nu) nu - C_A(nu) nu - D nu)."""
-        u, v, r = float(velocity[0]), float(velocity[1]), float(velocity[2])
+        return np.array(self._acceleration(*(float(value) for value in velocity),
+                                           *(float(value) for value in tau)))
+
+    def _acceleration(self, u: float, v: float, r: float, tau_u: float, tau_v: float,
+                      tau_r: float) -> tuple[float, float, float]:
+        """:meth:`acceleration` on floats (the RK4 hot path: 4 calls per step)."""
         m, a_u, a_v = self._mass, self._added_u, self._added_v
-        coriolis = np.array([
-            -(m + a_v) * v * r,
-            (m + a_u) * u * r,
-            (a_v - a_u) * u * v,        # Munk moment; the rigid-body terms cancel (x_g = 0)
-        ])
-        return (np.asarray(tau, dtype=float) - coriolis - self._damping * velocity) / self._inertia
+        d_u, d_v, d_r = self._damping_values
+        i_u, i_v, i_r = self._inertia_values
+        # C(nu) nu of C_RB + C_A; the yaw row is the Munk moment (rigid-body terms cancel, x_g = 0)
+        return ((tau_u + (m + a_v) * v * r - d_u * u) / i_u,
+                (tau_v - (m + a_u) * u * r - d_v * v) / i_v,
+                (tau_r - (a_v - a_u) * u * v - d_r * r) / i_r)
 
-    def state_derivative(self, time: float, state: np.ndarray, load: LoadFunction) -> np.ndarray:
-        """x_dot = (R(psi) nu, nu_dot) with tau from ``load(time, eta, nu)`` given in {a}."""
-        eta, nu = state[:3], state[3:]
-        psi = float(eta[2])
-        wrench_a = load(time, eta, nu)
+    def _derivative(self, time: float, state: Sequence[float], load: LoadFunction
+                    ) -> tuple[float, ...]:
+        """x_dot = (R(psi) nu, nu_dot) on floats, tau from ``load(time, state)`` in {a}."""
+        _, _, psi, u, v, r = state
+        wrench = load(time, state)
+        fx, fy, mz = float(wrench[0]), float(wrench[1]), float(wrench[2])
         c, s = math.cos(psi), math.sin(psi)
-        eta_dot = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2]])
-        return np.concatenate((eta_dot,
-                               self.acceleration(nu, planar_wrench_to_body(psi, wrench_a))))
+        return (c * u - s * v, s * u + c * v, r,
+                *self._acceleration(u, v, r, c * fx + s * fy, -s * fx + c * fy, mz))
 
-    def rk4_step(self, time: float, state: np.ndarray, step: float, load: LoadFunction
+    def state_derivative(self, time: float, state: Sequence[float], load: LoadFunction
+                         ) -> np.ndarray:
+        """x_dot = (R(psi) nu, nu_dot) with tau from ``load(time, state)`` given in {a}."""
+        return np.array(self._derivative(time, [float(value) for value in state], load))
+
+    def rk4_step(self, time: float, state: Sequence[float], step: float, load: LoadFunction
                  ) -> np.ndarray:
-        """One classic Runge-Kutta 4 step of length ``step`` from ``state`` at ``time``."""
-        k1 = self.state_derivative(time, state, load)
-        k2 = self.state_derivative(time + 0.5 * step, state + 0.5 * step * k1, load)
-        k3 = self.state_derivative(time + 0.5 * step, state + 0.5 * step * k2, load)
-        k4 = self.state_derivative(time + step, state + step * k3, load)
-        return state + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        """One classic Runge-Kutta 4 step of length ``step`` from ``state`` at ``time``.
+
+        ``load`` is called at the four stage states (as lists of 6 floats); the arithmetic
+        runs on floats, which for a 6-state is several times cheaper than numpy per stage.
+        """
+        derivative = self._derivative
+        half = 0.5 * step
+        start = [float(value) for value in state]
+        k1 = derivative(time, start, load)
+        k2 = derivative(time + half, [x + half * k for x, k in zip(start, k1)], load)
+        k3 = derivative(time + half, [x + half * k for x, k in zip(start, k2)], load)
+        k4 = derivative(time + step, [x + step * k for x, k in zip(start, k3)], load)
+        sixth = step / 6.0
+        return np.array([x + sixth * (a + 2.0 * b + 2.0 * c + d)
+                         for x, a, b, c, d in zip(start, k1, k2, k3, k4)])

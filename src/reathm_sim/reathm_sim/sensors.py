@@ -174,6 +174,10 @@ class MotionCapture:
     def next_acquisition_time(self) -> float:
         return self._next_index * self._period
 
+    def due_by(self, time: float) -> bool:
+        """True if a sample is to be acquired at or before ``time`` (s)."""
+        return self._next_index * self._period <= time + self._TOLERANCE
+
     def acquire(self, time: float, pose: np.ndarray) -> PoseSample:
         """Record the true ``pose`` at ``time`` as a (noisy) sample and queue it."""
         measured = np.array(pose, dtype=float)
@@ -190,6 +194,8 @@ class MotionCapture:
         has not been acquired yet), the pose linearly interpolated between the two ends
         (angles along the shorter arc). Returns the number of samples acquired."""
         count = 0
+        if not self.due_by(end_time):
+            return count
         span = end_time - start_time
         difference = np.array(end_pose, dtype=float) - np.asarray(start_pose, dtype=float)
         difference[3:] = _wrap(difference[3:])

@@ -15,7 +15,7 @@ from conftest import lease_domain, require_ros
 
 require_ros()  # the DDS tier: skipped with the reason on a ROS-free set-up
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
 from reathm_common.ros import LOOP_QOS, stamp_to_seconds
@@ -39,8 +39,11 @@ def can_parameters(emulate: bool = True, **overrides) -> dict:
              "position_scale": 5.992112452678286e-06,
              "drum_angle": {"index": 0x2100, "subindex": 0, "scale": 0.00038349519697141029},
              "force": {"index": 0x2110, "subindex": 0, "scale": 0.001}}
+    # feedback_timeout: the drives are emulated in the bridge's own process, so a stall of
+    # that process on a loaded 2-core CI machine (0.15-0.8 s seen) ages their TPDOs too; the
+    # stale-feedback fault has its own tests (test_faults_canopen.py).
     can = {"interface": "virtual", "channel": f"node-test-{uuid.uuid4().hex}",
-           "emulate_drives": emulate, "sync_period": 0.005, "feedback_timeout": 0.1,
+           "emulate_drives": emulate, "sync_period": 0.005, "feedback_timeout": 1.0,
            "command_timeout": 0.1, "winches": list(NAMES),
            "emulation": {"servo_delay": 0.015, "winch_1": {"drum_angle": DRUM["winch_1"]},
                          "winch_2": {"drum_angle": DRUM["winch_2"]}}}
@@ -111,7 +114,10 @@ def test_bridge_node_streams_states_follows_commands_halts_and_recovers(tmp_path
             assert all(b > a for a, b in zip(stamps, stamps[1:])), "stamps must increase"
             rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
             assert 160.0 < rate < 240.0, f"{name}: {rate:.0f} Hz, expected the 200 Hz SYNC"
-            assert recent[-1].drive_state == "OPERATION ENABLED" and not recent[-1].fault
+            errors = [status.message for status in probe.diagnostics
+                      if status.level == DiagnosticStatus.ERROR]
+            assert recent[-1].drive_state == "OPERATION ENABLED" and not recent[-1].fault, \
+                f"{name}: {recent[-1].drive_state}, fault {recent[-1].fault}; errors {errors}"
             assert recent[-1].drum_angle == pytest.approx(DRUM[name], abs=4e-4)
             assert recent[-1].drum_velocity == pytest.approx(0.0, abs=1e-6)
             assert recent[-1].header.frame_id == name

@@ -39,7 +39,8 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
     pose = record.series("/reathm/platform/pose")
     after = pose.stamp >= released
     x = pose.values["x"][after]
-    assert x[0] == pytest.approx(0.2, abs=0.01)
+    held = pose.values["x"][~after]   # held at the decay offset until the loop closed
+    assert held.size and held[-1] == pytest.approx(0.2, abs=0.01)
     # A quarter of the ~6.5 s surge period after release the barge passes the equilibrium.
     assert x.min() < 0.0
     # Fidelity to the twin is a claim about a loop that kept its timing: on an overloaded
@@ -56,17 +57,26 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
 
 def test_every_topic_flows_at_its_rate(short_run):
     _, record = short_run
-    released = summarise_run(record)["release_time"]
+    summary = summarise_run(record)
+    released = summary["release_time"]
     loop_topics = ["/reathm/platform/pose", "/reathm/load/numerical", "/reathm/load/reference",
                    "/reathm/cables/target", "/reathm/allocation/status", "/reathm/sim/ideal_pose",
                    "/reathm/sim/cable_forces"]
     for name in ("winch_1", "winch_2", "winch_3", "winch_4"):
         loop_topics += [f"/reathm/winch/{name}/{kind}" for kind in ("state", "command", "controller")]
+    slow = {}
     for topic in loop_topics:
         series = record.series(topic)
         window = (series.log_time >= released) & (series.log_time <= released + RUN_SECONDS - 0.5)
         rate = np.count_nonzero(window) / (RUN_SECONDS - 0.5)
-        assert rate > 0.8 * 200.0, f"{topic} at {rate:.0f} Hz, expected 200 Hz"
+        if rate <= 0.8 * 200.0:
+            slow[topic] = round(rate)
+    # A machine that stalled the whole graph (the simulator's samples are then lost in
+    # bursts on the way) says so in its own timing figures: XFAIL with both (issue 8 notes).
+    missed = missed_timing(summary)
+    if slow and missed:
+        pytest.xfail(f"topics below 160 Hz {slow} on a machine that missed its timing: {missed}")
+    assert not slow, f"topics below 160 Hz (expected 200 Hz): {slow}"
     assert any(d.name.startswith("basin_sim") for d in record.diagnostics)
 
 

@@ -16,10 +16,12 @@ reathm_launch:
       until_exit: basin_sim
       # Real-time scheduling (SCHED_FIFO priority, 0 = normal): the loop must not wait for
       # whatever else the computer runs. The simulator, standing for physics, goes first.
-      # The recorder stays at normal priority: at a real-time priority its bursts of bag
-      # writing held the simulator's samples up for 100-400 ms every few tens of seconds
-      # (measured with a gap monitor on /reathm/winch/winch_1/state over 60 s runs).
-      recorder_realtime_priority: 0
+      # The recorder's priority goes to its DDS reception threads only, below every loop node:
+      # they move arriving messages into the recorder's readers (5 s deep) so that nothing
+      # is lost while the loop keeps the CPU; its Python bag writer stays at normal priority
+      # (a recorder wholly at a real-time priority held the simulator's samples up for
+      # 100-400 ms every few tens of seconds, measured with a gap monitor over 60 s runs).
+      recorder_realtime_priority: 20
       basin_sim:
         realtime_priority: 40
         package: reathm_sim

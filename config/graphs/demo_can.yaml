@@ -15,7 +15,7 @@ reathm_launch:
                         ../experiments/demo_can.yaml]
       nodes: [canopen_bridge, winch_controller, force_profile]
       until_exit: force_profile   # the profile ends the run after its 60 s
-      recorder_realtime_priority: 0   # normal: see barge_surge_decay.yaml
+      recorder_realtime_priority: 20  # its DDS threads only: see barge_surge_decay.yaml
       canopen_bridge:
         realtime_priority: 40
         package: reathm_sim

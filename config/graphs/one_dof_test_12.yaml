@@ -13,7 +13,7 @@ reathm_launch:
                         ../experiments/one_dof_graph.yaml]
       nodes: [one_dof_sim, winch_controller, force_profile]
       until_exit: one_dof_sim
-      recorder_realtime_priority: 0   # normal: see barge_surge_decay.yaml
+      recorder_realtime_priority: 20  # its DDS threads only: see barge_surge_decay.yaml
       one_dof_sim:
         realtime_priority: 40
         package: reathm_sim

@@ -40,6 +40,8 @@ def _message_class(type_name: str):
 
 #: Messages each reader holds between two polls (5 s of a 200 Hz topic).
 READER_DEPTH = 1000
+#: The name prefix of Fast DDS's own threads (reception, events, shared-memory watchdog).
+DDS_THREAD_PREFIX = "dds."
 
 
 class RecorderNode(Node):
@@ -137,7 +139,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reathm-record: {args.output} exists already; not overwriting", file=sys.stderr)
         return 2
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    return run_node(lambda: RecorderNode(args.output), [argv[0]] + argv[split:])
+    # The graph's recorder_realtime_priority goes to the DDS threads only (Fast DDS names
+    # them dds.*): they move each arriving message from the transport into its reader, which
+    # holds 5 s; the Python writer stays at normal priority and catches up when the loop
+    # leaves it CPU.
+    return run_node(lambda: RecorderNode(args.output), [argv[0]] + argv[split:],
+                    realtime_threads=DDS_THREAD_PREFIX)
 
 
 if __name__ == "__main__":

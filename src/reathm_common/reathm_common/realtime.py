@@ -11,15 +11,26 @@ __all__ = ["REALTIME_PRIORITY_VARIABLE", "become_realtime"]
 REALTIME_PRIORITY_VARIABLE = "REATHM_REALTIME_PRIORITY"
 
 
-def become_realtime(priority: int) -> bool:
-    """Put every thread of this process (the node's and the DDS stack's) under SCHED_FIFO at
-    ``priority``; threads started later inherit it. False (and a message) where the OS
-    refuses, e.g. without CAP_SYS_NICE: the node then runs at normal priority."""
+def become_realtime(priority: int, thread_prefix: str = "") -> bool:
+    """Put the threads of this process whose name starts with ``thread_prefix`` (default: every
+    thread, the node's and the DDS stack's) under SCHED_FIFO at ``priority``; threads started
+    later by one of them inherit it. False (and a message) where the OS refuses, e.g. without
+    CAP_SYS_NICE: those threads then run at normal priority."""
     try:
         for thread in os.listdir("/proc/self/task"):
+            if thread_prefix and not _thread_name(thread).startswith(thread_prefix):
+                continue
             os.sched_setscheduler(int(thread), os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, ValueError) as error:
         print(f"real-time priority {priority} not granted ({error}); running at normal priority",
               file=sys.stderr, flush=True)
         return False
     return True
+
+
+def _thread_name(thread: str) -> str:
+    try:
+        with open(f"/proc/self/task/{thread}/comm", encoding="utf-8") as comm:
+            return comm.read().strip()
+    except OSError:     # the thread has ended
+        return ""

@@ -187,13 +187,17 @@ class Diagnostics:
         self._publisher.publish(array_msg)
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
+             realtime_threads: str = "") -> int:
     """Init rclpy, build the node, spin until shutdown (SIGINT or SIGTERM) or until the node
     sets ``finished`` (its ``exit_code``, default 0, is then the process's).
 
     Spins rclpy's EventsExecutor: measured here (200 Hz ping-pong between two processes) it
     halves the CPU per message and cuts the round-trip p99 from 3.6 ms to 0.6 ms against the
     SingleThreadedExecutor; the graph tests run every node on it.
+
+    With REATHM_REALTIME_PRIORITY set (by reathm-launch), the threads whose name starts with
+    ``realtime_threads`` (default: all) take that SCHED_FIFO priority once the node is built.
 
     A configuration error ends the process at start-up with exit code 2 and one line naming
     the offending key."""
@@ -213,7 +217,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         gc.freeze()
         priority = int(os.environ.get(REALTIME_PRIORITY_VARIABLE, "0") or 0)
         if priority > 0:
-            become_realtime(priority)
+            become_realtime(priority, realtime_threads)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as error:

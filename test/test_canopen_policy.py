@@ -69,9 +69,13 @@ class Record:
     shaft_reference: int | None = None
     shaft_reference_time: float = -math.inf
     shaft_reference_sync: int = -1
+    shaft_reference_origin: int = -1
+    shaft_reference_floor: int = -1
     drum_reference: float = math.nan
     drum_reference_time: float = -math.inf
     drum_reference_sync: int = -1
+    drum_reference_origin: int = -1
+    drum_reference_floor: int = -1
     implausible: dict[str, str] = field(default_factory=dict)
     cia402_state: Cia402State = Cia402State.OPERATION_ENABLED
 
@@ -440,8 +444,9 @@ def test_after_a_long_gap_a_jump_is_still_bounded_by_the_feedback_timeout(signal
     rig = Harness()
     drive = rig.drives["winch_1"]
     shaft, drum = drive.shaft_reference, drive.drum_reference
-    rig.clock.now += 100 * FEEDBACK_TIMEOUT      # no sample for a long time
-    rig.sync += 1
+    gap = 100 * FEEDBACK_TIMEOUT                 # no sample for a long time, SYNCs went on
+    rig.clock.now += gap
+    rig.sync += round(gap / PERIOD)
     cap = MAX_SPEED * FEEDBACK_TIMEOUT           # rad: the most credited, however long the gap
 
     def sample(jump: float) -> dict:
@@ -457,6 +462,62 @@ def test_after_a_long_gap_a_jump_is_still_bounded_by_the_feedback_timeout(signal
     # within the cap (more than one SYNC period allows): plausible
     assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0.9 * cap))
     assert drive.implausible == {}
+
+
+def test_motion_credit_counts_syncs_not_reception_times():
+    """A drive moves at most one step per SYNC. Answers received in a bunch (the bridge's
+    process held up) are judged by the SYNC intervals they arrived in, not by the time
+    between their receptions; and time that passed without SYNCs (the cycle held up) earns
+    no credit."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft = drive.shaft_reference
+    step = int(MAX_SPEED * PERIOD / SCALE)
+    # two SYNC intervals, a step each, received 0.1 ms apart: plausible
+    for k in (1, 2):
+        rig.sync += 1
+        rig.clock.now += 1e-4
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + k * step), k
+    # a long hold-up with one SYNC: one step is credited, not the time's worth
+    rig.clock.now += 10 * FEEDBACK_TIMEOUT
+    rig.sync += 1
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + 5 * step, latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                     shaft_counts=shaft + 3 * step)
+
+
+def test_answers_processed_late_in_one_interval_credit_the_syncs_they_answered():
+    """Three answers (SYNCs k, k+1, k+2) processed together in interval k+2: the first is
+    taken, the two later ones dropped, and the reference's credit goes back one SYNC per
+    dropped answer, never past the reference before it: the answer to k+3 may be three steps
+    on, not four; a burst in the next interval buys nothing more."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft = drive.shaft_reference
+    step = int(MAX_SPEED * PERIOD / SCALE)
+    rig.sync += 1
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft)
+    rig.sync += 2                                       # interval k+2 (k = this one - 2)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft + step)
+    for k in (2, 3):
+        assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                             shaft_counts=shaft + k * step)
+    assert drive.shaft_reference == shaft + step and rig.policy.dropped_samples == 2
+    rig.sync += 1
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + 5 * step, latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft + 4 * step)
+    # repeats cannot age a reference past the one before it
+    for _ in range(10):
+        assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                             shaft_counts=shaft + 5 * step)
+    rig.sync += 1
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + 7 * step, latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft + 6 * step)
+    assert not rig.faults
 
 
 def test_a_drive_the_bridge_has_not_enabled_is_sent_its_plausible_position():

@@ -62,13 +62,15 @@ the bridge brings a drive up, the target follows its plausible actual position (
 
 Plausible feedback. The first plausible shaft position and drum angle are read by SDO at
 bring-up (a TPDO received before is ignored). A shaft position or drum angle that moved
-further from the last plausible one than ``max_speed`` allows in the time between (at least
-one SYNC period, at most ``can.feedback_timeout``) is refused: the reference keeps the last
+further from the last plausible one than ``max_speed`` allows over the SYNC periods between
+(at least one, at most ``can.feedback_timeout``'s; counted in SYNCs, not reception times,
+which bunch up when the bridge's process is held up) is refused: the reference keeps the last
 plausible value, the fault is latched ("implausible ... angle"), and recover() is refused
 while the latest sample is still implausible. A drive answers each SYNC once, so motion
 credit is given once per SYNC interval: a second sample of a signal in one interval that moved
-is dropped (counted in ``rejected_frames``), and a burst of plausible-looking frames cannot walk
-the reference faster than the drum could move. A frame whose length is not what its COB-ID
+is dropped (counted in ``rejected_frames``) and moves the reference's credit one SYNC back
+(it answered an earlier SYNC), never past the reference before it, so a burst of
+plausible-looking frames cannot walk the reference faster than the drum could move. A frame whose length is not what its COB-ID
 carries (TPDO: the mapped length; heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any
 frame on a COB-ID that only this bridge sends (its RPDOs) is rejected before the CANopen
 library sees it, counted in ``status().rejected_frames`` and reported (WARN). 29-bit frames

@@ -315,14 +315,19 @@ class WinchDrive:
         self.command_time: float | None = None   # monotonic time of the last accepted command
         self.holding_safe = True
         # Plausibility of the feedback: the last shaft position (counts) and drum angle (rad)
-        # that moved no further than max_speed allows, with their monotonic receipt times and
-        # the SYNC interval they were received in (a synchronous TPDO comes once per SYNC).
+        # that moved no further than max_speed allows, with their monotonic receipt times, the
+        # SYNC interval their motion credit counts from and the earliest SYNC they can have
+        # answered (policy.SafePretensionPolicy.check_feedback).
         self.shaft_reference: int | None = None
         self.shaft_reference_time = -math.inf
         self.shaft_reference_sync = -1
+        self.shaft_reference_origin = -1
+        self.shaft_reference_floor = -1
         self.drum_reference = math.nan
         self.drum_reference_time = -math.inf
         self.drum_reference_sync = -1
+        self.drum_reference_origin = -1
+        self.drum_reference_floor = -1
         self.implausible: dict[str, str] = {}    # signal -> why its last sample was refused
 
     # ---------------------------------------------------------------- feedback

@@ -64,10 +64,14 @@ class WinchRecord(Protocol):
     target_counts: int | None       # last target sent (None: nothing may be sent yet)
     shaft_reference: int | None     # last plausible shaft position, counts
     shaft_reference_time: float
-    shaft_reference_sync: int
+    shaft_reference_sync: int       # SYNC interval it was received in
+    shaft_reference_origin: int     # SYNC its motion credit counts from (see check_feedback)
+    shaft_reference_floor: int      # the earliest SYNC it can have answered
     drum_reference: float           # last plausible drum angle, rad
     drum_reference_time: float
     drum_reference_sync: int
+    drum_reference_origin: int
+    drum_reference_floor: int
     implausible: dict[str, str]     # signal -> why its last sample was refused
 
     @property
@@ -294,6 +298,8 @@ class SafePretensionPolicy:
         drive.shaft_reference = int(position_counts)
         drive.shaft_reference_time = drive.drum_reference_time = now
         drive.shaft_reference_sync = drive.drum_reference_sync = sync_index
+        drive.shaft_reference_origin = drive.drum_reference_origin = sync_index
+        drive.shaft_reference_floor = drive.drum_reference_floor = sync_index
         drive.drum_reference = float(drum_angle)
 
     def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
@@ -301,51 +307,65 @@ class SafePretensionPolicy:
                        source: str = "", latching: bool = True) -> bool:
         """Judge one sample of a drive's shaft position (counts) and / or drum angle (rad),
         received at ``received`` (clock time) in SYNC interval ``sync_index``, from ``source``
-        (named in the fault). None may have moved further than max_speed allows since the
-        last plausible ones (at least one SYNC period, at most the feedback timeout). All
-        plausible: they become the references (True). Else the references stay, the sample is
-        refused, reported and (``latching``: the bridge is up) latched as a fault of the
-        winch. A second sample of a signal in one SYNC interval that moved is dropped (counted
-        in ``dropped_samples``). Before :meth:`start_from` nothing is judged or taken."""
+        (named in the fault). All plausible: they become the references (True). Else the
+        references stay, the sample is refused, reported and (``latching``: the bridge is up)
+        latched as a fault of the winch. Before :meth:`start_from` nothing is judged or taken.
+
+        Plausible: moved no further than max_speed allows over the SYNC periods since the
+        reference (at least one, at most the feedback timeout's). The credit is counted in
+        SYNCs, not in reception times: a drive in cyclic synchronous position samples on each
+        SYNC and moves by at most one rate-limited target step per SYNC, while the times its
+        answers are received bunch up whenever the bridge's process is held up (a stalled
+        receive thread then refused a drive that had moved two steps in two SYNCs, its answers
+        received 5 ms apart).
+
+        A second sample of a signal in one SYNC interval that moved is dropped (counted in
+        ``dropped_samples``): a drive answers each SYNC once, so one of the two answered an
+        earlier SYNC and arrived late. The reference then counts from one SYNC earlier, once
+        per dropped sample, but never from before the reference it replaced (the earliest SYNC
+        it can have answered): a burst of repeats buys no more credit than the SYNCs that
+        passed."""
         if drive.shaft_reference is None:
             return False
         config = drive.config
-        # (signal, value, reference, reference time, resolution, rad per unit, unit -> rad,
-        #  SYNC interval of the reference)
+        period = self.config.sync_period
+        most_syncs = max(1, int(self.config.feedback_timeout / period + 1e-9))
+        # (signal, value, reference, resolution, rad per unit, unit -> rad, reference SYNC,
+        #  its credit origin, its floor)
         samples = []
         if shaft_counts is not None:
-            samples.append((SHAFT, shaft_counts, drive.shaft_reference,
-                            drive.shaft_reference_time, 2, abs(config.position_scale),
-                            config.shaft_angle_from_counts, drive.shaft_reference_sync))
+            samples.append((SHAFT, shaft_counts, drive.shaft_reference, 2,
+                            abs(config.position_scale), config.shaft_angle_from_counts,
+                            drive.shaft_reference_sync, drive.shaft_reference_origin,
+                            drive.shaft_reference_floor))
         if drum_angle is not None:
-            samples.append((DRUM, drum_angle, drive.drum_reference, drive.drum_reference_time,
+            samples.append((DRUM, drum_angle, drive.drum_reference,
                             2.0 * abs(config.drum_angle.scale), 1.0, float,
-                            drive.drum_reference_sync))
+                            drive.drum_reference_sync, drive.drum_reference_origin,
+                            drive.drum_reference_floor))
         refused = {}
         repeated = []
-        for signal, value, reference, since, resolution, scale, to_rad, reference_sync in samples:
-            elapsed = min(max(received - since, self.config.sync_period),
-                          self.config.feedback_timeout)
-            reach = config.max_speed * elapsed / scale + resolution
+        for (signal, value, reference, resolution, scale, to_rad, reference_sync, origin,
+             floor) in samples:
+            # A sample in the reference's own interval answered a later SYNC than the
+            # reference did, which answered one after the reference before it (the floor).
+            since = floor if sync_index == reference_sync else origin
+            syncs = min(max(sync_index - since, 1), most_syncs)
+            reach = config.max_speed * syncs * period / scale + resolution
             if not math.isfinite(value) or abs(value - reference) > reach:
                 refused[signal] = (f"{to_rad(value):.6g} rad, {abs(value - reference) * scale:.4g}"
                                    f" rad from the last plausible {to_rad(reference):.6g} rad, "
                                    f"more than {config.max_speed:g} rad/s allows in "
-                                   f"{elapsed * 1e3:.1f} ms")
+                                   f"{syncs * period * 1e3:.1f} ms ({syncs} SYNC periods)")
             elif reference_sync == sync_index and abs(value - reference) > resolution:
-                # A second sample of this signal within one SYNC interval that moved: a drive
-                # answers each SYNC once, so motion credit is given once per SYNC (a burst of
-                # plausible-looking frames cannot walk the reference faster than max_speed).
                 repeated.append(signal)
         if not refused and repeated:
-            # A drive answers each SYNC once, so one of the two answered an earlier SYNC and
-            # arrived late: the reference is at least one SYNC period older than this sample,
-            # and the next sample may have moved one step more (a burst ages it no further).
-            earliest = received - self.config.sync_period
             if SHAFT in repeated:
-                drive.shaft_reference_time = min(drive.shaft_reference_time, earliest)
+                drive.shaft_reference_origin = max(drive.shaft_reference_floor,
+                                                   drive.shaft_reference_origin - 1)
             if DRUM in repeated:
-                drive.drum_reference_time = min(drive.drum_reference_time, earliest)
+                drive.drum_reference_origin = max(drive.drum_reference_floor,
+                                                  drive.drum_reference_origin - 1)
             self.dropped_samples += 1
             self._report(DiagnosticLevel.WARN, drive.name,
                          f"{' and '.join(repeated)} of {drive.name} sampled twice in one SYNC "
@@ -354,11 +374,13 @@ class SafePretensionPolicy:
         if not refused:
             for signal, value, *_rest in samples:
                 if signal == SHAFT:
+                    drive.shaft_reference_floor = min(drive.shaft_reference_sync, sync_index)
                     drive.shaft_reference, drive.shaft_reference_time = int(value), received
-                    drive.shaft_reference_sync = sync_index
+                    drive.shaft_reference_sync = drive.shaft_reference_origin = sync_index
                 else:
+                    drive.drum_reference_floor = min(drive.drum_reference_sync, sync_index)
                     drive.drum_reference, drive.drum_reference_time = float(value), received
-                    drive.drum_reference_sync = sync_index
+                    drive.drum_reference_sync = drive.drum_reference_origin = sync_index
                 drive.implausible.pop(signal, None)
             return True
         self.implausible_samples += 1

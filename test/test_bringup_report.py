@@ -98,3 +98,37 @@ def test_cli_writes_summary_and_plots(bag, tmp_path, capsys):
         assert (tmp_path / "report" / plot).stat().st_size > 10_000
     assert "natural period" in capsys.readouterr().out
     assert report_main([str(tmp_path / "nothing"), "--out", str(tmp_path / "r2")]) == 2
+
+
+def _states_record(forces_by_winch):
+    from reathm_bringup.bagdata import RunRecord, Series
+    record = RunRecord(parameters={})
+    for name, force in forces_by_winch.items():
+        stamps = np.arange(len(force)) * 0.005
+        record.topics[f"/reathm/winch/{name}/state"] = Series(
+            log_time=stamps + 0.001, stamp=stamps, values={"force": np.asarray(force, float)})
+    return record
+
+
+def test_measured_forces_are_judged_from_the_end_of_bring_up():
+    from reathm_bringup.report import _measured_forces
+    f_min = 1.0
+    ramp = np.linspace(0.01, 4.0, 40)           # a slack cable pulled up to 4 N in 0.2 s
+    steady = np.full(100, 4.0)
+    record = _states_record({"winch_1": np.r_[ramp, steady], "winch_2": np.r_[steady, steady]})
+    topics = sorted(record.topics)
+    entry = _measured_forces(record, topics, f_min)
+    assert entry["min"] >= f_min and entry["max"] == pytest.approx(4.0)
+    bring_up = entry["bring_up"]
+    assert set(bring_up) == {"/reathm/winch/winch_1/state"}
+    assert bring_up["/reathm/winch/winch_1/state"]["min"] == pytest.approx(0.01)
+    assert bring_up["/reathm/winch/winch_1/state"]["seconds"] == pytest.approx(
+        np.flatnonzero(ramp >= f_min)[0] * 0.005)
+    # a cable that slackens after bring-up is a violation, and so is one never pulled up
+    dipped = _states_record({"winch_1": np.r_[ramp, steady, [0.5], steady]})
+    assert _measured_forces(dipped, sorted(dipped.topics), f_min)["min"] == 0.5
+    never = _states_record({"winch_1": np.full(50, 0.2)})
+    assert _measured_forces(never, sorted(never.topics), f_min)["min"] == pytest.approx(0.2)
+    # over-tension during bring-up is judged too (only the slack start is left out)
+    over = _states_record({"winch_1": np.r_[[0.01, 0.5, 60.0], steady]})
+    assert _measured_forces(over, sorted(over.topics), f_min)["max"] == 60.0

@@ -86,6 +86,27 @@ def _winch_topics(record: RunRecord, kind: str) -> list[str]:
                   if topic.startswith("/reathm/winch/") and topic.endswith("/" + kind))
 
 
+def _measured_forces(record: RunRecord, states: list[str], f_min: float) -> dict[str, Any]:
+    """The load cells' range, each from the sample where its cable first reached f_min.
+
+    A drive brought up on a slack cable (a rig powered up, the emulated CAN rack: f = 0)
+    pulls it up to its safe pretension before the loop takes over; those first samples below
+    f_min are the bring-up, reported as such (``bring_up``), not as a bound violated. Every
+    sample after is judged, and a cable that never reached f_min is judged on all of them."""
+    judged, bring_up = [], {}
+    for topic in states:
+        series = record.series(topic)
+        force = series.values["force"]
+        reached = np.flatnonzero(force >= f_min)
+        start = int(reached[0]) if reached.size else 0
+        if start:
+            bring_up[topic] = {"samples": start, "min": float(force[:start].min()),
+                               "seconds": float(series.stamp[start] - series.stamp[0])}
+        judged.append(force[start:])
+    measured = np.concatenate(judged)
+    return {"min": float(measured.min()), "max": float(measured.max()), "bring_up": bring_up}
+
+
 def summarise_run(record: RunRecord) -> dict[str, Any]:
     """Every figure of the report, as a JSON-ready dict."""
     params = record.parameters
@@ -142,8 +163,7 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
         forces["simulated"] = {"min": float(simulated.min()), "max": float(simulated.max())}
     states = _winch_topics(record, "state")
     if states:
-        measured = np.concatenate([record.series(topic).values["force"] for topic in states])
-        forces["measured"] = {"min": float(measured.min()), "max": float(measured.max())}
+        forces["measured"] = _measured_forces(record, states, f_min)
     for entry in forces.values():
         entry["within_bounds"] = bool(f_min <= entry["min"] and entry["max"] <= f_max)
     summary["forces"] = forces
@@ -302,9 +322,15 @@ def headline(summary: dict[str, Any]) -> list[str]:
                      f"p99 {drive['p99_ms']:.2f} ms")
     rig = summary["rig"]
     for kind, entry in summary.get("forces", {}).items():
-        lines.append(f"{kind} cable forces: {entry['min']:.2f} .. {entry['max']:.2f} N within "
-                     f"[{rig['force_min']:g}, {rig['force_max']:g}]: "
-                     f"{'ok' if entry['within_bounds'] else 'VIOLATED'}")
+        line = (f"{kind} cable forces: {entry['min']:.2f} .. {entry['max']:.2f} N within "
+                f"[{rig['force_min']:g}, {rig['force_max']:g}]: "
+                f"{'ok' if entry['within_bounds'] else 'VIOLATED'}")
+        if entry.get("bring_up"):
+            slack = entry["bring_up"].values()
+            line += (f" (from the end of bring-up: the drives pulled {len(slack)} cable(s) from "
+                     f"{min(b['min'] for b in slack):.2f} N to f_min in at most "
+                     f"{max(b['seconds'] for b in slack):.2f} s)")
+        lines.append(line)
     if "tracking" in summary:
         lines += tracking_headline(summary["tracking"])
     return lines

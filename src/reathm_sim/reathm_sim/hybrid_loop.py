@@ -25,7 +25,6 @@ the real processes) and, through a :class:`LoopObserver`, for the ROS-free ``mak
 from __future__ import annotations
 
 import heapq
-import time as wall_clock
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,7 +33,7 @@ import numpy as np
 
 from reathm_allocation.allocation import AllocationSolution
 from reathm_allocation.config import allocator_from_params
-from reathm_allocation.kinematics import structure_matrix
+from reathm_allocation.stamped import StampedAllocator
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import KeyRecorder, get_float
 from reathm_common.rig import rig_from_params
@@ -126,7 +125,7 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     new_model = substructure_factory_from_params(params)
     substructure = SubstructureStepper(new_model())
     reference = load_reference_from_params(params)
-    allocator = allocator_from_params(params, rig)
+    allocation = StampedAllocator(allocator_from_params(params, rig), rig)
     controllers = [WinchForceController(controller_config_from_params(params, name))
                    for name in rig.cable_names]
     period = controllers[0].config.control_period
@@ -138,8 +137,6 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     sim = BasinSimulation(basin_config_from_params(params), rig, new_model())
     experiment_plan_from_params(params)   # the graph's experiment keys, checked as there
     check_known_keys(params, params.asked, OWNED_SECTIONS)
-    dofs = list(rig.controlled_dofs)
-    exit_points, anchors = rig.exit_points, rig.anchors
 
     # (arrival, sequence, f_c, stamp) and (arrival, sequence, cable, theta_c), earliest first
     pending_targets: list[tuple[float, int, np.ndarray, float]] = []
@@ -147,7 +144,6 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     sequence = 0
     target = np.full(rig.cable_count, rig.safe_pretension)
     target_stamp = -np.inf
-    warm_start = None
     latest_pose = sim.pose
     last_cycle = -np.inf
     safe = False
@@ -194,15 +190,12 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
             load = substructure.push(sample.acquisition_time, sample.pose)
             w_ref = reference.push(sample.acquisition_time, load)
             observer.on_loads(delivered, sample.acquisition_time, load, w_ref)
-            started = wall_clock.perf_counter()
-            W = structure_matrix(sample.pose, exit_points, anchors, dofs)
-            solution = allocator.solve(W, w_ref[dofs], warm_start=warm_start)
-            solve_time = wall_clock.perf_counter() - started
-            if solution.converged:
-                warm_start = solution
+            allocation.push_pose(sample.acquisition_time, sample.pose)
+            result = allocation.allocate(sample.acquisition_time, w_ref)
+            solution = result.solution
             arrival = delivered + pipeline_delay
-            observer.on_allocation(arrival, sample.acquisition_time, solution, w_ref[dofs],
-                                   solve_time)
+            observer.on_allocation(arrival, sample.acquisition_time, solution, result.reference,
+                                   result.solve_time)
             heapq.heappush(pending_targets, (arrival, sequence, solution.forces.copy(),
                                              sample.acquisition_time))
             sequence += 1

@@ -1,4 +1,5 @@
-"""force_allocation: w_ref and pose -> cable forces f_c (thesis eq. 2.7, J-2 eq. 5).
+"""force_allocation: w_ref and pose -> cable forces f_c (thesis eq. 2.7, J-2 eq. 5), through
+reathm_allocation.stamped.StampedAllocator.
 
 Subscribes /reathm/platform/pose and /reathm/load/reference; publishes /reathm/cables/target
 (stamped with the stamp of w_ref, i.e. of the pose behind it) and one
@@ -10,23 +11,18 @@ winch controllers see f_c go stale and hold their safe pretension; it is reporte
 from __future__ import annotations
 
 import sys
-import time
-from collections import OrderedDict
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 
 from reathm_allocation.config import allocator_from_params
-from reathm_allocation.kinematics import structure_matrix
+from reathm_allocation.stamped import RejectedInput, StampedAllocator
 from reathm_common.rig import DOF_NAMES, rig_from_params
 from reathm_common.ros import (
     ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters,
     pose_from_message, run_node, wrench_from_message,
 )
 from reathm_msgs.msg import AllocationStatus, CableForces
-
-_POSE_MEMORY = 64  # poses kept to match w_ref stamps (0.3 s at 200 Hz)
 
 
 def _stamp_key(stamp) -> int:
@@ -38,14 +34,9 @@ class ForceAllocationNode(Node):
         super().__init__("force_allocation", automatically_declare_parameters_from_overrides=True)
         params = recorded_parameters(self)
         self._rig = rig_from_params(params)
-        self._allocator = allocator_from_params(params, self._rig)
+        self._allocation = StampedAllocator(allocator_from_params(params, self._rig), self._rig)
         check_node_parameters(self, params, owned=("rig", "allocation"))
-        self._dofs = list(self._rig.controlled_dofs)
-        self._dof_names = [DOF_NAMES[i] for i in self._dofs]
-        self._exit_points = self._rig.exit_points
-        self._anchors = self._rig.anchors
-        self._poses: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._warm_start = None
+        self._dof_names = [DOF_NAMES[i] for i in self._rig.controlled_dofs]
         self._counts = {"solves": 0, "rejected": 0, "not_converged": 0, "slacked": 0}
         self._diagnostics = Diagnostics(self, "force allocation")
         self._forces_publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
@@ -55,37 +46,27 @@ class ForceAllocationNode(Node):
         self._diagnostics.report(OK, "waiting for pose and w_ref", self._counts)
 
     def _on_pose(self, message: PoseStamped) -> None:
-        pose = pose_from_message(message)
-        if not np.all(np.isfinite(pose)):
-            self._reject(message.header, f"non-finite pose {pose.tolist()}")
-            return
-        self._poses[_stamp_key(message.header.stamp)] = pose
-        while len(self._poses) > _POSE_MEMORY:
-            self._poses.popitem(last=False)
+        try:
+            self._allocation.push_pose(_stamp_key(message.header.stamp), pose_from_message(message))
+        except RejectedInput as error:
+            self._reject(message.header, str(error))
 
     def _on_reference(self, message: WrenchStamped) -> None:
-        if not self._poses:
+        if not self._allocation.has_pose:
             self._diagnostics.report(WARN, "w_ref received before any pose: not allocated")
             return
-        reference = wrench_from_message(message)[self._dofs]
-        if not np.all(np.isfinite(reference)):
-            self._reject(message.header, f"non-finite w_ref {reference.tolist()}")
-            return
-        pose = self._poses.get(_stamp_key(message.header.stamp))
-        if pose is None:
-            pose = next(reversed(self._poses.values()))
-        started = time.perf_counter()
         try:
-            structure = structure_matrix(pose, self._exit_points, self._anchors, self._dofs)
-            solution = self._allocator.solve(structure, reference, warm_start=self._warm_start)
-        except ValueError as error:
+            result = self._allocation.allocate(_stamp_key(message.header.stamp),
+                                               wrench_from_message(message))
+        except RejectedInput as error:
+            self._reject(message.header, str(error))
+            return
+        except ValueError as error:     # a zero-length cable: W(eta) undefined
             self._reject(message.header, f"allocation impossible: {error}")
             return
-        solve_time = time.perf_counter() - started
+        solution = result.solution
         self._counts["solves"] += 1
-        if solution.converged:
-            self._warm_start = solution
-        else:
+        if not solution.converged:
             self._counts["not_converged"] += 1
         if solution.slack_active:
             self._counts["slacked"] += 1
@@ -96,9 +77,9 @@ class ForceAllocationNode(Node):
             header=message.header, feasible=bool(solution.feasible),
             slack_active=bool(solution.slack_active), converged=bool(solution.converged),
             fallback=not solution.converged, iterations=int(solution.iterations),
-            solve_time=solve_time,
+            solve_time=result.solve_time,
             cost=float(solution.cost), dof_names=self._dof_names,
-            load_reference=reference.tolist(), load_error=solution.load_error.tolist(),
+            load_reference=result.reference.tolist(), load_error=solution.load_error.tolist(),
             message="" if solution.converged and not solution.slack_active else solution.status))
         if solution.slack_active:
             self._diagnostics.report(WARN, "w_ref infeasible: slack in use", self._counts)

@@ -520,6 +520,57 @@ def test_answers_processed_late_in_one_interval_credit_the_syncs_they_answered()
     assert not rig.faults
 
 
+@pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])
+def test_a_standstill_answer_in_the_references_interval_keeps_its_credit(signal):
+    """Answers to SYNCs 1-4 processed in intervals 3, 3, 3, 4, moving 0, 0, 1, 1 steps: the
+    second (no motion) is taken without resetting the credit, the third is a dropped repeat,
+    and the fourth, two steps from the first, is plausible; one step more is not. After a
+    normal take, two steps in the next interval are refused."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    shaft_signal = signal == "shaft angle"
+    base = drive.shaft_reference if shaft_signal else drive.drum_reference
+    step_units = MAX_SPEED * PERIOD / SCALE if shaft_signal else MAX_SPEED * PERIOD
+
+    def sample(steps):
+        value = base + steps * step_units
+        return {"shaft_counts": int(round(value))} if shaft_signal else {"drum_angle": value}
+    rig.sync = 3
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0))
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0))
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(1))
+    rig.sync = 4
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(3.2),
+                                         latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(2))
+    rig.sync = 5
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(4.2),
+                                         latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(3))
+    rig.sync = 6
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(5),
+                                         latching=False)
+    assert not rig.faults
+
+
+def test_a_second_bring_up_counts_from_its_own_reading():
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    step = int(MAX_SPEED * PERIOD / SCALE)
+    shaft = drive.shaft_reference
+    for _ in range(3):                                  # repeats age the first reference
+        rig.sync += 1
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft)
+        assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                             shaft_counts=shaft + step)
+    rig.sync += 40
+    rig.policy.start_from(drive, shaft, drive.drum_reference, rig.sync)
+    rig.sync += 1
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=shaft + 2 * step, latching=False)
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, shaft_counts=shaft + step)
+
+
 def test_a_drive_the_bridge_has_not_enabled_is_sent_its_plausible_position():
     rig = Harness()
     drive, other = rig.drives["winch_1"], rig.drives["winch_2"]

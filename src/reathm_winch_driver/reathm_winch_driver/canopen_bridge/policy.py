@@ -21,11 +21,12 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   desired target clamped into the force window at the last plausible drum angle (the static
   term of J-3 eq. (5) within [f_min, f_max]); a drive not in OPERATION ENABLED is sent its
   plausible actual position (clamped into the window once the bridge had enabled it);
-* a shaft or drum sample further from the last plausible one than ``max_speed`` allows in the
-  time between (at least one SYNC period, at most ``can.feedback_timeout``) is refused and
+* a shaft or drum sample further from the last plausible one than ``max_speed`` allows over
+  the SYNC periods between (at least one, at most ``can.feedback_timeout``'s) is refused and
   latched; a second sample of a signal within one SYNC interval that moved is dropped, and
-  the reference counts as one SYNC period older (one of the two answered the SYNC before and
-  came late, so the next sample may be a step further).
+  the reference's credit counts from one SYNC earlier (one of the two answered the SYNC
+  before and came late, so the next sample may be a step further), never from before the
+  reference it replaced (see :meth:`SafePretensionPolicy.check_feedback`).
 """
 from __future__ import annotations
 
@@ -373,14 +374,25 @@ class SafePretensionPolicy:
             return False
         if not refused:
             for signal, value, *_rest in samples:
+                # A sample in the reference's own interval (it did not move) answered a later
+                # SYNC than the reference: it keeps the floor, and its credit counts from one
+                # SYNC earlier, as for a dropped repeat.
                 if signal == SHAFT:
-                    drive.shaft_reference_floor = min(drive.shaft_reference_sync, sync_index)
+                    if drive.shaft_reference_sync == sync_index:
+                        drive.shaft_reference_origin = max(drive.shaft_reference_floor,
+                                                           drive.shaft_reference_origin - 1)
+                    else:
+                        drive.shaft_reference_floor = min(drive.shaft_reference_sync, sync_index)
+                        drive.shaft_reference_sync = drive.shaft_reference_origin = sync_index
                     drive.shaft_reference, drive.shaft_reference_time = int(value), received
-                    drive.shaft_reference_sync = drive.shaft_reference_origin = sync_index
                 else:
-                    drive.drum_reference_floor = min(drive.drum_reference_sync, sync_index)
+                    if drive.drum_reference_sync == sync_index:
+                        drive.drum_reference_origin = max(drive.drum_reference_floor,
+                                                          drive.drum_reference_origin - 1)
+                    else:
+                        drive.drum_reference_floor = min(drive.drum_reference_sync, sync_index)
+                        drive.drum_reference_sync = drive.drum_reference_origin = sync_index
                     drive.drum_reference, drive.drum_reference_time = float(value), received
-                    drive.drum_reference_sync = drive.drum_reference_origin = sync_index
                 drive.implausible.pop(signal, None)
             return True
         self.implausible_samples += 1

@@ -47,7 +47,8 @@ class ForceAllocationNode(Node):
 
     def _on_pose(self, message: PoseStamped) -> None:
         try:
-            self._allocation.push_pose(_stamp_key(message.header.stamp), pose_from_message(message))
+            self._allocation.push_pose(_stamp_key(message.header.stamp),
+                                       pose_from_message(message))
         except RejectedInput as error:
             self._reject(message.header, str(error))
 

@@ -70,8 +70,8 @@ while the latest sample is still implausible. A drive answers each SYNC once, so
 credit is given once per SYNC interval: a second sample of a signal in one interval that moved
 is dropped (counted in ``rejected_frames``) and moves the reference's credit one SYNC back
 (it answered an earlier SYNC), never past the reference before it, so a burst of
-plausible-looking frames cannot walk the reference faster than the drum could move. A frame whose length is not what its COB-ID
-carries (TPDO: the mapped length; heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any
+plausible-looking frames cannot walk the reference faster than the drum could move. A frame
+whose length is not what its COB-ID carries (TPDO: the mapped length; heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any
 frame on a COB-ID that only this bridge sends (its RPDOs) is rejected before the CANopen
 library sees it, counted in ``status().rejected_frames`` and reported (WARN). 29-bit frames
 are not CANopen's: ignored.

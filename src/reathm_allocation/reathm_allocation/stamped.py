@@ -73,10 +73,6 @@ class StampedAllocator:
     def has_pose(self) -> bool:
         return bool(self._poses)
 
-    @property
-    def controlled_dofs(self) -> list[int]:
-        return list(self._dofs)
-
     def push_pose(self, stamp: Hashable, pose: Sequence[float] | np.ndarray) -> None:
         """Keep the pose (x, y, z, roll, pitch, yaw) acquired at ``stamp``. Raises
         RejectedInput, keeping nothing, for a pose that is not 6 finite numbers."""

@@ -109,14 +109,9 @@ class PlatformModel:
         velocity = np.asarray(velocity, dtype=float)
         return 0.5 * float(np.sum(self._inertia * velocity ** 2))
 
-    def acceleration(self, velocity: Sequence[float], tau: Sequence[float]) -> np.ndarray:
-        """nu_dot = (M_RB + M_A)^-1 (tau - C_RB(nu) nu - C_A(nu) nu - D nu)."""
-        return np.array(self._acceleration(*(float(value) for value in velocity),
-                                           *(float(value) for value in tau)))
-
     def _acceleration(self, u: float, v: float, r: float, tau_u: float, tau_v: float,
                       tau_r: float) -> tuple[float, float, float]:
-        """:meth:`acceleration` on floats (the RK4 hot path: 4 calls per step)."""
+        """nu_dot = (M_RB + M_A)^-1 (tau - C_RB(nu) nu - C_A(nu) nu - D nu), on floats."""
         m, a_u, a_v = self._mass, self._added_u, self._added_v
         d_u, d_v, d_r = self._damping_values
         i_u, i_v, i_r = self._inertia_values

@@ -46,6 +46,17 @@ __all__ = ["SafePretensionPolicy", "WinchRecord", "INT32_MIN", "INT32_MAX"]
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 
 SHAFT, DRUM = "shaft angle", "drum angle"
+#: The WinchRecord fields of each signal's reference: <prefix>, <prefix>_time, _sync, ...
+_FIELD_PREFIX = {SHAFT: "shaft_reference", DRUM: "drum_reference"}
+
+
+def _credit_one_sync_back(drive: "WinchRecord", signal: str) -> None:
+    """The reference of ``signal`` answered one SYNC earlier than its interval says (a later
+    answer came in the same interval): its credit counts from one SYNC before, never from
+    before the reference it replaced (check_feedback)."""
+    prefix = _FIELD_PREFIX[signal]
+    setattr(drive, f"{prefix}_origin", max(getattr(drive, f"{prefix}_floor"),
+                                           getattr(drive, f"{prefix}_origin") - 1))
 
 
 class WinchRecord(Protocol):
@@ -361,12 +372,8 @@ class SafePretensionPolicy:
             elif reference_sync == sync_index and abs(value - reference) > resolution:
                 repeated.append(signal)
         if not refused and repeated:
-            if SHAFT in repeated:
-                drive.shaft_reference_origin = max(drive.shaft_reference_floor,
-                                                   drive.shaft_reference_origin - 1)
-            if DRUM in repeated:
-                drive.drum_reference_origin = max(drive.drum_reference_floor,
-                                                  drive.drum_reference_origin - 1)
+            for signal in repeated:
+                _credit_one_sync_back(drive, signal)
             self.dropped_samples += 1
             self._report(DiagnosticLevel.WARN, drive.name,
                          f"{' and '.join(repeated)} of {drive.name} sampled twice in one SYNC "
@@ -374,25 +381,18 @@ class SafePretensionPolicy:
             return False
         if not refused:
             for signal, value, *_rest in samples:
-                # A sample in the reference's own interval (it did not move) answered a later
-                # SYNC than the reference: it keeps the floor, and its credit counts from one
-                # SYNC earlier, as for a dropped repeat.
-                if signal == SHAFT:
-                    if drive.shaft_reference_sync == sync_index:
-                        drive.shaft_reference_origin = max(drive.shaft_reference_floor,
-                                                           drive.shaft_reference_origin - 1)
-                    else:
-                        drive.shaft_reference_floor = min(drive.shaft_reference_sync, sync_index)
-                        drive.shaft_reference_sync = drive.shaft_reference_origin = sync_index
-                    drive.shaft_reference, drive.shaft_reference_time = int(value), received
+                prefix = _FIELD_PREFIX[signal]
+                if getattr(drive, f"{prefix}_sync") == sync_index:
+                    # In the reference's own interval (it did not move): it answered a later
+                    # SYNC than the reference, so it keeps the floor, like a dropped repeat.
+                    _credit_one_sync_back(drive, signal)
                 else:
-                    if drive.drum_reference_sync == sync_index:
-                        drive.drum_reference_origin = max(drive.drum_reference_floor,
-                                                          drive.drum_reference_origin - 1)
-                    else:
-                        drive.drum_reference_floor = min(drive.drum_reference_sync, sync_index)
-                        drive.drum_reference_sync = drive.drum_reference_origin = sync_index
-                    drive.drum_reference, drive.drum_reference_time = float(value), received
+                    setattr(drive, f"{prefix}_floor",
+                            min(getattr(drive, f"{prefix}_sync"), sync_index))
+                    setattr(drive, f"{prefix}_sync", sync_index)
+                    setattr(drive, f"{prefix}_origin", sync_index)
+                setattr(drive, prefix, int(value) if signal == SHAFT else float(value))
+                setattr(drive, f"{prefix}_time", received)
                 drive.implausible.pop(signal, None)
             return True
         self.implausible_samples += 1

@@ -91,7 +91,7 @@ class Clock:
 class Harness:
     """The policy over two winch records at fixed drums, with what it reported and latched."""
 
-    def __init__(self, drums=(0.1, -0.2)):
+    def __init__(self, drums=(0.1, -0.2), frame_clock=None):
         self.clock = Clock()
         self.drives = {name: Record(name, CONFIG.winch(name)) for name in NAMES}
         self.events: list[tuple[DiagnosticLevel, str | None, str]] = []
@@ -99,7 +99,7 @@ class Harness:
         self.policy = SafePretensionPolicy(
             CONFIG, self.drives, clock=self.clock,
             report=lambda level, winch, message: self.events.append((level, winch, message)),
-            fault=self.fault)
+            fault=self.fault, **({} if frame_clock is None else {"frame_clock": frame_clock}))
         self.sync = 0
         for drive, drum in zip(self.drives.values(), drums):
             # the shaft where the spring is relaxed: f = 0, below f_min (a slack cable)
@@ -216,7 +216,8 @@ def test_commands_are_followed_once_every_winch_has_one():
     assert not rig.cycle(running=False)
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf, "x", INT32_MAX * SCALE * 2])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, "x", INT32_MAX * SCALE * 2,
+                                 1e306, -1e306])   # finite rad, infinite counts
 def test_a_bad_command_is_refused_and_sends_every_winch_to_safe_pretension(bad):
     rig = Harness()
     good = {"winch_1": safe_angle(0.1), "winch_2": safe_angle(-0.2)}
@@ -465,10 +466,10 @@ def test_after_a_long_gap_a_jump_is_still_bounded_by_the_feedback_timeout(signal
 
 
 def test_motion_credit_counts_syncs_not_reception_times():
-    """A drive moves at most one step per SYNC. Answers received in a bunch (the bridge's
-    process held up) are judged by the SYNC intervals they arrived in, not by the time
-    between their receptions; and time that passed without SYNCs (the cycle held up) earns
-    no credit."""
+    """A drive moves at most one step per SYNC. Answers processed in a bunch (the bridge's
+    process held up) are judged by the SYNC intervals they are labelled with, not by the time
+    between their processing; and processing time that passed without SYNCs earns no credit
+    (only a SYNC sent late does: test_canopen_policy_stamps.py)."""
     rig = Harness()
     drive = rig.drives["winch_1"]
     shaft = drive.shaft_reference

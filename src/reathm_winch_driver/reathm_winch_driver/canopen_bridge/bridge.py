@@ -63,18 +63,22 @@ the bridge brings a drive up, the target follows its plausible actual position (
 Plausible feedback. The first plausible shaft position and drum angle are read by SDO at
 bring-up (a TPDO received before is ignored). A shaft position or drum angle that moved
 further from the last plausible one than ``max_speed`` allows over the SYNC periods between
-(at least one, at most ``can.feedback_timeout``'s; counted in SYNCs, not reception times,
-which bunch up when the bridge's process is held up) is refused: the reference keeps the last
-plausible value, the fault is latched ("implausible ... angle"), and recover() is refused
-while the latest sample is still implausible. A drive answers each SYNC once, so motion
-credit is given once per SYNC interval: a second sample of a signal in one interval that moved
-is dropped (counted in ``rejected_frames``) and moves the reference's credit one SYNC back
-(it answered an earlier SYNC), never past the reference before it, so a burst of
-plausible-looking frames cannot walk the reference faster than the drum could move. A frame
-whose length is not what its COB-ID carries (TPDO: the mapped length; heartbeat 1, EMCY 8, SDO response 8, NMT 2 bytes) and any
-frame on a COB-ID that only this bridge sends (its RPDOs) is rejected before the CANopen
-library sees it, counted in ``status().rejected_frames`` and reported (WARN). 29-bit frames
-are not CANopen's: ignored.
+(at least one, at most ``can.feedback_timeout``'s; the count of SYNCs, or the time between
+sending them when a SYNC went out late) is refused: the reference keeps the last plausible
+value, the fault is latched ("implausible ... angle"), and recover() is refused while the
+latest sample is still implausible. A TPDO's SYNC interval is the one its frame was received
+in, by python-can's reception stamp against the send times of the SYNCs (recorded on the same
+clock, ``time.time()``, right before each SYNC is sent), so answers processed late, when the
+bridge's process is held up, keep their intervals; a frame without a usable stamp (none, or
+one in another clock) counts in the interval it is processed in. A drive answers each SYNC
+once, so motion credit is given once per SYNC interval: a second sample of a signal in one
+interval that moved is dropped (counted in ``rejected_frames``) and moves the reference's
+credit one SYNC back (it answered an earlier SYNC), never past the reference before it, so a
+burst of plausible-looking frames cannot walk the reference faster than the drum could move.
+A frame whose length is not what its COB-ID carries (TPDO: the mapped length; heartbeat 1,
+EMCY 8, SDO response 8, NMT 2 bytes) and any frame on a COB-ID that only this bridge sends
+(its RPDOs) is rejected before the CANopen library sees it, counted in
+``status().rejected_frames`` and reported (WARN). 29-bit frames are not CANopen's: ignored.
 
 Diagnostics. The first report of every latched fault is kept apart (``latched_faults``,
 cleared by recover() and start()) and comes first out of ``drain_diagnostics()``, so that no

@@ -132,7 +132,7 @@ class CanCallbacks:
     def _on_tpdo(self, link: NodeLink, pdo_map: PdoMap, keys: frozenset, now: float) -> None:
         with self._lock:
             for name in self._winches_of_node[link.node_id]:
-                self._check_plausible(self._drives[name], link, keys, now)
+                self._check_plausible(self._drives[name], link, keys, now, pdo_map.timestamp)
             name = link.config.drive_of
             drive = self._drives[name] if name is not None else None
             if drive is not None and self._supervising and drive.supervised:
@@ -149,10 +149,11 @@ class CanCallbacks:
             self._changed.notify_all()
 
     def _check_plausible(self, drive: WinchDrive, link: NodeLink, keys: frozenset,
-                         now: float) -> None:
-        """The shaft position and drum angle of one TPDO judged by the policy against the last
-        plausible ones (:meth:`.policy.SafePretensionPolicy.check_feedback`); a refused one is
-        latched while the bridge is up. The first references are read by SDO at bring-up."""
+                         now: float, frame_time: float | None) -> None:
+        """The shaft position and drum angle of one TPDO, received at ``frame_time`` (its CAN
+        frame's python-can stamp), judged by the policy against the last plausible ones
+        (:meth:`.policy.SafePretensionPolicy.check_feedback`); a refused one is latched while
+        the bridge is up. The first references are read by SDO at bring-up."""
         shaft = drum = None
         if link is drive.link and (cia402.POSITION_ACTUAL, 0) in keys:
             shaft = drive.position_counts
@@ -163,7 +164,7 @@ class CanCallbacks:
             return
         self._policy.check_feedback(
             drive, now, self._syncs_sent, shaft_counts=shaft, drum_angle=drum,
-            source=link.label,
+            frame_time=frame_time, source=link.label,
             latching=self._phase in (BridgePhase.STARTING, BridgePhase.RUNNING,
                                      BridgePhase.HALTED))
 

@@ -78,10 +78,15 @@ class Cycle:
             index = self._cycle_count
             # Counted before it is sent: a TPDO answering this SYNC is in the new interval.
             self._syncs_sent += 1
+            sync_number = self._syncs_sent
             heartbeat_due = heartbeat_every and index % heartbeat_every == 0
         try:
             for cob_id, data in sending:
                 self._network.send_message(cob_id, data)
+            with self._lock:
+                # Its send time, right before it goes out: a TPDO received later answers it
+                # (or a later one), one received before answers an earlier SYNC.
+                self._policy.sync_sent(sync_number)
             self._network.sync.transmit()
             if heartbeat_due:
                 self._network.send_message(0x700 + self.config.master_node_id, [NMT_OPERATIONAL])

@@ -26,10 +26,15 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   latched; a second sample of a signal within one SYNC interval that moved is dropped, and
   the reference's credit counts from one SYNC earlier (one of the two answered the SYNC
   before and came late, so the next sample may be a step further), never from before the
-  reference it replaced (see :meth:`SafePretensionPolicy.check_feedback`).
+  reference it replaced (see :meth:`SafePretensionPolicy.check_feedback`);
+* a sample's SYNC interval is the one its CAN frame was received in, told by the frame's
+  reception stamp against the send times of the SYNCs (:class:`SentSyncs`), so that answers
+  the bridge processes late keep the intervals they arrived in; without a usable stamp, the
+  interval the bridge processed it in. A SYNC sent late credits the time it was late.
 """
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -40,7 +45,7 @@ from .config import BridgeConfig, WinchConfig
 from .diagnostics import DiagnosticLevel
 from .errors import CommandError
 
-__all__ = ["SafePretensionPolicy", "WinchRecord", "INT32_MIN", "INT32_MAX"]
+__all__ = ["SafePretensionPolicy", "SentSyncs", "WinchRecord", "INT32_MIN", "INT32_MAX"]
 
 #: Range of the target position 0x607A (an INTEGER32).
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
@@ -57,6 +62,100 @@ def _credit_one_sync_back(drive: "WinchRecord", signal: str) -> None:
     prefix = _FIELD_PREFIX[signal]
     setattr(drive, f"{prefix}_origin", max(getattr(drive, f"{prefix}_floor"),
                                            getattr(drive, f"{prefix}_origin") - 1))
+
+
+class SentSyncs:
+    """The SYNCs the bridge sent, by number, with their send times on two clocks, to tell which
+    SYNC a received TPDO answered and how long the drive had between two SYNCs.
+
+    ``frame_clock`` must be the clock python-can stamps received frames with
+    (``can.Message.timestamp``): CLOCK_REALTIME, i.e. ``time.time()``, on SocketCAN (the
+    kernel's SO_TIMESTAMPNS reception stamp, ``can/interfaces/socketcan/socketcan.py``) and on
+    the virtual bus (``time.time()`` when the frame was sent, ``can/interfaces/virtual.py``).
+    Being a wall clock it can step (NTP), so the time between SYNCs is taken on the monotonic
+    ``clock``, and a step of the frame clock against it (more than a tenth of a period between
+    two SYNCs) makes the stamps of frames before it unusable (:meth:`answered`). A bus whose
+    stamps come from another clock (an interface stamping in its own time base) gives stamps
+    outside the recorded send times: they are not used either.
+
+    Pure and not thread-safe (the bridge records and asks under its lock); the last ``kept``
+    SYNCs are kept.
+    """
+
+    def __init__(self, period: float, kept: int, *, frame_clock: Callable[[], float] = time.time,
+                 clock: Callable[[], float] = time.monotonic):
+        self.period = period
+        self.kept = max(2, int(kept))
+        self.frame_clock = frame_clock
+        self.clock = clock
+        self.step_tolerance = period / 10.0   # s, frame clock against the monotonic clock
+        self.clear()
+
+    def clear(self) -> None:
+        self._numbers: list[int] = []            # increasing SYNC numbers
+        self._frame_times: list[float] = []      # their send times on the frame clock
+        self._times: list[float] = []            # and on the monotonic clock
+        self._offsets: list[float] = []          # frame clock - monotonic clock at each
+        self._uncertainties: list[float] = []    # and how well that is known
+        self._stamps_from = 0                    # first index whose frame time is comparable
+
+    def record(self, number: int) -> None:
+        """SYNC ``number`` (the bridge's count of SYNCs sent, this one included) is sent now:
+        called right before it is transmitted, so that a frame received after it went out is
+        never stamped before its send time."""
+        before = self.clock()
+        frame_time = self.frame_clock()
+        now = self.clock()
+        # The frame clock's offset from the monotonic one, to within half the time between the
+        # two readings around it (the thread may be preempted there).
+        offset, uncertainty = frame_time - 0.5 * (before + now), 0.5 * (now - before)
+        if self._numbers and number <= self._numbers[-1]:
+            self.clear()                         # another count: the old numbers mean nothing
+        if self._numbers:
+            drift = abs(offset - self._offsets[-1])
+            if (drift > self.step_tolerance + uncertainty + self._uncertainties[-1]
+                    or frame_time < self._frame_times[-1]):
+                self._stamps_from = len(self._numbers)   # the frame clock stepped
+        self._numbers.append(number)
+        self._frame_times.append(frame_time)
+        self._times.append(now)
+        self._offsets.append(offset)
+        self._uncertainties.append(uncertainty)
+        if len(self._numbers) > 2 * self.kept:
+            cut = len(self._numbers) - self.kept
+            for kept in (self._numbers, self._frame_times, self._times, self._offsets,
+                         self._uncertainties):
+                del kept[:cut]
+            self._stamps_from = max(0, self._stamps_from - cut)
+
+    def answered(self, frame_time: float | None, processed_in: int) -> int | None:
+        """The number of the latest SYNC sent before a frame stamped ``frame_time`` (frame
+        clock) was received: the SYNC it answered, or a later one when it came late. Never
+        above ``processed_in``, the interval the bridge processes it in (a stamp cannot make
+        a frame younger than that). None when the stamp is not usable: missing (None, 0 or
+        not finite), older than the SYNCs kept since the frame clock last stepped, or later
+        than the frame clock's present (another clock)."""
+        if frame_time is None or not math.isfinite(frame_time) or frame_time <= 0.0:
+            return None
+        first = self._stamps_from
+        if first >= len(self._numbers) or frame_time < self._frame_times[first]:
+            return None
+        if frame_time > self.frame_clock() + self.step_tolerance:
+            return None
+        index = bisect.bisect_right(self._frame_times, frame_time, lo=first) - 1
+        return min(self._numbers[index], processed_in)
+
+    def periods_between(self, earlier: int, later: int) -> float | None:
+        """Monotonic time from sending SYNC ``earlier`` to sending SYNC ``later``, in nominal
+        SYNC periods; None when either is not kept."""
+        if later <= earlier:
+            return None
+        first = bisect.bisect_left(self._numbers, earlier)
+        last = bisect.bisect_left(self._numbers, later)
+        if (first >= len(self._numbers) or self._numbers[first] != earlier
+                or last >= len(self._numbers) or self._numbers[last] != later):
+            return None
+        return (self._times[last] - self._times[first]) / self.period
 
 
 class WinchRecord(Protocol):
@@ -104,12 +203,18 @@ class SafePretensionPolicy:
     """
 
     def __init__(self, config: BridgeConfig, drives: Mapping[str, WinchRecord], *,
-                 report: Report, fault: Fault, clock: Callable[[], float] = time.monotonic):
+                 report: Report, fault: Fault, clock: Callable[[], float] = time.monotonic,
+                 frame_clock: Callable[[], float] = time.time):
         self.config = config
         self._drives = drives
         self._report = report
         self._fault = fault
         self.clock = clock
+        #: SYNC periods of motion credit at most (the feedback timeout's)
+        self.most_credit = max(1, int(config.feedback_timeout / config.sync_period + 1e-9))
+        #: The SYNCs sent (:meth:`sync_sent`), to label each TPDO by its reception stamp.
+        self.sent_syncs = SentSyncs(config.sync_period, 4 * self.most_credit + 16,
+                                    frame_clock=frame_clock, clock=clock)
         self.reset()
 
     def reset(self) -> None:
@@ -122,6 +227,11 @@ class SafePretensionPolicy:
         self.limited_commands = 0           # commands clamped into the window or rate-limited
         self.implausible_samples = 0        # samples refused as faster than max_speed
         self.dropped_samples = 0            # second samples of a signal in one SYNC interval
+        self.stamped_samples = 0            # samples labelled by their frame's reception stamp
+        self.unstamped_samples = 0          # by the interval they were processed in instead
+        # The SYNCs of an earlier session: the pause since the last of them is no time the
+        # drive had between two samples (the references are read again, start_from).
+        self.sent_syncs.clear()
 
     # ---------------------------------------------------------------- acceptance
     def start_accepting(self) -> None:
@@ -168,8 +278,11 @@ class SafePretensionPolicy:
             if not problem and not math.isfinite(value):
                 problem = f"not finite: {value}"
             if not problem:
-                counts = self._drives[name].config.counts_from_shaft_angle(value)
-                if not INT32_MIN <= counts <= INT32_MAX:
+                try:
+                    counts = self._drives[name].config.counts_from_shaft_angle(value)
+                except OverflowError:   # finite in rad, not in counts (e.g. 1e306 rad)
+                    counts = None
+                if counts is None or not INT32_MIN <= counts <= INT32_MAX:
                     problem = f"{value} rad is outside the 32-bit target position range"
             if problem:
                 self.input_fault(f"rejected command for {name}: {problem}")
@@ -300,6 +413,10 @@ class SafePretensionPolicy:
         drive.target_counts = last + min(step, max(-step, desired - last))
 
     # ---------------------------------------------------------------- feedback
+    def sync_sent(self, number: int) -> None:
+        """SYNC ``number`` (the count of SYNCs sent, this one included) is transmitted now."""
+        self.sent_syncs.record(number)
+
     def start_from(self, drive: WinchRecord, position_counts: int, drum_angle: float,
                    sync_index: int) -> None:
         """Bring-up read the drive's position and drum angle (by SDO): the first target is
@@ -316,20 +433,38 @@ class SafePretensionPolicy:
 
     def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
                        shaft_counts: int | None = None, drum_angle: float | None = None,
-                       source: str = "", latching: bool = True) -> bool:
+                       frame_time: float | None = None, source: str = "",
+                       latching: bool = True) -> bool:
         """Judge one sample of a drive's shaft position (counts) and / or drum angle (rad),
-        received at ``received`` (clock time) in SYNC interval ``sync_index``, from ``source``
-        (named in the fault). All plausible: they become the references (True). Else the
-        references stay, the sample is refused, reported and (``latching``: the bridge is up)
-        latched as a fault of the winch. Before :meth:`start_from` nothing is judged or taken.
+        processed at ``received`` (clock time) in SYNC interval ``sync_index`` (the count of
+        SYNCs sent), from a CAN frame stamped ``frame_time`` on reception (python-can's
+        ``Message.timestamp``; None: not known), from ``source`` (named in the fault). All
+        plausible: they become the references (True). Else the references stay, the sample is
+        refused, reported and (``latching``: the bridge is up) latched as a fault of the
+        winch. Before :meth:`start_from` nothing is judged or taken.
+
+        The references bound every target: the force window of J-3 eq. (5) (static term) is
+        taken at the drum reference and safe pretension, J-3 eq. (7), is computed from it
+        (:meth:`update_target`); so a reference must never move faster than the drum can.
+
+        The sample's SYNC interval (the SYNC it answered, or a later one when it came late) is
+        the latest SYNC sent before its frame was received (:meth:`SentSyncs.answered`), else,
+        without a usable stamp, ``sync_index``. Labelled by reception, the answers that the
+        bridge processes late (its process held up) keep the intervals they arrived in, one
+        SYNC apart, instead of bunching up in the interval they are processed in. The label
+        is never above ``sync_index``, so a stamp buys no credit that the processing interval
+        would not; and never below the reference's: a label out of order (the frame clock
+        stepped, or the reference was labelled by its processing interval) counts as the
+        reference's interval, where a sample that moved is dropped (below). Any sender can
+        choose when its frames are received, and so their labels, as it could choose the
+        intervals they are processed in: the walk of forged frames is bounded as before.
 
         Plausible: moved no further than max_speed allows over the SYNC periods since the
-        reference (at least one, at most the feedback timeout's). The credit is counted in
-        SYNCs, not in reception times: a drive in cyclic synchronous position samples on each
-        SYNC and moves by at most one rate-limited target step per SYNC, while the times its
-        answers are received bunch up whenever the bridge's process is held up (a stalled
-        receive thread then refused a drive that had moved two steps in two SYNCs, its answers
-        received 5 ms apart).
+        reference (at least one, at most the feedback timeout's): the larger of the count of
+        SYNCs between and the time between sending them in nominal periods. A drive in cyclic
+        synchronous position samples on each SYNC and moves by at most one rate-limited target
+        step per SYNC, while a drive catching up its following error after a SYNC sent late,
+        or a drum turned by the cable meanwhile, moves as far as the time allows.
 
         A second sample of a signal in one SYNC interval that moved is dropped (counted in
         ``dropped_samples``): a drive answers each SYNC once, so one of the two answered an
@@ -341,7 +476,12 @@ class SafePretensionPolicy:
             return False
         config = drive.config
         period = self.config.sync_period
-        most_syncs = max(1, int(self.config.feedback_timeout / period + 1e-9))
+        label = self.sent_syncs.answered(frame_time, sync_index)
+        if label is None:
+            label = sync_index
+            self.unstamped_samples += 1
+        else:
+            self.stamped_samples += 1
         # (signal, value, reference, resolution, rad per unit, unit -> rad, reference SYNC,
         #  its credit origin, its floor)
         samples = []
@@ -357,19 +497,21 @@ class SafePretensionPolicy:
                             drive.drum_reference_floor))
         refused = {}
         repeated = []
+        answered_in: dict[str, int] = {}     # signal -> the SYNC interval of this sample
         for (signal, value, reference, resolution, scale, to_rad, reference_sync, origin,
              floor) in samples:
+            answered = answered_in[signal] = max(label, reference_sync)
             # A sample in the reference's own interval answered a later SYNC than the
             # reference did, which answered one after the reference before it (the floor).
-            since = floor if sync_index == reference_sync else origin
-            syncs = min(max(sync_index - since, 1), most_syncs)
-            reach = config.max_speed * syncs * period / scale + resolution
+            since = floor if answered == reference_sync else origin
+            credit = self._motion_credit(since, answered)
+            reach = config.max_speed * credit * period / scale + resolution
             if not math.isfinite(value) or abs(value - reference) > reach:
                 refused[signal] = (f"{to_rad(value):.6g} rad, {abs(value - reference) * scale:.4g}"
                                    f" rad from the last plausible {to_rad(reference):.6g} rad, "
                                    f"more than {config.max_speed:g} rad/s allows in "
-                                   f"{syncs * period * 1e3:.1f} ms ({syncs} SYNC periods)")
-            elif reference_sync == sync_index and abs(value - reference) > resolution:
+                                   f"{credit * period * 1e3:.1f} ms ({credit:.3g} SYNC periods)")
+            elif reference_sync == answered and abs(value - reference) > resolution:
                 repeated.append(signal)
         if not refused and repeated:
             for signal in repeated:
@@ -382,15 +524,15 @@ class SafePretensionPolicy:
         if not refused:
             for signal, value, *_rest in samples:
                 prefix = _FIELD_PREFIX[signal]
-                if getattr(drive, f"{prefix}_sync") == sync_index:
+                answered = answered_in[signal]
+                if getattr(drive, f"{prefix}_sync") == answered:
                     # In the reference's own interval (it did not move): it answered a later
                     # SYNC than the reference, so it keeps the floor, like a dropped repeat.
                     _credit_one_sync_back(drive, signal)
                 else:
-                    setattr(drive, f"{prefix}_floor",
-                            min(getattr(drive, f"{prefix}_sync"), sync_index))
-                    setattr(drive, f"{prefix}_sync", sync_index)
-                    setattr(drive, f"{prefix}_origin", sync_index)
+                    setattr(drive, f"{prefix}_floor", getattr(drive, f"{prefix}_sync"))
+                    setattr(drive, f"{prefix}_sync", answered)
+                    setattr(drive, f"{prefix}_origin", answered)
                 setattr(drive, prefix, int(value) if signal == SHAFT else float(value))
                 setattr(drive, f"{prefix}_time", received)
                 drive.implausible.pop(signal, None)
@@ -405,3 +547,12 @@ class SafePretensionPolicy:
                 self._fault(drive.name, f"implausible {signal}",
                             f"feedback fault: implausible {signal} {why} ({source})")
         return False
+
+    def _motion_credit(self, since: int, answered: int) -> float:
+        """SYNC periods of motion a sample of SYNC interval ``answered`` is credited against a
+        reference whose credit counts from SYNC ``since``: the larger of the SYNCs between and
+        the monotonic time between sending the two in nominal periods (a SYNC sent late gives
+        the drive that much longer), at least one, at most the feedback timeout's."""
+        elapsed = self.sent_syncs.periods_between(since, answered)
+        credit = max(answered - since, 1, elapsed if elapsed is not None else 0.0)
+        return min(credit, self.most_credit)

@@ -52,15 +52,19 @@ def random_configuration(rng: np.random.Generator, cable_count: int, dof_count: 
         angles = np.linspace(0, 2 * np.pi, cable_count, endpoint=False) + rng.uniform(0, 2 * np.pi)
         angles += rng.uniform(-0.3, 0.3, cable_count)
         radius = rng.uniform(3.0, 5.0, cable_count)
-        exit_points = np.c_[radius * np.cos(angles), radius * np.sin(angles), rng.uniform(-0.03, 0.03, cable_count)]
+        exit_points = np.c_[radius * np.cos(angles), radius * np.sin(angles),
+                            rng.uniform(-0.03, 0.03, cable_count)]
         anchor_angles = angles + rng.uniform(-0.6, 0.6, cable_count)
-        anchors = np.c_[rng.uniform(0.2, 0.6) * np.cos(anchor_angles), rng.uniform(0.2, 0.6) * np.sin(anchor_angles),
+        anchors = np.c_[rng.uniform(0.2, 0.6) * np.cos(anchor_angles),
+                        rng.uniform(0.2, 0.6) * np.sin(anchor_angles),
                         np.zeros(cable_count)]
         return exit_points, anchors, [0, 1, 5]
     corners = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
-    exit_points = (corners[:cable_count] * [rng.uniform(3, 5), rng.uniform(3, 5), rng.uniform(1.5, 2.5)]
+    exit_points = (corners[:cable_count]
+                   * [rng.uniform(3, 5), rng.uniform(3, 5), rng.uniform(1.5, 2.5)]
                    + rng.uniform(-0.3, 0.3, (cable_count, 3)))
-    anchors = corners[rng.permutation(8)[:cable_count]] * [rng.uniform(0.2, 0.5), rng.uniform(0.2, 0.5),
+    anchors = corners[rng.permutation(8)[:cable_count]] * [rng.uniform(0.2, 0.5),
+                                                           rng.uniform(0.2, 0.5),
                                                            rng.uniform(0.1, 0.3)]
     return exit_points, anchors, list(range(6))
 
@@ -72,7 +76,8 @@ def smooth_random(rng: np.random.Generator, steps: int, amplitudes) -> np.ndarra
     for channel, amplitude in enumerate(amplitudes):
         for _ in range(3):
             frequency = rng.uniform(0.05, 0.5)
-            signal[:, channel] += amplitude / 3 * np.sin(2 * np.pi * frequency * time_axis + rng.uniform(0, 2 * np.pi))
+            signal[:, channel] += amplitude / 3 * np.sin(2 * np.pi * frequency * time_axis
+                                                         + rng.uniform(0, 2 * np.pi))
     return signal
 
 
@@ -108,8 +113,10 @@ def timed(function, *arguments):
 
 def summary(samples, raw_samples) -> dict:
     values, raw = np.asarray(samples), np.asarray(raw_samples)
-    return {"median_us": round(float(np.median(values)), 2), "p99_us": round(float(np.percentile(values, 99)), 2),
-            "max_us": round(float(values.max()), 2), "raw_median_us": round(float(np.median(raw)), 2),
+    return {"median_us": round(float(np.median(values)), 2),
+            "p99_us": round(float(np.percentile(values, 99)), 2),
+            "max_us": round(float(values.max()), 2),
+            "raw_median_us": round(float(np.median(raw)), 2),
             "raw_p99_us": round(float(np.percentile(raw, 99)), 2), "calls": int(values.size)}
 
 
@@ -155,10 +162,12 @@ def run_case(rng, cable_count, dof_count, configurations, steps):
             slack_solution, *elapsed = timed(slacked.solve, W, w_ref, previous_slacked)
             if previous_slacked is not None:
                 record("ours_slacked_warm", *elapsed)
-            worst_difference = max(worst_difference, float(np.max(np.abs(reference.forces - warm.forces))))
+            worst_difference = max(worst_difference,
+                                   float(np.max(np.abs(reference.forces - warm.forces))))
             previous, previous_slacked, previous_slsqp = warm, slack_solution, reference.forces
     result = {key: summary(times[key], raw_times[key]) for key in keys}
-    result["iterations"] = {key: {"mean": round(float(np.mean(values)), 2), "max": int(np.max(values))}
+    result["iterations"] = {key: {"mean": round(float(np.mean(values)), 2),
+                                  "max": int(np.max(values))}
                             for key, values in iterations.items()}
     result["not_converged"] = failures
     result["max_force_difference_to_slsqp_N"] = round(worst_difference, 6)
@@ -166,7 +175,8 @@ def run_case(rng, cable_count, dof_count, configurations, steps):
     result["speedup_median"] = {
         "slsqp_warm_over_ours_warm": round(result["slsqp_warm"]["median_us"] / ours, 1),
         "slsqp_cold_over_ours_warm": round(result["slsqp_cold"]["median_us"] / ours, 1),
-        "slsqp_cold_over_ours_cold": round(result["slsqp_cold"]["median_us"] / result["ours_cold"]["median_us"], 1),
+        "slsqp_cold_over_ours_cold": round(result["slsqp_cold"]["median_us"]
+                                           / result["ours_cold"]["median_us"], 1),
         "qp_osqp_over_ours_warm": round(result["qp_osqp"]["median_us"] / ours, 1),
     }
     return result
@@ -184,19 +194,24 @@ def main() -> None:
     gc.disable()      # no collector pauses inside the timed calls (collected between cases)
     try:
         for cable_count, dof_count in ((4, 3), (8, 6)):
-            cases[f"n{cable_count}_m{dof_count}"] = run_case(rng, cable_count, dof_count, configurations, steps)
+            cases[f"n{cable_count}_m{dof_count}"] = run_case(rng, cable_count, dof_count,
+                                                             configurations, steps)
             gc.collect()
     finally:
         gc.enable()
     for name, result in cases.items():
         ours_warm, ours_cold = result["ours_warm"], result["ours_cold"]
-        print(f"{name}: ours warm median {ours_warm['median_us']} us, p99 {ours_warm['p99_us']} us "
-              f"(raw p99 {ours_warm['raw_p99_us']} us, iterations mean {result['iterations']['warm']['mean']}); "
+        print(f"{name}: ours warm median {ours_warm['median_us']} us, "
+              f"p99 {ours_warm['p99_us']} us "
+              f"(raw p99 {ours_warm['raw_p99_us']} us, "
+              f"iterations mean {result['iterations']['warm']['mean']}); "
               f"cold median {ours_cold['median_us']} us, p99 {ours_cold['p99_us']} us")
         print(f"{name}: SLSQP warm {result['slsqp_warm']['median_us']} us, "
-              f"cold {result['slsqp_cold']['median_us']} us; OSQP QP {result['qp_osqp']['median_us']} us; "
+              f"cold {result['slsqp_cold']['median_us']} us; "
+              f"OSQP QP {result['qp_osqp']['median_us']} us; "
               f"slacked warm {result['ours_slacked_warm']['median_us']} us")
-        print(f"{name}: speed-up (median) {result['speedup_median']}; not converged {result['not_converged']}; "
+        print(f"{name}: speed-up (median) {result['speedup_median']}; "
+              f"not converged {result['not_converged']}; "
               f"max |f - f_SLSQP| {result['max_force_difference_to_slsqp_N']} N")
     report = {
         "benchmark": "force_allocation",
@@ -206,7 +221,8 @@ def main() -> None:
         "timing": f"fastest of {REPEATS} identical calls per sample (raw_*: first call)",
         "configurations_per_case": configurations,
         "samples_per_configuration": steps,
-        "cost": {"f_min": F_MIN, "f_max": F_MAX, "f_pref": F_PREF, "alpha": ALPHA, "c1": C1, "c2": C2},
+        "cost": {"f_min": F_MIN, "f_max": F_MAX, "f_pref": F_PREF,
+                 "alpha": ALPHA, "c1": C1, "c2": C2},
         "cases": cases,
         "wall_time_s": round(time.perf_counter() - started, 1),
     }

@@ -43,7 +43,8 @@ def main() -> int:
     params = load_parameter_file(ROOT / "config/rigs/one_dof_rig.yaml")
     winch = params["rig.cable_names"][0]
     period = 0.005
-    stiffness, offset = params[f"rig.{winch}.spring_stiffness"], params.get(f"rig.{winch}.spring_offset", 0.0)
+    stiffness, offset = (params[f"rig.{winch}.spring_stiffness"],
+                         params.get(f"rig.{winch}.spring_offset", 0.0))
 
     def signals(k):
         t = k * period
@@ -74,7 +75,8 @@ def main() -> int:
                         "p99_us": float(np.percentile(durations, 99)),
                         "share_of_5ms_cycle_median": float(np.median(durations)) / 5000.0,
                         "over_baseline_median": float(np.median(durations) / np.median(floor))}
-        print(f"{name:17s} median {result[name]['median_us']:7.1f} us, p99 {result[name]['p99_us']:7.1f} us "
+        print(f"{name:17s} median {result[name]['median_us']:7.1f} us, "
+              f"p99 {result[name]['p99_us']:7.1f} us "
               f"({100 * result[name]['share_of_5ms_cycle_median']:.2f} % of a 5 ms cycle)")
     print(json.dumps(result))
     return 0

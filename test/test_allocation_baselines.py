@@ -4,11 +4,17 @@ import numpy as np
 import pytest
 
 from reathm_allocation.allocation import AllocationInputError, ForceAllocator
-from reathm_allocation.baselines import QuadraticProgramAllocator, SlsqpAllocator, pseudoinverse_allocation
+from reathm_allocation.baselines import (
+    QuadraticProgramAllocator,
+    SlsqpAllocator,
+    pseudoinverse_allocation,
+)
 from reathm_allocation.kinematics import structure_matrix
 
-ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0], [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
-EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0], [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
+ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0],
+                    [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
+EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0],
+                        [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
 W = structure_matrix(np.array([0.3, -0.2, 0.0, 0.0, 0.0, 0.05]), EXIT_POINTS, ANCHORS, [0, 1, 5])
 
 
@@ -44,7 +50,8 @@ def test_quadratic_program_meets_the_wrench_within_bounds_and_is_the_projection(
     w_ref = np.array([3.0, -2.0, 0.5])
     solution = qp.solve(W, w_ref)
     assert solution.feasible
-    np.testing.assert_allclose(solution.forces, pseudoinverse_allocation(W, w_ref, 10.0, 1.0, 50.0), atol=1e-6)
+    np.testing.assert_allclose(solution.forces,
+                               pseudoinverse_allocation(W, w_ref, 10.0, 1.0, 50.0), atol=1e-6)
     hard = qp.solve(W, np.array([35.0, 0.0, 0.0]))   # least-change forces would go below f_min
     assert hard.feasible
     np.testing.assert_allclose(W @ hard.forces, [35.0, 0.0, 0.0], atol=1e-6)

@@ -57,7 +57,8 @@ def test_slacked_allocator_and_optional_keys():
         "allocation.slack.enabled": True, "allocation.slack.weights": [1.0, 1.0, 0.1],
         "allocation.slack.smoothing": 1e-4, "allocation.max_iterations": 20,
         "allocation.alpha": [20.0, 20.0, 25.0, 20.0]}))
-    assert allocator.slacked and allocator.max_iterations == 20 and allocator.slack_smoothing == 1e-4
+    assert (allocator.slacked and allocator.max_iterations == 20
+            and allocator.slack_smoothing == 1e-4)
     np.testing.assert_array_equal(allocator.slack_weights(3), [1.0, 1.0, 0.1])
     np.testing.assert_allclose(allocator.cable_parameters(4).quadratic[2], 2.0 / 25.0 ** 2)
 
@@ -69,8 +70,10 @@ def test_slacked_allocator_and_optional_keys():
     ({"allocation.preferred_force": 60.0}, "allocation.preferred_force"),
     ({"allocation.preferred_force": [10.0, 10.0]}, "allocation.preferred_force"),
     ({"allocation.slack.enabled": True}, "allocation.slack.weights"),
-    ({"allocation.slack.enabled": True, "allocation.slack.weights": [1.0, 1.0]}, "allocation.slack.weights"),
-    ({"allocation.slack.enabled": True, "allocation.slack.weights": [1.0, 0.0, 1.0]}, "allocation.slack.weights"),
+    ({"allocation.slack.enabled": True, "allocation.slack.weights": [1.0, 1.0]},
+     "allocation.slack.weights"),
+    ({"allocation.slack.enabled": True, "allocation.slack.weights": [1.0, 0.0, 1.0]},
+     "allocation.slack.weights"),
     ({"allocation.slack.enabled": "yes"}, "allocation.slack.enabled"),
     ({"allocation.max_iterations": 0}, "allocation.max_iterations"),
     ({"allocation.tolerance": 0.0}, "allocation.tolerance"),

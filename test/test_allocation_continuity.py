@@ -14,15 +14,18 @@ from reathm_allocation.allocation import ForceAllocator
 from reathm_allocation.baselines import QuadraticProgramAllocator, pseudoinverse_allocation
 from reathm_allocation.kinematics import structure_matrix
 
-ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0], [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
-EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0], [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
+ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0],
+                    [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
+EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0],
+                        [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
 F_MIN, F_MAX, PRETENSION = 1.0, 50.0, 10.0
 
 
 def trajectory(tau):
     """A smooth surge/sway/yaw excursion of J-2 platform configuration 1 with a smooth wrench
     that drives the unconstrained least-squares forces below f_min around tau = 0.5."""
-    pose = np.array([0.6 * tau, 0.3 * np.sin(np.pi * tau), 0.0, 0.0, 0.0, 0.1 * np.sin(2 * np.pi * tau)])
+    pose = np.array([0.6 * tau, 0.3 * np.sin(np.pi * tau), 0.0, 0.0, 0.0,
+                     0.1 * np.sin(2 * np.pi * tau)])
     w_ref = np.array([20 * np.sin(np.pi * tau) + 4 * tau, 8 * np.cos(np.pi * tau), 2 * tau])
     return structure_matrix(pose, EXIT_POINTS, ANCHORS, [0, 1, 5]), w_ref
 
@@ -64,7 +67,8 @@ def test_the_trajectory_activates_the_bounds_of_the_baselines(sampled_forces):
 
 def test_barrier_allocation_is_c1_and_the_baselines_are_not(sampled_forces):
     coarse, fine = sampled_forces[150], sampled_forces[600]
-    ratios = {name: (second_difference_ratio(coarse[name], 1 / 150), second_difference_ratio(fine[name], 1 / 600))
+    ratios = {name: (second_difference_ratio(coarse[name], 1 / 150),
+                     second_difference_ratio(fine[name], 1 / 600))
               for name in ("ours", "clipped", "qp")}
     ours_coarse, ours_fine = ratios["ours"]
     assert ours_fine < 1.1 * ours_coarse                       # converges: bounded f''

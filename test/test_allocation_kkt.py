@@ -22,16 +22,22 @@ F_MIN, F_MAX = 1.0, 50.0
 def random_configuration(rng, cable_count, dof_count):
     """Exit points around the basin, anchors on the platform, a pose near the centre."""
     if dof_count == 3:
-        angles = np.linspace(0, 2 * np.pi, cable_count, endpoint=False) + rng.uniform(-0.3, 0.3, cable_count)
+        angles = (np.linspace(0, 2 * np.pi, cable_count, endpoint=False)
+                  + rng.uniform(-0.3, 0.3, cable_count))
         radius = rng.uniform(3.0, 5.0)
-        exit_points = np.c_[radius * np.cos(angles), radius * np.sin(angles), np.zeros(cable_count)]
+        exit_points = np.c_[radius * np.cos(angles), radius * np.sin(angles),
+                            np.zeros(cable_count)]
         anchor_angles = angles + rng.uniform(-0.6, 0.6, cable_count)
-        anchors = np.c_[0.4 * np.cos(anchor_angles), 0.3 * np.sin(anchor_angles), np.zeros(cable_count)]
+        anchors = np.c_[0.4 * np.cos(anchor_angles), 0.3 * np.sin(anchor_angles),
+                        np.zeros(cable_count)]
         controlled = [0, 1, 5]
-        pose = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4), 0, 0, 0, rng.uniform(-0.2, 0.2)])
+        pose = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4), 0, 0, 0,
+                         rng.uniform(-0.2, 0.2)])
     else:
-        corners = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
-        exit_points = corners[:cable_count] * [4.0, 3.5, 2.0] + rng.uniform(-0.3, 0.3, (cable_count, 3))
+        corners = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)],
+                           float)
+        exit_points = (corners[:cable_count] * [4.0, 3.5, 2.0]
+                       + rng.uniform(-0.3, 0.3, (cable_count, 3)))
         anchors = corners[rng.permutation(8)[:cable_count]] * [0.4, 0.3, 0.2]
         controlled = list(range(6))
         pose = np.concatenate([rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.15, 0.15, 3)])
@@ -66,7 +72,8 @@ def test_kkt_conditions_hold_at_random_configurations(cable_count, dof_count):
         null_space = np.linalg.svd(W)[2][dof_count:]
         for direction in null_space:
             for step in (1e-3, -1e-3):
-                assert allocator.cable_cost(solution.forces + step * direction) >= solution.cost - 1e-12
+                assert (allocator.cable_cost(solution.forces + step * direction)
+                        >= solution.cost - 1e-12)
 
 
 def test_solution_agrees_with_scipy_slsqp_on_the_same_cost():
@@ -95,7 +102,8 @@ def test_per_cable_parameters_and_warm_start_give_the_cold_solution():
     warm = allocator.solve(W, w_ref, warm_start=previous)
     np.testing.assert_allclose(warm.forces, cold.forces, atol=1e-8)
     assert warm.iterations < cold.iterations
-    from_array = allocator.solve(W, w_ref, warm_start=np.full(6, 100.0))   # pushed inside the bounds
+    from_array = allocator.solve(W, w_ref,
+                                 warm_start=np.full(6, 100.0))   # pushed inside the bounds
     np.testing.assert_allclose(from_array.forces, cold.forces, atol=1e-8)
     with pytest.raises(AllocationInputError, match="n = 6"):
         allocator.solve(np.ones((3, 5)), np.zeros(3))
@@ -115,7 +123,8 @@ def test_iteration_cap_returns_the_last_interior_iterate_flagged_not_converged()
     # The fallback is the last iterate: the two-step iterate, which is no worse than after one.
     one_step = ForceAllocator(F_MIN, F_MAX, 10.0, 20.0, 0.1, 0.1, max_iterations=1).solve(W, w_ref)
     start = np.full(5, 10.0)
-    assert (np.linalg.norm(capped.forces - cold.forces) < np.linalg.norm(one_step.forces - cold.forces)
+    assert (np.linalg.norm(capped.forces - cold.forces)
+            < np.linalg.norm(one_step.forces - cold.forces)
             < np.linalg.norm(start - cold.forces))
     assert capped.feasible == (capped.load_error_norm <= capped_allocator.load_tolerance)
     # Warm-started from the fallback, the uncapped solver finishes the job.
@@ -147,14 +156,18 @@ def test_sensitivities_match_finite_differences(cable_count, dof_count):
     for j in range(dof_count):
         e = np.zeros(dof_count)
         e[j] = step
-        numeric = (allocator.solve(W, w_ref + e).forces - allocator.solve(W, w_ref - e).forces) / (2 * step)
+        numeric = ((allocator.solve(W, w_ref + e).forces - allocator.solve(W, w_ref - e).forces)
+                   / (2 * step))
         np.testing.assert_allclose(sensitivities.wrench[:, j], numeric, atol=1e-5)
     for j, dof in enumerate(controlled):
         e = np.zeros(6)
         e[dof] = step
-        plus = allocator.solve(structure_matrix(pose + e, exit_points, anchors, controlled), w_ref).forces
-        minus = allocator.solve(structure_matrix(pose - e, exit_points, anchors, controlled), w_ref).forces
-        np.testing.assert_allclose(sensitivities.pose[:, j], (plus - minus) / (2 * step), atol=1e-4)
+        plus = allocator.solve(structure_matrix(pose + e, exit_points, anchors, controlled),
+                               w_ref).forces
+        minus = allocator.solve(structure_matrix(pose - e, exit_points, anchors, controlled),
+                                w_ref).forces
+        np.testing.assert_allclose(sensitivities.pose[:, j], (plus - minus) / (2 * step),
+                                   atol=1e-4)
     np.testing.assert_allclose(W @ sensitivities.wrench, np.eye(dof_count), atol=1e-10)
 
 
@@ -195,14 +208,16 @@ def test_bad_allocator_parameters_raise(arguments, message):
     with pytest.raises(AllocationInputError, match=message):
         ForceAllocator(*arguments)
     with pytest.raises(AllocationInputError, match="warm_start"):
-        ForceAllocator(1.0, 50.0, 10.0, 20.0, 0.1, 0.1).solve(np.ones((1, 2)), [0.0], warm_start=[1.0])
+        ForceAllocator(1.0, 50.0, 10.0, 20.0, 0.1, 0.1).solve(np.ones((1, 2)), [0.0],
+                                                              warm_start=[1.0])
 
 
 @pytest.mark.parametrize("slacked", [False, True], ids=["standard", "slacked"])
 def test_forces_stay_inside_the_bounds_for_any_finite_input(slacked):
     rng = np.random.default_rng(42)
     weights = [1.0, 1.0, 0.5] if slacked else None
-    allocator = ForceAllocator(F_MIN, F_MAX, 10.0, 20.0, 0.1, 0.1, slack_weights=weights, max_iterations=30)
+    allocator = ForceAllocator(F_MIN, F_MAX, 10.0, 20.0, 0.1, 0.1, slack_weights=weights,
+                               max_iterations=30)
     previous = None
     for trial in range(150):
         cable_count = int(rng.integers(4, 9))
@@ -212,7 +227,8 @@ def test_forces_stay_inside_the_bounds_for_any_finite_input(slacked):
             W[rng.integers(3)] = 0.0                      # rank deficient
         if trial % 15 == 0:
             W *= 1e150                                     # finite, but overflows in products
-        warm = previous if previous is not None and previous.forces.shape == (cable_count,) else None
+        warm = (previous if previous is not None and previous.forces.shape == (cable_count,)
+                else None)
         solution = allocator.solve(W, w_ref, warm_start=warm)
         assert np.all(np.isfinite(solution.forces))
         assert np.all(solution.forces >= F_MIN) and np.all(solution.forces <= F_MAX)

@@ -9,8 +9,10 @@ from reathm_allocation.allocation import ForceAllocator, kkt_residual
 from reathm_allocation.kinematics import structure_matrix
 from reathm_allocation.sensitivity import allocation_sensitivities
 
-ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0], [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
-EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0], [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
+ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0],
+                    [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
+EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0],
+                        [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
 F_MIN, F_MAX = 1.0, 50.0
 W = structure_matrix(np.zeros(6), EXIT_POINTS, ANCHORS, [0, 1, 5])
 INFEASIBLE = np.array([150.0, -40.0, 20.0])       # far beyond what 4 x 50 N can give in x and yaw
@@ -84,7 +86,8 @@ def test_warm_started_trajectory_through_infeasibility_stays_bounded_and_continu
             iterations.append(solution.iterations)
         forces, errors = np.array(forces), np.array(errors)
         assert np.max(np.abs(errors[0])) < 1e-3 and np.max(np.abs(errors[-1])) > 10.0
-        maxima[intervals] = (np.max(np.abs(np.diff(forces, axis=0))), np.max(np.abs(np.diff(errors, axis=0))))
+        maxima[intervals] = (np.max(np.abs(np.diff(forces, axis=0))),
+                             np.max(np.abs(np.diff(errors, axis=0))))
         assert np.median(iterations) <= 4
     # No jumps: the largest sample-to-sample change shrinks with the sampling interval.
     assert maxima[800][0] < 0.35 * maxima[200][0]
@@ -99,7 +102,8 @@ def test_slacked_sensitivities_match_finite_differences():
     for j in range(3):
         e = np.zeros(3)
         e[j] = step
-        numeric = (allocator.solve(W, INFEASIBLE + e).forces - allocator.solve(W, INFEASIBLE - e).forces) / (2 * step)
+        numeric = ((allocator.solve(W, INFEASIBLE + e).forces
+                    - allocator.solve(W, INFEASIBLE - e).forces) / (2 * step))
         np.testing.assert_allclose(sensitivities.wrench[:, j], numeric, atol=1e-5)
 
 

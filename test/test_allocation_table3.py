@@ -24,28 +24,34 @@ from reathm_allocation.sensitivity import (
     kinematic_sensitivity,
 )
 
-ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0], [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
-EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0], [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
+ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0],
+                    [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
+EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0],
+                        [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
 CONTROLLED = [0, 1, 5]        # x, y, yaw
 
 TABLE_3 = {
     "platform_configuration_1": dict(
         eta3=(0.0, 0.0, 0.0),
-        wrench=[[0.31, 0.42, -0.38], [0.31, -0.42, 0.38], [-0.31, -0.42, -0.38], [-0.31, 0.42, 0.38]],
-        pose=[[1.33, 3.18, -14.61], [1.33, -3.18, 14.61], [-1.33, -3.18, -14.61], [-1.33, 3.18, 14.61]],
+        wrench=[[0.31, 0.42, -0.38], [0.31, -0.42, 0.38],
+                [-0.31, -0.42, -0.38], [-0.31, 0.42, 0.38]],
+        pose=[[1.33, 3.18, -14.61], [1.33, -3.18, 14.61],
+              [-1.33, -3.18, -14.61], [-1.33, 3.18, 14.61]],
         kinematic=[[-4.26, 0.0, 0.0], [0.0, -7.62, 0.0], [0.0, 0.0, -38.32]],
         cost=-2.3784),
     "platform_configuration_2": dict(
         eta3=(1.9, -0.7, -0.15),
         wrench=[[1.02, 0.39, -1.08], [0.89, -0.6, -0.51], [0.26, -0.36, -1.17], [-0.4, 0.1, 0.5]],
-        pose=[[5.42, 1.44, -22.7], [3.4, -2.38, -4.26], [-1.08, -3.91, -31.05], [-3.31, 1.68, 22.24]],
+        pose=[[5.42, 1.44, -22.7], [3.4, -2.38, -4.26],
+              [-1.08, -3.91, -31.05], [-3.31, 1.68, 22.24]],
         kinematic=[[-7.81, -1.2, -0.15], [-1.2, -5.29, -2.95], [-0.15, -2.95, -39.31]],
         cost=-1.9314),
 }
 
 
 def j2_allocator():
-    return ForceAllocator(f_min=1.0, f_max=50.0, f_pref=10.0, alpha=20.0, c1=0.1, c2=0.1, tolerance=1e-10)
+    return ForceAllocator(f_min=1.0, f_max=50.0, f_pref=10.0, alpha=20.0, c1=0.1, c2=0.1,
+                          tolerance=1e-10)
 
 
 def solve_platform_configuration(eta3):
@@ -80,8 +86,11 @@ def test_the_cost_column_is_g_of_f_star_not_the_difference():
 
 
 def test_separate_sensitivity_functions_agree_with_the_combined_one():
-    allocator, W, derivatives, solution = solve_platform_configuration(TABLE_3["platform_configuration_2"]["eta3"])
+    allocator, W, derivatives, solution = solve_platform_configuration(
+        TABLE_3["platform_configuration_2"]["eta3"])
     combined = allocation_sensitivities(allocator, solution, W, derivatives)
-    np.testing.assert_allclose(force_sensitivity_to_wrench(allocator, solution, W), combined.wrench)
-    np.testing.assert_allclose(force_sensitivity_to_pose(allocator, solution, W, derivatives), combined.pose)
+    np.testing.assert_allclose(force_sensitivity_to_wrench(allocator, solution, W),
+                               combined.wrench)
+    np.testing.assert_allclose(force_sensitivity_to_pose(allocator, solution, W, derivatives),
+                               combined.pose)
     np.testing.assert_allclose(kinematic_sensitivity(solution, derivatives), combined.kinematic)

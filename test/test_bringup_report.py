@@ -22,7 +22,8 @@ def _decay(t, mass, stiffness=16.0, damping=1.6, amplitude=0.2):
     natural = math.sqrt(stiffness / mass)
     ratio = damping / (2 * math.sqrt(stiffness * mass))
     damped = natural * math.sqrt(1 - ratio ** 2)
-    return amplitude * np.exp(-ratio * natural * t) * (np.cos(damped * t) + ratio * natural / damped * np.sin(damped * t))
+    return amplitude * np.exp(-ratio * natural * t) * (
+        np.cos(damped * t) + ratio * natural / damped * np.sin(damped * t))
 
 
 @pytest.fixture(scope="module")
@@ -38,42 +39,57 @@ def bag(tmp_path_factory):
 
     def header(stamp):
         whole = int(stamp)
-        return Header(stamp=Time(sec=whole, nanosec=int(round((stamp - whole) * 1e9))), frame_id="basin")
+        return Header(stamp=Time(sec=whole, nanosec=int(round((stamp - whole) * 1e9))),
+                      frame_id="basin")
 
     def pose(stamp, x):
-        return T["geometry_msgs/msg/PoseStamped"](header=header(stamp), pose=T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=x, y=0.0, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+        return T["geometry_msgs/msg/PoseStamped"](
+            header=header(stamp), pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=x, y=0.0, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
 
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         writer.set_custom_data("reathm.parameters", json.dumps(params))
         connections = {
-            "pose": writer.add_connection("/reathm/platform/pose", "geometry_msgs/msg/PoseStamped", typestore=store),
-            "ideal": writer.add_connection("/reathm/sim/ideal_pose", "geometry_msgs/msg/PoseStamped", typestore=store),
-            "target": writer.add_connection("/reathm/cables/target", "reathm_msgs/msg/CableForces", typestore=store),
-            "command": writer.add_connection("/reathm/winch/winch_1/command", "reathm_msgs/msg/WinchCommand", typestore=store),
-            "diagnostics": writer.add_connection("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", typestore=store),
+            "pose": writer.add_connection("/reathm/platform/pose",
+                                          "geometry_msgs/msg/PoseStamped", typestore=store),
+            "ideal": writer.add_connection("/reathm/sim/ideal_pose",
+                                           "geometry_msgs/msg/PoseStamped", typestore=store),
+            "target": writer.add_connection("/reathm/cables/target",
+                                            "reathm_msgs/msg/CableForces", typestore=store),
+            "command": writer.add_connection("/reathm/winch/winch_1/command",
+                                             "reathm_msgs/msg/WinchCommand", typestore=store),
+            "diagnostics": writer.add_connection("/diagnostics",
+                                                 "diagnostic_msgs/msg/DiagnosticArray",
+                                                 typestore=store),
         }
 
         def write(key, log_time, message, kind):
             writer.write(connections[key], int(log_time * 1e9), store.serialize_cdr(message, kind))
 
         status = T["diagnostic_msgs/msg/DiagnosticStatus"](
-            level=0, name="basin_sim: basin simulator", message="platform released", hardware_id="",
-            values=[T["diagnostic_msgs/msg/KeyValue"](key="release_time", value=f"{EPOCH + RELEASE:.6f}")])
+            level=0, name="basin_sim: basin simulator", message="platform released",
+            hardware_id="",
+            values=[T["diagnostic_msgs/msg/KeyValue"](key="release_time",
+                                                      value=f"{EPOCH + RELEASE:.6f}")])
         write("diagnostics", EPOCH + RELEASE, T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=header(EPOCH + RELEASE), status=[status]), "diagnostic_msgs/msg/DiagnosticArray")
+            header=header(EPOCH + RELEASE), status=[status]),
+            "diagnostic_msgs/msg/DiagnosticArray")
         for k, t in enumerate(np.arange(0.0, RELEASE + 40.0, 0.005)):
             after = max(t - RELEASE, 0.0)
             stamp = EPOCH + t
-            write("pose", stamp + 0.010, pose(stamp, float(_decay(after, 16.85 * 1.02 ** 2))), "geometry_msgs/msg/PoseStamped")
-            write("ideal", stamp, pose(stamp, float(_decay(after, 16.85))), "geometry_msgs/msg/PoseStamped")
+            write("pose", stamp + 0.010, pose(stamp, float(_decay(after, 16.85 * 1.02 ** 2))),
+                  "geometry_msgs/msg/PoseStamped")
+            write("ideal", stamp, pose(stamp, float(_decay(after, 16.85))),
+                  "geometry_msgs/msg/PoseStamped")
             forces = np.full(4, 10.0) + (k % 7) * 0.5
             write("target", stamp + 0.013, T["reathm_msgs/msg/CableForces"](
-                header=header(stamp), cable_names=CABLES, forces=forces), "reathm_msgs/msg/CableForces")
-            write("command", stamp + 0.014 + (0.010 if k % 50 == 0 else 0.0), T["reathm_msgs/msg/WinchCommand"](
-                header=header(stamp), shaft_angle=1.0, target_force=10.0, safe_mode=False),
-                "reathm_msgs/msg/WinchCommand")
+                header=header(stamp), cable_names=CABLES, forces=forces),
+                "reathm_msgs/msg/CableForces")
+            write("command", stamp + 0.014 + (0.010 if k % 50 == 0 else 0.0),
+                  T["reathm_msgs/msg/WinchCommand"](
+                      header=header(stamp), shaft_angle=1.0, target_force=10.0, safe_mode=False),
+                  "reathm_msgs/msg/WinchCommand")
     return path
 
 
@@ -86,7 +102,8 @@ def test_summary_has_the_decays_latency_and_force_bounds(bag):
     latency = summary["latency"]
     assert latency["pose"]["median_ms"] == pytest.approx(10.0, abs=0.01)
     assert latency["shaft_angle_command"]["median_ms"] == pytest.approx(14.0, abs=0.01)
-    assert latency["shaft_angle_command"]["p99_ms"] == pytest.approx(24.0, abs=0.01)  # 2 % late by 10 ms
+    # 2 % late by 10 ms
+    assert latency["shaft_angle_command"]["p99_ms"] == pytest.approx(24.0, abs=0.01)
     assert summary["forces"]["commanded"] == {"min": 10.0, "max": 13.0, "within_bounds": True}
 
 

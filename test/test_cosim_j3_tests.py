@@ -27,7 +27,8 @@ def _phase_maes(run):
 
 def test_test9_mae_falls_from_7_to_17_to_21_by_more_than_3():
     params = _params("test_09_controller_comparison.yaml",
-                     **{"cosim.main.phase_durations": [30.0, 30.0, 30.0], "cosim.settle_time": 10.0})
+                     **{"cosim.main.phase_durations": [30.0, 30.0, 30.0],
+                        "cosim.settle_time": 10.0})
     result = run_scenario(params)
     feedforward, predictive, model_correcting = _phase_maes(result["runs"][0])
     assert feedforward > predictive > model_correcting
@@ -44,7 +45,8 @@ def test_sweep_mae_falls_per_period_for_the_three_controllers():
                         "cosim.trajectory.ramp_time": 6.0,
                         "cosim.warmup": 18.0, "cosim.settle_time": 18.0})
     result = run_scenario(params)
-    per_period = {run["phases"][0]["controller"]: [entry["mae_star"] for entry in run["per_period"]]
+    per_period = {run["phases"][0]["controller"]: [entry["mae_star"]
+                                                   for entry in run["per_period"]]
                   for run in result["runs"]}
     assert len(per_period["feedforward"]) >= 3
     for ff, pr, mc in zip(per_period["feedforward"], per_period["predictive"],
@@ -54,7 +56,8 @@ def test_sweep_mae_falls_per_period_for_the_three_controllers():
 
 def test_remark1_added_delay_raises_the_error_amplitude_by_tau_speed_k():
     params = _params("test_05_remark1_delay.yaml",
-                     **{"cosim.added_delay_times": [0.0, 28.0], "cosim.added_delay_values": [0.0, 0.005],
+                     **{"cosim.added_delay_times": [0.0, 28.0],
+                        "cosim.added_delay_values": [0.0, 0.005],
                         "cosim.main.phase_durations": [48.0], "cosim.settle_time": 4.0})
     result = run_scenario(params)
     base, delayed = result["runs"][0]["remark_1"]
@@ -82,12 +85,14 @@ def test_online_spring_estimate_recovers_the_force_error_after_a_drift():
                         "cosim.offline.phase_durations": [230.0]})
     result = run_scenario(params)
     adaptive, offline = result["runs"]
-    assert adaptive["drift_recovery"]["peak_mae"] > 3.0 * adaptive["drift_recovery"]["baseline_mae"]
+    assert (adaptive["drift_recovery"]["peak_mae"]
+            > 3.0 * adaptive["drift_recovery"]["baseline_mae"])
     assert adaptive["drift_recovery"]["recovery_time"] is not None
     assert adaptive["drift_recovery"]["recovery_time"] <= 60.0
     assert offline["drift_recovery"]["recovery_time"] is None
     final = adaptive["timeline"]
-    assert final["spring_stiffness"][-1] == pytest.approx(final["true_spring_stiffness"][-1], rel=0.01)
+    assert final["spring_stiffness"][-1] == pytest.approx(final["true_spring_stiffness"][-1],
+                                                          rel=0.01)
 
 
 def test_test12_model_correcting_error_stays_within_0_2_n():

@@ -95,7 +95,8 @@ def test_rig_parameter_errors_name_the_key(key, value):
 def test_periodic_sweep_is_continuous_and_counts_cycles():
     sweep = PeriodicSweep(periods=(4.0, 2.0, 1.0), cycles_per_period=2)
     assert sweep.duration == pytest.approx(14.0)
-    assert sweep.period_at(7.9) == 4.0 and sweep.period_at(8.1) == 2.0 and sweep.period_at(13.0) == 1.0
+    assert (sweep.period_at(7.9) == 4.0 and sweep.period_at(8.1) == 2.0
+            and sweep.period_at(13.0) == 1.0)
     times = np.linspace(0.0, 13.99, 4000)
     phases = np.array([sweep.phase(t) for t in times])
     assert np.all(np.diff(phases) > 0.0) and np.max(np.diff(phases)) < 0.05
@@ -107,7 +108,8 @@ def test_periodic_sweep_is_continuous_and_counts_cycles():
 
 def test_scenario_errors_name_the_key():
     with pytest.raises(ParameterError) as error:
-        scenario_from_params(_params(**{"cosim.main.phase_controllers": ["feedforward", "bang_bang", "predictive"]}))
+        scenario_from_params(_params(**{
+            "cosim.main.phase_controllers": ["feedforward", "bang_bang", "predictive"]}))
     assert error.value.key == "cosim.main.phase_controllers[1]"
     with pytest.raises(ParameterError) as error:
         scenario_from_params(_params(**{"cosim.added_delay_values": [0.01, 0.0],

@@ -18,8 +18,10 @@ from reathm_allocation.kinematics import (
 )
 
 # J-2 Table 2 (a) anchors r^b and (d) uncrossed exit points p_a.
-ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0], [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
-EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0], [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
+ANCHORS = np.array([[0.175, 0.95, 0.0], [0.175, -0.95, 0.0],
+                    [-0.175, -0.95, 0.0], [-0.175, 0.95, 0.0]])
+EXIT_POINTS = np.array([[3.25, 3.25, 0.0], [3.25, -3.25, 0.0],
+                        [-3.25, -3.25, 0.0], [-3.25, 3.25, 0.0]])
 
 
 def random_geometry(rng, count):
@@ -35,13 +37,15 @@ def random_drums(rng, exit_points):
 
 
 def numerical_pose_derivative(function, pose, step=1e-6):
-    return np.stack([(function(pose + step * e) - function(pose - step * e)) / (2 * step) for e in np.eye(6)])
+    return np.stack([(function(pose + step * e) - function(pose - step * e)) / (2 * step)
+                     for e in np.eye(6)])
 
 
 def test_rotation_matrix_is_zyx_and_orthonormal():
     roll, pitch, yaw = 0.3, -0.2, 1.1
     rx = np.array([[1, 0, 0], [0, np.cos(roll), -np.sin(roll)], [0, np.sin(roll), np.cos(roll)]])
-    ry = np.array([[np.cos(pitch), 0, np.sin(pitch)], [0, 1, 0], [-np.sin(pitch), 0, np.cos(pitch)]])
+    ry = np.array([[np.cos(pitch), 0, np.sin(pitch)], [0, 1, 0],
+                   [-np.sin(pitch), 0, np.cos(pitch)]])
     rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     rotation = rotation_matrix(roll, pitch, yaw)
     np.testing.assert_allclose(rotation, rz @ ry @ rx, atol=1e-15)
@@ -67,7 +71,8 @@ def test_structure_matrix_columns_are_unit_force_and_moment_about_platform_origi
     anchor_points = pose[:3] + lever_arms
     np.testing.assert_allclose(lengths, np.linalg.norm(exit_points - anchor_points, axis=1))
     # Moment of a unit pull at the anchor, about O^b: (p_e - p) x u.
-    np.testing.assert_allclose(W[3:], np.cross(anchor_points - pose[:3], unit_vectors).T, atol=1e-14)
+    np.testing.assert_allclose(W[3:], np.cross(anchor_points - pose[:3], unit_vectors).T,
+                               atol=1e-14)
     subset = structure_matrix(pose, exit_points, anchors, [0, 1, 5])
     np.testing.assert_array_equal(subset, W[[0, 1, 5]])
 
@@ -100,7 +105,8 @@ def test_structure_matrix_derivatives_for_subsets_of_dofs():
     rows = [0, 1, 5]
     np.testing.assert_allclose(structure_matrix_derivatives(pose, exit_points, anchors, rows),
                                full[np.ix_(rows, rows)])
-    np.testing.assert_allclose(structure_matrix_derivatives(pose, exit_points, anchors, rows, range(6)),
+    np.testing.assert_allclose(structure_matrix_derivatives(pose, exit_points, anchors, rows,
+                                                            range(6)),
                                full[:, rows, :])
 
 
@@ -121,7 +127,8 @@ def test_drum_winding_direction_selects_the_side_of_eq_2_5():
     # Drum at the origin, anchor straight along +x: d = 1, r = 0.6, l = 0.8.
     anchors = np.array([[1.0, 0.0, 0.0]])
     centre = np.zeros((1, 3))
-    counterclockwise = tangent_exit_points(np.zeros(6), anchors, DrumTangentExits(centre, 0.6, False))
+    counterclockwise = tangent_exit_points(np.zeros(6), anchors,
+                                           DrumTangentExits(centre, 0.6, False))
     clockwise = tangent_exit_points(np.zeros(6), anchors, DrumTangentExits(centre, 0.6, True))
     # eq. 2.5b: dx_a = r^2 dx / d^2 = 0.36, dy_a = +/- dx r l / d^2 = +/- 0.48.
     np.testing.assert_allclose(counterclockwise[0], [0.36, 0.48, 0.0], atol=1e-15)
@@ -135,7 +142,8 @@ def test_drum_with_zero_radius_is_a_fixed_exit_point():
     np.testing.assert_allclose(tangent_exit_points(pose, anchors, drums), exit_points)
     np.testing.assert_array_equal(tangent_exit_point_jacobians(pose, anchors, drums), 0.0)
     np.testing.assert_allclose(structure_matrix_derivatives(pose, drums, anchors),
-                               structure_matrix_derivatives(pose, exit_points, anchors), atol=1e-15)
+                               structure_matrix_derivatives(pose, exit_points, anchors),
+                               atol=1e-15)
 
 
 def test_tangent_exit_point_jacobian_matches_finite_differences():
@@ -162,7 +170,8 @@ def test_zero_cable_length_raises_naming_the_cable():
     (np.array([0, 0, np.nan, 0, 0, 0]), EXIT_POINTS, ANCHORS, "pose must be finite"),
     (np.zeros(6), EXIT_POINTS[:3], ANCHORS, "exit_points has 3 rows"),
     (np.zeros(6), EXIT_POINTS, ANCHORS[:, :2], r"anchors must have shape \(n, 3\)"),
-    (np.zeros(6), np.where(EXIT_POINTS == 3.25, np.inf, EXIT_POINTS), ANCHORS, "exit_points must be finite"),
+    (np.zeros(6), np.where(EXIT_POINTS == 3.25, np.inf, EXIT_POINTS), ANCHORS,
+     "exit_points must be finite"),
 ])
 def test_bad_kinematic_input_raises_naming_the_argument(pose, exit_points, anchors, message):
     with pytest.raises(KinematicsError, match=message):

@@ -42,13 +42,15 @@ def test_cli_writes_the_result_and_the_plots(tmp_path, capsys):
         assert item["optimum"]["value"] < item["runner_up"]["value"]
         assert item["optimum"]["admissible"] and item["optimum"]["min_feasibility_margin_N"] > 0.0
     curve = result["cost_curve"]
-    assert len(curve["l_pa"]) == len(curve["admissible"]) == len(curve["global_measure"]["prioritisation_1"])
+    assert (len(curve["l_pa"]) == len(curve["admissible"])
+            == len(curve["global_measure"]["prioritisation_1"]))
     assert any(curve["admissible"]) and not all(curve["admissible"])
     example = {item["name"]: item for item in result["example_1"]}
     assert example["platform_configuration_1"]["wrench_feasible"]
     assert not example["platform_configuration_2"]["wrench_feasible"]
     assert example["platform_configuration_2"]["failing_vertices"] == ["(+,-,-)", "(+,+,-)"]
-    assert example["platform_configuration_2"]["box_at_origin"]["failing_vertices"] == ["(+,-,-)", "(+,-,+)", "(+,+,-)"]
+    assert example["platform_configuration_2"]["box_at_origin"]["failing_vertices"] == [
+        "(+,-,-)", "(+,-,+)", "(+,+,-)"]
     assert [item["admissible"] for item in result["reference_configurations"]] == [True, True]
     for suffix in ("wrench_feasible_workspace", "cost_maps", "cost_curve", "geometry"):
         png = tmp_path / "out" / f"result_{suffix}.png"
@@ -57,7 +59,8 @@ def test_cli_writes_the_result_and_the_plots(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("changes, message", [
-    ({"prioritisation_1.kappa_3": [0.2, -0.2, 0.02]}, "placement_problem.prioritisation_1.kappa_3"),
+    ({"prioritisation_1.kappa_3": [0.2, -0.2, 0.02]},
+     "placement_problem.prioritisation_1.kappa_3"),
     ({"workspace.bound": -3.0}, "N_req would be empty"),
     ({"workspace.yaw_lower_deg": [25.0, 0.0]}, "N_req is empty"),
 ])
@@ -79,12 +82,14 @@ def test_a_requirement_no_placement_meets_exits_3_and_keeps_the_curve(tmp_path, 
     result = json.loads(out.read_text())
     assert "no placement meets" in result["error"] and not any(result["cost_curve"]["admissible"])
     # The reference configurations cannot meet it either, and say so.
-    assert all("not wrench feasible" in item["reason"] for item in result["reference_configurations"])
+    assert all("not wrench feasible" in item["reason"]
+               for item in result["reference_configurations"])
 
 
 def test_zero_length_cable_in_a_reference_configuration_is_named(tmp_path):
-    spec = coarse_spec(tmp_path / "spec.yaml", {"actuator_configuration_1.exit_x": [0.175, 3.25, -3.25, -3.25],
-                                                "actuator_configuration_1.exit_y": [0.95, -3.25, -3.25, 3.25]})
+    spec = coarse_spec(tmp_path / "spec.yaml",
+                       {"actuator_configuration_1.exit_x": [0.175, 3.25, -3.25, -3.25],
+                        "actuator_configuration_1.exit_y": [0.95, -3.25, -3.25, 3.25]})
     out = tmp_path / "r.json"
     assert main([str(spec), "--out", str(out), "--quiet"]) == 0
     result = json.loads(out.read_text())
@@ -95,13 +100,16 @@ def test_zero_length_cable_in_a_reference_configuration_is_named(tmp_path):
 
 
 def test_module_entry_point_and_missing_file(tmp_path):
-    missing = subprocess.run([sys.executable, "-m", "reathm_allocation.placement.cli", str(tmp_path / "nope.yaml"),
-                              "--out", str(tmp_path / "r.json")], capture_output=True, text=True, timeout=120)
+    missing = subprocess.run([sys.executable, "-m", "reathm_allocation.placement.cli",
+                              str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "r.json")],
+                             capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2
     assert "not found" in missing.stderr and "Traceback" not in missing.stderr
-    spec = coarse_spec(tmp_path / "spec.yaml", {"search.parameter_step": 2.25, "search.refine_step": 2.25})
-    run = subprocess.run([sys.executable, "-m", "reathm_allocation.placement.cli", str(spec), "--out",
-                          str(tmp_path / "r.json"), "--workers", "2"], capture_output=True, text=True, timeout=300)
+    spec = coarse_spec(tmp_path / "spec.yaml",
+                       {"search.parameter_step": 2.25, "search.refine_step": 2.25})
+    run = subprocess.run([sys.executable, "-m", "reathm_allocation.placement.cli", str(spec),
+                          "--out", str(tmp_path / "r.json"), "--workers", "2"],
+                         capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert "coarse search [" in run.stderr and "prioritisation_2:" in run.stderr
     assert json.loads((tmp_path / "r.json").read_text())["workers"] == 2

@@ -36,11 +36,12 @@ def test_segment_distances_match_dense_sampling():
 def test_segment_distance_special_cases():
     origin = np.zeros(3)
     ex, ey, ez = np.eye(3)
-    assert segment_distances(origin, ex, ez, ez + ex) == pytest.approx(1.0)          # parallel
-    assert segment_distances(origin, ex, 2 * ex, 3 * ex) == pytest.approx(1.0)       # collinear, apart
-    assert segment_distances(-ex, ex, -ey + 0.3 * ez, ey + 0.3 * ez) == pytest.approx(0.3)   # crossing over
-    assert segment_distances(origin, origin, ey, ey + ex) == pytest.approx(1.0)      # a point
-    assert segment_distances(ez, ez, ey, ey) == pytest.approx(np.sqrt(2.0))          # two points
+    assert segment_distances(origin, ex, ez, ez + ex) == pytest.approx(1.0)      # parallel
+    assert segment_distances(origin, ex, 2 * ex, 3 * ex) == pytest.approx(1.0)   # collinear, apart
+    assert segment_distances(-ex, ex, -ey + 0.3 * ez,
+                             ey + 0.3 * ez) == pytest.approx(0.3)                # crossing over
+    assert segment_distances(origin, origin, ey, ey + ex) == pytest.approx(1.0)  # a point
+    assert segment_distances(ez, ez, ey, ey) == pytest.approx(np.sqrt(2.0))      # two points
 
 
 def test_crossed_cables_pass_with_the_z_offset_of_eq_12(problem):
@@ -71,8 +72,8 @@ def test_a_cable_running_across_the_platform_collides_with_the_hull(problem):
     assert check.collides[0]
     # The Table 2 configurations leave their anchors outwards: clear of the hull.
     for name in ("actuator_configuration_1", "actuator_configuration_2"):
-        assert np.all(check_collisions(problem, problem.reference(name).exit_points, np.zeros((1, 3)))
-                      .hull_distances > 0.1)
+        assert np.all(check_collisions(problem, problem.reference(name).exit_points,
+                                       np.zeros((1, 3))).hull_distances > 0.1)
 
 
 def test_rotation_moves_the_cables(problem):

@@ -35,7 +35,8 @@ def test_null_line_margins_agree_with_linear_programming():
     W = rng.normal(size=(40, 3, 4))
     vertices = rng.normal(scale=30.0, size=(40, 5, 3))
     fast = vertex_margins(W, vertices, 1.0, 50.0)
-    reference = np.array([[lp_vertex_margin(W[p], v, 1.0, 50.0) for v in vertices[p]] for p in range(40)])
+    reference = np.array([[lp_vertex_margin(W[p], v, 1.0, 50.0) for v in vertices[p]]
+                          for p in range(40)])
     assert np.any(reference < 0.0) and np.any(reference > 0.0)      # both outcomes are exercised
     np.testing.assert_allclose(fast, reference, atol=1e-7)
 
@@ -68,7 +69,8 @@ def test_more_cables_margins_are_the_largest_clearance_that_still_meets_the_wren
             assert -49.0 < margin < 24.5
             # The margin is met with a clearance of margin - 1e-4 on every cable, but not with
             # margin + 1e-4: it is the largest such clearance (module docstring).
-            assert _box_meets_wrench(W[p], vertices[p, v], 1.0 + margin - 1e-4, 50.0 - margin + 1e-4)
+            assert _box_meets_wrench(W[p], vertices[p, v], 1.0 + margin - 1e-4,
+                                     50.0 - margin + 1e-4)
             assert not _box_meets_wrench(W[p], vertices[p, v], 1.0 + margin + 1e-4,
                                          50.0 - margin - 1e-4)
 
@@ -91,8 +93,8 @@ def example_1(problem, name):
     reference = next(item for item in problem.reference_poses if item.name == name)
     exit_points = problem.reference(reference.configuration).exit_points
     pose = reference.pose
-    W = structure_matrix(np.array([pose[0], pose[1], 0.0, 0.0, 0.0, pose[2]]), exit_points, problem.anchors,
-                         problem.dof_indices)
+    W = structure_matrix(np.array([pose[0], pose[1], 0.0, 0.0, 0.0, pose[2]]), exit_points,
+                         problem.anchors, problem.dof_indices)
     return W, pose
 
 
@@ -107,7 +109,7 @@ def test_j2_example_1_platform_configuration_1_is_wrench_feasible(problem):
 
 def test_j2_example_1_platform_configuration_2_is_not(problem):
     W, pose = example_1(problem, "platform_configuration_2")
-    lower, upper = problem.wrench.box(pose)                  # eq. (15) at eta_3 = (1.9, -0.7, -0.15)
+    lower, upper = problem.wrench.box(pose)  # eq. (15) at eta_3 = (1.9, -0.7, -0.15)
     np.testing.assert_allclose(lower, [-15.8, -7.3, -1.85])
     np.testing.assert_allclose(upper, [8.2, 8.7, 2.15])
     check = pose_feasibility(W, lower, upper, 1.0, 50.0, pose)

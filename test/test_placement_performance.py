@@ -24,12 +24,15 @@ J2 = Path(__file__).resolve().parents[1] / "config/placement/j2_barge.yaml"
 
 TABLE_3 = {
     (0.0, 0.0, 0.0): dict(
-        wrench=[[0.31, 0.42, -0.38], [0.31, -0.42, 0.38], [-0.31, -0.42, -0.38], [-0.31, 0.42, 0.38]],
-        pose=[[1.33, 3.18, -14.61], [1.33, -3.18, 14.61], [-1.33, -3.18, -14.61], [-1.33, 3.18, 14.61]],
+        wrench=[[0.31, 0.42, -0.38], [0.31, -0.42, 0.38],
+                [-0.31, -0.42, -0.38], [-0.31, 0.42, 0.38]],
+        pose=[[1.33, 3.18, -14.61], [1.33, -3.18, 14.61],
+              [-1.33, -3.18, -14.61], [-1.33, 3.18, 14.61]],
         kinematic=[[-4.26, 0.0, 0.0], [0.0, -7.62, 0.0], [0.0, 0.0, -38.32]]),
     (1.9, -0.7, -0.15): dict(
         wrench=[[1.02, 0.39, -1.08], [0.89, -0.6, -0.51], [0.26, -0.36, -1.17], [-0.4, 0.1, 0.5]],
-        pose=[[5.42, 1.44, -22.7], [3.4, -2.38, -4.26], [-1.08, -3.91, -31.05], [-3.31, 1.68, 22.24]],
+        pose=[[5.42, 1.44, -22.7], [3.4, -2.38, -4.26],
+              [-1.08, -3.91, -31.05], [-3.31, 1.68, 22.24]],
         kinematic=[[-7.81, -1.2, -0.15], [-1.2, -5.29, -2.95], [-0.15, -2.95, -39.31]]),
 }
 
@@ -42,9 +45,11 @@ def problem():
 def terms_at(problem, pose):
     allocator = problem.cost.allocator(1e-9)
     exit_points = problem.reference("actuator_configuration_1").exit_points
-    W, derivatives = structure_matrix_with_derivatives(full_pose(np.array(pose)), exit_points, problem.anchors,
-                                                       problem.dof_indices, problem.dof_indices)
-    terms, solution = pose_cost_terms(allocator, W, derivatives, allocator.cable_cost(problem.cost.preferred_force))
+    W, derivatives = structure_matrix_with_derivatives(full_pose(np.array(pose)), exit_points,
+                                                       problem.anchors, problem.dof_indices,
+                                                       problem.dof_indices)
+    terms, solution = pose_cost_terms(allocator, W, derivatives,
+                                      allocator.cable_cost(problem.cost.preferred_force))
     return terms, solution
 
 
@@ -58,7 +63,8 @@ def test_c_p_terms_from_j2_table_3(problem, pose, index):
         weights.kappa_2 @ table["pose"].sum(axis=0),
         weights.kappa_3 @ table["kinematic"].sum(axis=0)])
     # Rounding of Table 3: 0.005 per printed entry, summed over a column, weighted.
-    tolerance = 0.005 * np.array([4 * weights.kappa_1.sum(), 4 * weights.kappa_2.sum(), 3 * weights.kappa_3.sum()])
+    tolerance = 0.005 * np.array([4 * weights.kappa_1.sum(), 4 * weights.kappa_2.sum(),
+                                  3 * weights.kappa_3.sum()])
     terms, _ = terms_at(problem, pose)
     computed = weighted_terms(terms.stacked(), weights)
     np.testing.assert_array_less(np.abs(computed[1:] - expected), tolerance + 1e-9)
@@ -78,7 +84,8 @@ def test_measure_is_linear_in_the_weights(problem):
     stacked = terms.stacked()
     first, second = problem.prioritisations[1], problem.prioritisations[2]
     mixed = PerformanceWeights("mixed", 0.5 * first.kappa_g + 2.0 * second.kappa_g,
-                               0.5 * first.kappa_1 + 2.0 * second.kappa_1, 0.5 * first.kappa_2 + 2.0 * second.kappa_2,
+                               0.5 * first.kappa_1 + 2.0 * second.kappa_1,
+                               0.5 * first.kappa_2 + 2.0 * second.kappa_2,
                                0.5 * first.kappa_3 + 2.0 * second.kappa_3)
     assert performance_measure(stacked, mixed) == pytest.approx(
         0.5 * performance_measure(stacked, first) + 2.0 * performance_measure(stacked, second))

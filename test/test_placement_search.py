@@ -28,12 +28,14 @@ TABLE_4 = {
 }
 
 COARSE = {"workspace.grid.spacing": 0.5, "workspace.grid.yaw_spacing_deg": 10.0,
-          "workspace.grid.boundary_points": 16, "search.parameter_step": 0.5, "search.refine_step": 0.1}
+          "workspace.grid.boundary_points": 16, "search.parameter_step": 0.5,
+          "search.refine_step": 0.1}
 
 
 def coarse_problem(**overrides):
     params = load_parameter_file(J2)
-    params.update({f"placement_problem.{key}": value for key, value in {**COARSE, **overrides}.items()})
+    params.update({f"placement_problem.{key}": value
+                   for key, value in {**COARSE, **overrides}.items()})
     return problem_from_params(params)
 
 
@@ -69,16 +71,19 @@ def test_the_optimum_is_the_minimum_over_the_admissible_curve(problem, result):
         assert min(values)[0] == pytest.approx(item.optimum.global_measure)
         assert min(values)[1] == item.optimum.evaluation.parameter
     parameters = [evaluation.parameter for evaluation in result.evaluations]
-    assert parameters == sorted(parameters) and parameters[0] == 0.0 and parameters[-1] == pytest.approx(22.5)
+    assert (parameters == sorted(parameters) and parameters[0] == 0.0
+            and parameters[-1] == pytest.approx(22.5))
     assert result.refined_count > 0 and result.counts["admissible"] > 0
 
 
 def test_inadmissible_placements_say_why(problem):
     grid = WorkspaceGrid.of(problem)
-    shared_exit = evaluate_placement(problem, 0.0, grid)            # cables 1 and 4 share (0, 3.25)
-    assert not shared_exit.admissible and "collision" in shared_exit.reason and shared_exit.mean_terms is None
-    middle = evaluate_placement(problem, 11.25, grid)              # all exits at (+-8, 0)
-    assert not middle.admissible and "not wrench feasible" in middle.reason and middle.min_margin < 0.0
+    shared_exit = evaluate_placement(problem, 0.0, grid)    # cables 1 and 4 share (0, 3.25)
+    assert (not shared_exit.admissible and "collision" in shared_exit.reason
+            and shared_exit.mean_terms is None)
+    middle = evaluate_placement(problem, 11.25, grid)       # all exits at (+-8, 0)
+    assert (not middle.admissible and "not wrench feasible" in middle.reason
+            and middle.min_margin < 0.0)
     good = evaluate_placement(problem, 15.7, grid)
     assert good.admissible and good.reason == "" and good.min_margin > 0.0
     assert good.min_clearance >= problem.hull.critical_distance
@@ -86,7 +91,7 @@ def test_inadmissible_placements_say_why(problem):
 
 def test_a_zero_length_cable_is_reported_not_raised(problem):
     exit_points = problem.reference("actuator_configuration_1").exit_points.copy()
-    exit_points[2] = problem.anchors[2]                            # cable 3 ends on its own anchor at eta = 0
+    exit_points[2] = problem.anchors[2]  # cable 3 ends on its own anchor at eta = 0
     evaluation = evaluate_configuration(problem, exit_points, label="degenerate")
     assert not evaluation.admissible
     assert "zero length" in evaluation.reason and "cable(s) [2]" in evaluation.reason
@@ -96,10 +101,12 @@ def test_no_placement_meets_an_unreachable_requirement():
     problem = coarse_problem(**{"wrench_requirement.lower": [-120.0, -8.0, -2.0],
                                 "wrench_requirement.upper": [120.0, 8.0, 2.0],
                                 "search.parameter_step": 1.5})
-    with pytest.raises(NoAdmissiblePlacement, match="no placement meets the requirements") as caught:
+    with pytest.raises(NoAdmissiblePlacement,
+                       match="no placement meets the requirements") as caught:
         search_placements(problem)
     assert "not wrench feasible" in str(caught.value)
-    assert len(caught.value.evaluations) == 16 and not any(item.admissible for item in caught.value.evaluations)
+    assert len(caught.value.evaluations) == 16 and not any(item.admissible
+                                                           for item in caught.value.evaluations)
 
 
 def test_processes_give_the_same_evaluations(problem):
@@ -124,7 +131,7 @@ def test_progress_bar_reports_to_a_stream():
     lines = stream.getvalue().splitlines()
     assert lines[0].startswith("search [") and "0/20" in lines[0]
     assert lines[-1].split("]")[1].strip().startswith("20/20")
-    assert 2 <= len(lines) <= 12                                  # one line per 10 % off a terminal
+    assert 2 <= len(lines) <= 12  # one line per 10 % off a terminal
     silent = io.StringIO()
     ProgressBar(5, "quiet", enabled=False, stream=silent).update(5)
     assert silent.getvalue() == ""

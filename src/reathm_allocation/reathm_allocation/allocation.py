@@ -99,7 +99,7 @@ _ARMIJO = 1e-4
 _BACKTRACK = 0.5
 _MIN_STEP = 1e-12
 _SLACK_PHASE_ONE_ITERATIONS = 8    # infeasible-start steps before the feasible restart (slacked)
-_SLACK_STALL_DECREMENT = 1e-2     # decrement accepted as converged at the objective's rounding floor
+_SLACK_STALL_DECREMENT = 1e-2  # decrement accepted as converged at the objective's rounding floor
 _SLACK_SHARP_WIDTHS = 10.0         # slacks beyond this many sqrt(eps) may not jump across 0
 
 
@@ -185,9 +185,11 @@ def _as_parameter(value, name: str) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise AllocationInputError(f"{name} must be a number or a list of numbers, got {value!r}") from None
+        raise AllocationInputError(
+            f"{name} must be a number or a list of numbers, got {value!r}") from None
     if array.ndim > 1:
-        raise AllocationInputError(f"{name} must be a scalar or a 1-D array, got shape {array.shape}")
+        raise AllocationInputError(
+            f"{name} must be a scalar or a 1-D array, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise AllocationInputError(f"{name} must be finite, got {array.tolist()}")
     return array
@@ -239,7 +241,8 @@ class _CableParameters:
         self.start_max = self.force_max - 0.01 * span
         self.start = np.clip(self.force_preferred, self.start_min, self.start_max)
         self._bound_sign = np.array([[1.0], [-1.0]])
-        self.reach_sign = -self._bound_sign       # max(-df/gap_min, df/gap_max) = max(reach_sign df / gaps)
+        # max(-df/gap_min, df/gap_max) = max(reach_sign df / gaps)
+        self.reach_sign = -self._bound_sign
         self._bound_offset = np.vstack([-self.force_min, self.force_max])
         self._barrier_weights = np.vstack([self.barrier_min, self.barrier_max])
         self._stack = np.zeros((7, count))
@@ -290,8 +293,10 @@ class ForceAllocator:
         self._alpha = _as_parameter(alpha, "alpha")
         self._c1 = _as_parameter(c1, "c1")
         self._c2 = _as_parameter(c2, "c2")
-        lengths = {array.shape[0] for array in (self._force_min, self._force_max, self._force_preferred,
-                                                self._alpha, self._c1, self._c2) if array.ndim == 1}
+        lengths = {array.shape[0]
+                   for array in (self._force_min, self._force_max, self._force_preferred,
+                                 self._alpha, self._c1, self._c2)
+                   if array.ndim == 1}
         if len(lengths) > 1:
             raise AllocationInputError(
                 f"f_min, f_max, f_pref, alpha, c1, c2 must be scalars or arrays of one common "
@@ -299,14 +304,16 @@ class ForceAllocator:
         self._cable_count = lengths.pop() if lengths else None
         if np.any(self._force_min >= self._force_max):
             raise AllocationInputError(
-                f"f_min must be < f_max, got f_min={self._force_min.tolist()}, f_max={self._force_max.tolist()}")
+                f"f_min must be < f_max, got f_min={self._force_min.tolist()}, "
+                f"f_max={self._force_max.tolist()}")
         narrowest = minimum_force_range(self._force_min, self._force_max)
         if np.any(self._force_max - self._force_min < narrowest):
             raise AllocationInputError(
                 f"f_max - f_min must be at least {MIN_RELATIVE_FORCE_RANGE:g} x max(|f_min|, "
                 f"|f_max|) (here {np.max(narrowest):.3g} N) for a strict interior in floating "
                 f"point, got f_min={self._force_min.tolist()}, f_max={self._force_max.tolist()}")
-        if np.any(self._force_preferred < self._force_min) or np.any(self._force_preferred > self._force_max):
+        if (np.any(self._force_preferred < self._force_min)
+                or np.any(self._force_preferred > self._force_max)):
             raise AllocationInputError(
                 f"f_pref must lie within [f_min, f_max], got {self._force_preferred.tolist()}")
         for name, array in (("alpha", self._alpha), ("c1", self._c1), ("c2", self._c2)):
@@ -317,14 +324,18 @@ class ForceAllocator:
         else:
             self._slack_weights = _as_parameter(slack_weights, "slack_weights")
             if np.any(self._slack_weights <= 0.0):
-                raise AllocationInputError(f"slack_weights must be > 0, got {self._slack_weights.tolist()}")
+                raise AllocationInputError(
+                    f"slack_weights must be > 0, got {self._slack_weights.tolist()}")
         for name, value in (("slack_quadratic", slack_quadratic), ("slack_linear", slack_linear),
                             ("slack_smoothing", slack_smoothing), ("tolerance", tolerance),
                             ("load_tolerance", load_tolerance)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value) or value <= 0):
                 raise AllocationInputError(f"{name} must be a finite number > 0, got {value!r}")
-        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
-            raise AllocationInputError(f"max_iterations must be an integer >= 1, got {max_iterations!r}")
+        if (isinstance(max_iterations, bool) or not isinstance(max_iterations, int)
+                or max_iterations < 1):
+            raise AllocationInputError(
+                f"max_iterations must be an integer >= 1, got {max_iterations!r}")
         self.slack_quadratic = float(slack_quadratic)
         self.slack_linear = float(slack_linear)
         self.slack_smoothing = float(slack_smoothing)
@@ -354,7 +365,8 @@ class ForceAllocator:
         if cables is None:
             if self._cable_count is not None:
                 raise AllocationInputError(
-                    f"W has n = {count} columns but the allocator was configured for n = {self._cable_count} cables")
+                    f"W has n = {count} columns but the allocator was configured for "
+                    f"n = {self._cable_count} cables")
             cables = _CableParameters(self, count)
             self._cables[count] = cables
         return cables
@@ -369,7 +381,8 @@ class ForceAllocator:
                 weights = np.full(dof_count, float(self._slack_weights))
             elif self._slack_weights.shape != (dof_count,):
                 raise AllocationInputError(
-                    f"slack_weights has {self._slack_weights.shape[0]} entries but W has m = {dof_count} rows")
+                    f"slack_weights has {self._slack_weights.shape[0]} entries but W has "
+                    f"m = {dof_count} rows")
             else:
                 weights = self._slack_weights.copy()
             self._slack_cache[dof_count] = weights
@@ -385,7 +398,8 @@ class ForceAllocator:
             return math.inf
         deviation = forces - cables.force_preferred
         return float(np.sum(0.5 * cables.quadratic * deviation ** 2
-                            - cables.barrier_min * np.log(below) - cables.barrier_max * np.log(above)))
+                            - cables.barrier_min * np.log(below)
+                            - cables.barrier_max * np.log(above)))
 
     def cable_cost_gradient(self, forces: np.ndarray) -> np.ndarray:
         """grad g(f), shape (n,)."""
@@ -403,14 +417,16 @@ class ForceAllocator:
                 + cables.barrier_max / (cables.force_max - forces) ** 2)
 
     def slack_cost(self, slack: np.ndarray) -> float:
-        """sum_j kappa_j (q s_j^2 + c (sqrt(eps + s_j^2) - sqrt(eps))); 0 for the standard version."""
+        """sum_j kappa_j (q s_j^2 + c (sqrt(eps + s_j^2) - sqrt(eps))); 0 for the standard
+        version."""
         slack = np.asarray(slack, dtype=float)
         if self._slack_weights is None:
             return 0.0
         kappa = self.slack_weights(slack.shape[0])
         eps = self.slack_smoothing
         return float(np.sum(kappa * (self.slack_quadratic * slack ** 2
-                                     + self.slack_linear * (np.sqrt(eps + slack ** 2) - math.sqrt(eps)))))
+                                     + self.slack_linear * (np.sqrt(eps + slack ** 2)
+                                                            - math.sqrt(eps)))))
 
     def slack_cost_gradient(self, slack: np.ndarray) -> np.ndarray:
         """Gradient of the slack cost, shape (m,)."""
@@ -424,7 +440,8 @@ class ForceAllocator:
         slack = np.asarray(slack, dtype=float)
         kappa = self.slack_weights(slack.shape[0])
         eps = self.slack_smoothing
-        return kappa * (2.0 * self.slack_quadratic + self.slack_linear * eps / (eps + slack ** 2) ** 1.5)
+        return kappa * (2.0 * self.slack_quadratic
+                        + self.slack_linear * eps / (eps + slack ** 2) ** 1.5)
 
     # ------------------------------------------------------------------ solve
     def solve(self, W: np.ndarray, w_ref: np.ndarray, warm_start=None) -> AllocationSolution:
@@ -440,15 +457,18 @@ class ForceAllocator:
         if type(W) is not np.ndarray or W.dtype != np.float64:
             W = np.asarray(W, dtype=float)
         if W.ndim != 2:
-            raise AllocationInputError(f"W must be a 2-D (m, n) structure matrix, got shape {W.shape}")
+            raise AllocationInputError(
+                f"W must be a 2-D (m, n) structure matrix, got shape {W.shape}")
         dof_count, cable_count = W.shape
         if cable_count <= dof_count or dof_count < 1:
             raise AllocationInputError(
-                f"W must have more cables than controlled DOFs (n > m >= 1), got shape (m, n) = {W.shape}")
+                f"W must have more cables than controlled DOFs (n > m >= 1), "
+                f"got shape (m, n) = {W.shape}")
         if type(w_ref) is not np.ndarray or w_ref.dtype != np.float64:
             w_ref = np.asarray(w_ref, dtype=float)
         if w_ref.shape != (dof_count,):
-            raise AllocationInputError(f"w_ref must have shape ({dof_count},) to match W, got {w_ref.shape}")
+            raise AllocationInputError(
+                f"w_ref must have shape ({dof_count},) to match W, got {w_ref.shape}")
         # A sum of squares is finite iff every term is finite and not huge; only then is the
         # elementwise check needed, to tell non-finite input from huge (but finite) input.
         W_flat = W.ravel()
@@ -468,10 +488,12 @@ class ForceAllocator:
             multipliers = np.zeros(dof_count)
             slack = multipliers
         elif (type(warm_start) is AllocationSolution and warm_start._allocator is self
-              and warm_start.status != STATUS_SINGULAR and warm_start.forces.shape == (cable_count,)
+              and warm_start.status != STATUS_SINGULAR
+              and warm_start.forces.shape == (cable_count,)
               and warm_start.multipliers.shape == (dof_count,)):
             # Our own solution: finite, strictly inside the bounds, arrays never mutated.
-            forces, multipliers, slack = warm_start.forces, warm_start.multipliers, warm_start.slack
+            forces, multipliers, slack = (warm_start.forces, warm_start.multipliers,
+                                          warm_start.slack)
         else:
             forces, multipliers, slack = self._warm_start(warm_start, cables, dof_count)
 
@@ -522,8 +544,8 @@ class ForceAllocator:
         np.maximum(allowed, self.load_tolerance, out=allowed)
         return bool(np.all(np.abs(error) <= allowed))
 
-    def _finish(self, W, w_ref, cables: _CableParameters, forces, multipliers, slack, iterations, status,
-                decrement_sq, slacked: bool) -> AllocationSolution:
+    def _finish(self, W, w_ref, cables: _CableParameters, forces, multipliers, slack, iterations,
+                status, decrement_sq, slacked: bool) -> AllocationSolution:
         # Every accepted iterate is strictly inside; the clamp only absorbs rounding.
         forces = np.minimum(np.maximum(forces, cables.interior_min), cables.interior_max)
         load_error = np.dot(W, forces)
@@ -538,7 +560,8 @@ class ForceAllocator:
         converged = status == STATUS_CONVERGED
         return AllocationSolution(
             forces, multipliers, slack, load_error, iterations, converged, feasible,
-            slacked and not feasible, status, math.sqrt(max(decrement_sq, 0.0) / cables.barrier_floor), self)
+            slacked and not feasible, status,
+            math.sqrt(max(decrement_sq, 0.0) / cables.barrier_floor), self)
 
     def _solve_standard(self, W, w_ref, cables: _CableParameters, forces, multipliers):
         """Newton on grad g + W^T lambda = 0, W f = w_ref with a diagonal-Hessian Schur step."""
@@ -550,11 +573,11 @@ class ForceAllocator:
 
         primal = np.dot(W, forces)
         primal -= w_ref
-        primal_zero = False                   # W f = w_ref holds (after a full step)
+        primal_zero = False         # W f = w_ref holds (after a full step)
         gaps = cables.gaps(forces)
         gradient, hessian = evaluate(forces, gaps)
-        mu = -multipliers                     # mu = -lambda, the sign the Schur solve yields
-        residual_sq = -1.0                    # KKT residual norm^2 at the current point, when known
+        mu = -multipliers           # mu = -lambda, the sign the Schur solve yields
+        residual_sq = -1.0          # KKT residual norm^2 at the current point, when known
         decrement_sq = math.inf
         iterations = 0
         status = STATUS_ITERATION_LIMIT
@@ -609,7 +632,8 @@ class ForceAllocator:
                     trial_primal = primal * (1.0 - t)          # W (f + t df) - w_ref, exactly
                     trial_gradient, trial_hessian = evaluate(trial, trial_gaps)
                     trial_dual = trial_gradient + np.dot(W_T, trial_multipliers)
-                    trial_residual_sq = float(trial_dual.dot(trial_dual) + trial_primal.dot(trial_primal))
+                    trial_residual_sq = float(trial_dual.dot(trial_dual)
+                                              + trial_primal.dot(trial_primal))
                     if trial_residual_sq <= (1.0 - _ARMIJO * t) ** 2 * residual_sq:
                         accepted = True
                         break
@@ -621,8 +645,8 @@ class ForceAllocator:
             forces, mu, primal, gaps = trial, -trial_multipliers, trial_primal, trial_gaps
             gradient, hessian = trial_gradient, trial_hessian
             residual_sq = trial_residual_sq
-        return self._finish(W, w_ref, cables, forces, -mu, np.zeros(W.shape[0]), iterations, status,
-                            decrement_sq, False)
+        return self._finish(W, w_ref, cables, forces, -mu, np.zeros(W.shape[0]), iterations,
+                            status, decrement_sq, False)
 
     def _solve_slacked(self, W, w_ref, cables: _CableParameters, forces, multipliers, slack):
         """Newton on min g(f) + sigma(s) s.t. W f + s = w_ref, in two phases.
@@ -655,15 +679,19 @@ class ForceAllocator:
 
         def slack_terms(s):
             root = np.sqrt(eps + s * s)
-            return slack_q2 * s + slack_c * s / root, slack_q2 + slack_c * eps / (root * root * root)
+            return (slack_q2 * s + slack_c * s / root,
+                    slack_q2 + slack_c * eps / (root * root * root))
 
         def objective(f, gaps, s):
             deviation = f - force_preferred
-            return float(deviation.dot(half_quadratic * deviation) - np.log(gaps).ravel().dot(barrier_weights)
-                         + slack_quadratic.dot(s * s) + slack_c.dot(np.sqrt(eps + s * s) - root_eps))
+            return float(deviation.dot(half_quadratic * deviation)
+                         - np.log(gaps).ravel().dot(barrier_weights)
+                         + slack_quadratic.dot(s * s)
+                         + slack_c.dot(np.sqrt(eps + s * s) - root_eps))
 
         def newton_step(gradient, hessian, slack_gradient, slack_hessian, primal):
-            """(df, ds, mu = -lambda+) or None when the Schur complement is not positive definite."""
+            """(df, ds, mu = -lambda+) or None when the Schur complement is not positive
+            definite."""
             inverse_slack_hessian = 1.0 / slack_hessian
             scaled = W / hessian
             schur = np.dot(scaled, W_T)
@@ -699,7 +727,8 @@ class ForceAllocator:
                 status = STATUS_SINGULAR
                 break
             step, slack_step, mu = result
-            decrement_sq = float(step.dot(hessian * step) + slack_step.dot(slack_hessian * slack_step))
+            decrement_sq = float(step.dot(hessian * step)
+                                 + slack_step.dot(slack_hessian * slack_step))
             multiplier_step = -mu - multipliers
             reach = float(np.max(step * cables.reach_sign / gaps))
             t = 1.0 if reach <= _FRACTION_TO_BOUNDARY else _FRACTION_TO_BOUNDARY / reach
@@ -715,7 +744,8 @@ class ForceAllocator:
                     trial_slack_gradient, trial_slack_hessian = slack_terms(trial_slack)
                     trial_dual = trial_gradient + np.dot(W_T, trial_multipliers)
                     trial_slack_dual = trial_slack_gradient + trial_multipliers
-                    trial_residual_sq = float(trial_dual.dot(trial_dual) + trial_slack_dual.dot(trial_slack_dual)
+                    trial_residual_sq = float(trial_dual.dot(trial_dual)
+                                              + trial_slack_dual.dot(trial_slack_dual)
                                               + trial_primal.dot(trial_primal))
                     if trial_residual_sq <= (1.0 - _ARMIJO * t) ** 2 * residual_sq:
                         accepted = True
@@ -724,7 +754,8 @@ class ForceAllocator:
             if not accepted:
                 break
             iterations += 1
-            forces, slack, multipliers, primal, gaps = trial, trial_slack, trial_multipliers, trial_primal, trial_gaps
+            forces, slack, multipliers, primal, gaps = (trial, trial_slack, trial_multipliers,
+                                                        trial_primal, trial_gaps)
             gradient, hessian = trial_gradient, trial_hessian
             slack_gradient, slack_hessian = trial_slack_gradient, trial_slack_hessian
             residual_sq = trial_residual_sq
@@ -748,7 +779,8 @@ class ForceAllocator:
                     status = STATUS_SINGULAR
                     break
                 step, slack_step, mu = result
-                decrement_sq = float(step.dot(hessian * step) + slack_step.dot(slack_hessian * slack_step))
+                decrement_sq = float(step.dot(hessian * step)
+                                     + slack_step.dot(slack_hessian * slack_step))
                 multipliers = -mu
                 # Below the objective's rounding the line search cannot judge a step any more;
                 # the full Newton step is then as good as it gets.

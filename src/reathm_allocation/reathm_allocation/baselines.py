@@ -22,7 +22,8 @@ from scipy.optimize import minimize
 
 from reathm_allocation.allocation import AllocationInputError, ForceAllocator
 
-__all__ = ["pseudoinverse_allocation", "BaselineSolution", "QuadraticProgramAllocator", "SlsqpAllocator"]
+__all__ = ["pseudoinverse_allocation", "BaselineSolution", "QuadraticProgramAllocator",
+           "SlsqpAllocator"]
 
 
 def _check_problem(W, w_ref) -> tuple[np.ndarray, np.ndarray]:
@@ -70,17 +71,21 @@ class QuadraticProgramAllocator:
         dof_count, cable_count = W.shape
         # Constraint matrix [W; I] with a fixed dense-block sparsity pattern (column-major).
         indptr = np.arange(cable_count + 1) * (dof_count + 1)
-        indices = np.concatenate([np.r_[np.arange(dof_count), dof_count + column] for column in range(cable_count)])
+        indices = np.concatenate([np.r_[np.arange(dof_count), dof_count + column]
+                                  for column in range(cable_count)])
         self._constraint = scipy.sparse.csc_matrix(
-            (np.ones(indices.shape[0]), indices, indptr), shape=(dof_count + cable_count, cable_count))
-        self._lower = np.concatenate([np.zeros(dof_count), np.broadcast_to(self._force_min, (cable_count,))])
-        self._upper = np.concatenate([np.zeros(dof_count), np.broadcast_to(self._force_max, (cable_count,))])
+            (np.ones(indices.shape[0]), indices, indptr),
+            shape=(dof_count + cable_count, cable_count))
+        self._lower = np.concatenate([np.zeros(dof_count),
+                                      np.broadcast_to(self._force_min, (cable_count,))])
+        self._upper = np.concatenate([np.zeros(dof_count),
+                                      np.broadcast_to(self._force_max, (cable_count,))])
         self._preferred = np.broadcast_to(self._force_preferred, (cable_count,)).astype(float)
         hessian = scipy.sparse.csc_matrix(2.0 * np.eye(cable_count))
         self._solver = osqp.OSQP()
-        self._solver.setup(hessian, -2.0 * self._preferred, self._values(W), self._lower, self._upper,
-                           verbose=False, polishing=True, eps_abs=self._tolerance, eps_rel=self._tolerance,
-                           max_iter=20000)
+        self._solver.setup(hessian, -2.0 * self._preferred, self._values(W), self._lower,
+                           self._upper, verbose=False, polishing=True, eps_abs=self._tolerance,
+                           eps_rel=self._tolerance, max_iter=20000)
         self._shape = W.shape
 
     def _values(self, W: np.ndarray) -> scipy.sparse.csc_matrix:
@@ -101,20 +106,22 @@ class QuadraticProgramAllocator:
         self._upper[:dof_count] = w_ref
         self._solver.update(Ax=self._values(W).data, l=self._lower, u=self._upper)
         result = self._solver.solve(raise_error=False)
-        solved = result.info.status_val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        solved = result.info.status_val in (osqp.SolverStatus.OSQP_SOLVED,
+                                            osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
         if solved:
             forces = np.clip(result.x, self._lower[dof_count:], self._upper[dof_count:])
         else:
             forces = np.clip(self._preferred, self._lower[dof_count:], self._upper[dof_count:])
-        return BaselineSolution(forces=forces, iterations=int(result.info.iter), feasible=bool(solved),
-                                status=str(result.info.status))
+        return BaselineSolution(forces=forces, iterations=int(result.info.iter),
+                                feasible=bool(solved), status=str(result.info.status))
 
 
 class SlsqpAllocator:
     """scipy.optimize SLSQP on the cost (5) of ``allocator`` with W f = w_ref and the bounds
     (tightened by ``margin`` so that the log barriers stay finite), analytic gradients."""
 
-    def __init__(self, allocator: ForceAllocator, *, tolerance: float = 1e-10, margin: float = 1e-9):
+    def __init__(self, allocator: ForceAllocator, *, tolerance: float = 1e-10,
+                 margin: float = 1e-9):
         if allocator.slacked:
             raise AllocationInputError("SlsqpAllocator reproduces the standard version only")
         self._allocator = allocator
@@ -125,15 +132,17 @@ class SlsqpAllocator:
         W, w_ref = _check_problem(W, w_ref)
         cables = self._allocator.cable_parameters(W.shape[1])
         span = cables.force_max - cables.force_min
-        bounds = list(zip(cables.force_min + self._margin * span, cables.force_max - self._margin * span))
+        bounds = list(zip(cables.force_min + self._margin * span,
+                          cables.force_max - self._margin * span))
         start = cables.start if warm_start is None else np.clip(
             np.asarray(warm_start, dtype=float), [b[0] for b in bounds], [b[1] for b in bounds])
         result = minimize(
-            self._allocator.cable_cost, start, jac=self._allocator.cable_cost_gradient, method="SLSQP",
-            bounds=bounds,
+            self._allocator.cable_cost, start, jac=self._allocator.cable_cost_gradient,
+            method="SLSQP", bounds=bounds,
             constraints=[{"type": "eq", "fun": lambda f: W @ f - w_ref, "jac": lambda f: W}],
             options={"ftol": self._tolerance, "maxiter": 200})
         forces = np.clip(result.x, cables.force_min, cables.force_max)
-        feasible = bool(result.success and np.max(np.abs(W @ forces - w_ref)) <= self._allocator.load_tolerance)
+        feasible = bool(result.success
+                        and np.max(np.abs(W @ forces - w_ref)) <= self._allocator.load_tolerance)
         return BaselineSolution(forces=forces, iterations=int(result.nit), feasible=feasible,
                                 status=str(result.message))

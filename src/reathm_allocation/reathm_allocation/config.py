@@ -10,13 +10,16 @@ Parameters (values per cable may be one number or a list of n numbers)::
       max_iterations: 50           # Newton step cap (optional, default 50), at most 1000
       tolerance: 1.0e-6            # scaled Newton decrement at the solution (optional, default
                                    # 1e-6), in (0, 1e-3]: a larger one accepts a far point
-      load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional, 1e-3)
+      load_tolerance: 1.0e-3       # N / N m, max |W f - w_ref| counted as feasible (optional,
+                                   # 1e-3)
       slack:
         enabled: false             # slacked version (optional, default false)
         weights: [1.0, 1.0, 0.1]   # kappa per controlled DOF (rig.controlled_dofs order), > 0
         quadratic: 1.0             # q (optional, default 1)
-        linear: 10.0               # c (optional, default 10): no slack while |lambda_j| < kappa_j c
-        smoothing: 1.0e-6          # eps (optional, default 1e-6, (N or N m)^2): error scale sqrt(eps)
+        linear: 10.0               # c (optional, default 10): no slack while
+                                   # |lambda_j| < kappa_j c
+        smoothing: 1.0e-6          # eps (optional, default 1e-6, (N or N m)^2): error scale
+                                   # sqrt(eps)
 
 The force bounds are the rig's (``rig.force_min``, ``rig.force_max``); they must be at least
 1e-6 x max(|f_min|, |f_max|) apart (MIN_RELATIVE_FORCE_RANGE: a strict interior must exist in

@@ -130,7 +130,8 @@ def _check_pose(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (6,):
         raise KinematicsError(
-            f"pose must be eta = (x, y, z, roll, pitch, yaw) of shape (6,), got shape {pose.shape}")
+            f"pose must be eta = (x, y, z, roll, pitch, yaw) of shape (6,), "
+            f"got shape {pose.shape}")
     if not np.all(np.isfinite(pose)):
         raise KinematicsError(f"pose must be finite, got {pose.tolist()}")
     return pose
@@ -141,7 +142,8 @@ def _check_points(points: np.ndarray, name: str, count: int | None = None) -> np
     if points.ndim != 2 or points.shape[1] != 3:
         raise KinematicsError(f"{name} must have shape (n, 3), got {points.shape}")
     if count is not None and points.shape[0] != count:
-        raise KinematicsError(f"{name} has {points.shape[0]} rows, expected {count} (one per cable)")
+        raise KinematicsError(
+            f"{name} has {points.shape[0]} rows, expected {count} (one per cable)")
     if not np.all(np.isfinite(points)):
         raise KinematicsError(f"{name} must be finite")
     return points
@@ -151,9 +153,11 @@ def _check_dofs(dofs: Sequence[int] | None, name: str) -> list[int]:
     if dofs is None:
         return list(range(6))
     selection = [int(dof) for dof in dofs]
-    if not selection or any(dof < 0 or dof > 5 for dof in selection) or len(set(selection)) != len(selection):
+    if (not selection or any(dof < 0 or dof > 5 for dof in selection)
+            or len(set(selection)) != len(selection)):
         raise KinematicsError(
-            f"{name} must be distinct indices into (x, y, z, roll, pitch, yaw), i.e. 0..5, got {list(dofs)}")
+            f"{name} must be distinct indices into (x, y, z, roll, pitch, yaw), i.e. 0..5, "
+            f"got {list(dofs)}")
     return selection
 
 
@@ -184,7 +188,8 @@ def _tangent_geometry(anchor_points: np.ndarray, drums: DrumTangentExits):
     return offsets, safe_distance_sq, tangent, radii, sign
 
 
-def tangent_exit_points(pose: np.ndarray, anchors: np.ndarray, drums: DrumTangentExits) -> np.ndarray:
+def tangent_exit_points(pose: np.ndarray, anchors: np.ndarray,
+                        drums: DrumTangentExits) -> np.ndarray:
     """Effective exit points p_ai of cables leaving their drums tangentially (eq. 2.5), (n, 3).
 
     p_ai = p_ai,0 + (dx_a, dy_a, 0) with, for d^2 = dx^2 + dy^2 and l = sqrt(d^2 - r^2),
@@ -220,11 +225,13 @@ def tangent_exit_point_jacobians(pose: np.ndarray, anchors: np.ndarray, drums: D
     outer = offsets[:, :, None] * offsets[:, None, :]                              # D D^T
     eye = np.eye(2)
     safe_tangent = np.where(tangent > 0.0, tangent, 1.0)
-    along = (radii ** 2 / distance_sq)[:, None, None] * (eye - 2.0 * outer / distance_sq[:, None, None])
+    along = ((radii ** 2 / distance_sq)[:, None, None]
+             * (eye - 2.0 * outer / distance_sq[:, None, None]))
     across_scale = sign * radii
     across = across_scale[:, None, None] * (
         (tangent / distance_sq)[:, None, None] * rotate
-        + (rotate @ outer) * (1.0 / (safe_tangent * distance_sq) - 2.0 * tangent / distance_sq ** 2)[:, None, None])
+        + (rotate @ outer) * (1.0 / (safe_tangent * distance_sq)
+                              - 2.0 * tangent / distance_sq ** 2)[:, None, None])
     jacobians = np.zeros((count, 3, 3))
     jacobians[:, :2, :2] = np.where((radii > 0.0)[:, None, None], along + across, 0.0)
     return jacobians
@@ -306,7 +313,8 @@ def structure_matrix_with_derivatives(pose: np.ndarray, exit_points, anchors: np
 
     # d p_ei / d eta_k and d r_i^a / d eta_k for the six pose DOFs, shape (6, n, 3).
     lever_derivatives = np.zeros((6, count, 3))
-    lever_derivatives[3:] = np.einsum("kab,nb->kna", rotation_matrix_derivatives(*pose[3:]), anchors)
+    lever_derivatives[3:] = np.einsum("kab,nb->kna", rotation_matrix_derivatives(*pose[3:]),
+                                      anchors)
     anchor_derivatives = lever_derivatives.copy()
     anchor_derivatives[0, :, 0] = 1.0
     anchor_derivatives[1, :, 1] = 1.0
@@ -317,7 +325,8 @@ def structure_matrix_with_derivatives(pose: np.ndarray, exit_points, anchors: np
     if exit_jacobians is None:
         span_derivatives = -anchor_derivatives
     else:
-        span_derivatives = np.einsum("nab,knb->kna", exit_jacobians, anchor_derivatives) - anchor_derivatives
+        span_derivatives = (np.einsum("nab,knb->kna", exit_jacobians, anchor_derivatives)
+                            - anchor_derivatives)
     along = np.einsum("kna,na->kn", span_derivatives, unit_vectors)
     unit_derivatives = (span_derivatives - along[:, :, None] * unit_vectors) / lengths[:, None]
     moment_derivatives = (np.cross(lever_arms, unit_derivatives)
@@ -331,4 +340,5 @@ def structure_matrix_derivatives(pose: np.ndarray, exit_points, anchors: np.ndar
                                  controlled_dofs: Sequence[int] | None = None,
                                  pose_dofs: Sequence[int] | None = None) -> np.ndarray:
     """dW/deta_k of J-2 eqs. (A4)-(A5), shape (k, m, n); see structure_matrix_with_derivatives."""
-    return structure_matrix_with_derivatives(pose, exit_points, anchors, controlled_dofs, pose_dofs)[1]
+    return structure_matrix_with_derivatives(pose, exit_points, anchors, controlled_dofs,
+                                             pose_dofs)[1]

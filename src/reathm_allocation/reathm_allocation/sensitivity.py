@@ -48,7 +48,8 @@ class AllocationSensitivities:
 
     wrench: df*/dw_ref, shape (n, m); column j = d f* / d w_ref[j].
     pose: df*/deta, shape (n, k); column j = d f* / d eta[pose_dofs[j]] (None without dW).
-    kinematic: (dW/deta) f*, shape (m, k); column j = (dW/d eta[pose_dofs[j]]) f* (None without dW).
+    kinematic: (dW/deta) f*, shape (m, k); column j = (dW/d eta[pose_dofs[j]]) f*
+        (None without dW).
     """
 
     wrench: np.ndarray
@@ -62,7 +63,8 @@ class _KktFactor:
     def __init__(self, allocator: ForceAllocator, solution: AllocationSolution, W: np.ndarray):
         W = np.asarray(W, dtype=float)
         forces = np.asarray(solution.forces, dtype=float)
-        if W.ndim != 2 or W.shape[1] != forces.shape[0] or W.shape[0] != solution.multipliers.shape[0]:
+        if (W.ndim != 2 or W.shape[1] != forces.shape[0]
+                or W.shape[0] != solution.multipliers.shape[0]):
             raise SensitivityError(
                 f"W of shape {W.shape} does not match the solution (n = {forces.shape[0]}, "
                 f"m = {solution.multipliers.shape[0]})")
@@ -97,7 +99,8 @@ def _check_derivatives(structure_derivatives: np.ndarray, W: np.ndarray) -> np.n
     derivatives = np.asarray(structure_derivatives, dtype=float)
     if derivatives.ndim != 3 or derivatives.shape[1:] != np.shape(W):
         raise SensitivityError(
-            f"structure_derivatives must have shape (k, m, n) = (k, {np.shape(W)[0]}, {np.shape(W)[1]}), "
+            f"structure_derivatives must have shape (k, m, n) = "
+            f"(k, {np.shape(W)[0]}, {np.shape(W)[1]}), "
             f"got {derivatives.shape}")
     if not np.isfinite(derivatives).all():
         raise SensitivityError("structure_derivatives contain non-finite values")
@@ -125,16 +128,19 @@ def force_sensitivity_to_pose(allocator: ForceAllocator, solution: AllocationSol
     return factor.solve(force_rhs, constraint_rhs)
 
 
-def kinematic_sensitivity(solution: AllocationSolution, structure_derivatives: np.ndarray) -> np.ndarray:
+def kinematic_sensitivity(solution: AllocationSolution,
+                          structure_derivatives: np.ndarray) -> np.ndarray:
     """(dW/deta) f* (J-2 eq. (8), term c_p3), shape (m, k)."""
     derivatives = np.asarray(structure_derivatives, dtype=float)
     if derivatives.ndim != 3 or derivatives.shape[2] != solution.forces.shape[0]:
-        raise SensitivityError(f"structure_derivatives must have shape (k, m, n), got {derivatives.shape}")
+        raise SensitivityError(
+            f"structure_derivatives must have shape (k, m, n), got {derivatives.shape}")
     return np.einsum("kmn,n->mk", derivatives, solution.forces)
 
 
-def allocation_sensitivities(allocator: ForceAllocator, solution: AllocationSolution, W: np.ndarray,
-                             structure_derivatives: np.ndarray | None = None) -> AllocationSensitivities:
+def allocation_sensitivities(allocator: ForceAllocator, solution: AllocationSolution,
+                             W: np.ndarray, structure_derivatives: np.ndarray | None = None
+                             ) -> AllocationSensitivities:
     """All three blocks of J-2 Table 3 with one factorisation of the KKT matrix."""
     factor = _KktFactor(allocator, solution, W)
     dof_count, cable_count = factor.W.shape

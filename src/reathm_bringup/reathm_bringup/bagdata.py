@@ -97,7 +97,8 @@ def _row(message, msgtype: str) -> dict[str, Any]:
     if msgtype == "geometry_msgs/msg/PoseStamped":
         position, orientation = message.pose.position, message.pose.orientation
         return {"x": position.x, "y": position.y, "z": position.z,
-                "yaw": yaw_from_quaternion(orientation.x, orientation.y, orientation.z, orientation.w)}
+                "yaw": yaw_from_quaternion(orientation.x, orientation.y, orientation.z,
+                                           orientation.w)}
     if msgtype == "geometry_msgs/msg/WrenchStamped":
         force, torque = message.wrench.force, message.wrench.torque
         return {"fx": force.x, "fy": force.y, "fz": force.z,
@@ -110,7 +111,8 @@ def _row(message, msgtype: str) -> dict[str, Any]:
                 "converged": message.converged, "fallback": message.fallback,
                 "iterations": message.iterations, "solve_time": message.solve_time,
                 "cost": message.cost,
-                "load_error_norm": float(np.linalg.norm(np.asarray(message.load_error, dtype=float)))}
+                "load_error_norm": float(np.linalg.norm(np.asarray(message.load_error,
+                                                                   dtype=float)))}
     if msgtype == "reathm_msgs/msg/WinchCommand":
         return {"shaft_angle": message.shaft_angle, "target_force": message.target_force,
                 "safe_mode": message.safe_mode}
@@ -120,7 +122,8 @@ def _row(message, msgtype: str) -> dict[str, Any]:
                 "fault": message.fault}
     if msgtype == "reathm_msgs/msg/WinchControllerState":
         return {"target_force": message.target_force, "measured_force": message.measured_force,
-                "force_error": message.force_error, "prediction_horizon": message.prediction_horizon,
+                "force_error": message.force_error,
+                "prediction_horizon": message.prediction_horizon,
                 "spring_stiffness": message.spring_stiffness, "safe_mode": message.safe_mode,
                 "controller": message.controller}
     if msgtype == "std_msgs/msg/Bool":

@@ -14,7 +14,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import find_peaks
 
-__all__ = ["DecayResult", "DecayAnalysisError", "find_extrema", "analyse_decay", "relative_difference"]
+__all__ = ["DecayResult", "DecayAnalysisError", "find_extrema", "analyse_decay",
+           "relative_difference"]
 
 
 class DecayAnalysisError(ValueError):

@@ -219,7 +219,8 @@ def analyse_trace(trace: TrackingTrace, start_time: float, warmup: float, settle
                 mae=float(np.mean(np.abs(errors))) if errors.size else math.nan))
     considered = after_warmup & np.isfinite(trace.filtered_force)
     safe_fraction = float(np.mean(trace.safe_mode[considered])) if considered.any() else math.nan
-    fault_fraction = float(np.mean(trace.drive_fault[considered])) if considered.any() else math.nan
+    fault_fraction = (float(np.mean(trace.drive_fault[considered])) if considered.any()
+                      else math.nan)
     return WinchTracking(winch=trace.winch, sample_period=trace.sample_period,
                          state_rate=state_rate, start_time=start_time,
                          safe_mode_fraction=safe_fraction, drive_fault_fraction=fault_fraction,
@@ -368,8 +369,8 @@ def tracking_plot(record: RunRecord, tracking: Mapping[str, Any], out, outputs=N
             error_axis.axvline(phase["start"], color="k", lw=0.6)
             force_axis.axvline(phase["start"], color="k", lw=0.6)
             error_axis.text(phase["start"], 1.0, f" {phase['controller']}: MAE* "
-                            f"{phase['mae_star']:.3f} N", transform=error_axis.get_xaxis_transform(),
-                            va="top", fontsize=8)
+                            f"{phase['mae_star']:.3f} N",
+                            transform=error_axis.get_xaxis_transform(), va="top", fontsize=8)
         analysed = (time >= tracking["warmup"]) & np.isfinite(error)
         if analysed.any():   # scale to the analysed part, not the start-up transient
             reach = 1.2 * float(np.max(np.abs(error[analysed])))

@@ -126,7 +126,8 @@ class DriveMechanics:
             raise ValueError(f"DriveMechanics.servo_delay must be finite and >= 0, "
                              f"got {self.servo_delay}")
         if not math.isfinite(self.spring_offset):
-            raise ValueError(f"DriveMechanics.spring_offset must be finite, got {self.spring_offset}")
+            raise ValueError(f"DriveMechanics.spring_offset must be finite, "
+                             f"got {self.spring_offset}")
 
 
 @dataclass(frozen=True)
@@ -348,7 +349,8 @@ class Cia402DriveEmulator:
         word = self._state.value | _STATUS_REMOTE
         if self._state in _VOLTAGE_ENABLED_STATES:
             word |= _STATUS_VOLTAGE_ENABLED
-        if self._state is DeviceState.OPERATION_ENABLED and self._mode == _CYCLIC_SYNCHRONOUS_POSITION:
+        if (self._state is DeviceState.OPERATION_ENABLED
+                and self._mode == _CYCLIC_SYNCHRONOUS_POSITION):
             word |= _STATUS_FOLLOWING_COMMAND
             if self._position == self._target:
                 word |= _STATUS_TARGET_REACHED
@@ -365,7 +367,8 @@ class Cia402DriveEmulator:
                                f"{self.node_id}")
             return entry[subindex]
         if subindex:
-            raise KeyError(f"object 0x{index:04X} of node {self.node_id} has no subindex {subindex}")
+            raise KeyError(
+                f"object 0x{index:04X} of node {self.node_id} has no subindex {subindex}")
         return entry
 
     def _boot(self) -> None:
@@ -682,7 +685,8 @@ class EmulatedDriveRack:
             raise
 
     @classmethod
-    def on_virtual_channel(cls, channel: str, node_ids: Iterable[int], **kwargs) -> EmulatedDriveRack:
+    def on_virtual_channel(cls, channel: str, node_ids: Iterable[int],
+                           **kwargs) -> EmulatedDriveRack:
         """A rack on its own python-can ``virtual`` bus joined to ``channel``."""
         return cls(can.Bus(interface="virtual", channel=channel), node_ids, **kwargs)
 

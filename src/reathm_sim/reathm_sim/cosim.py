@@ -59,7 +59,11 @@ from reathm_common.params import (
 from reathm_common.rig import Rig, rig_from_params
 
 from reathm_sim.metrics import MAE_FILTER_CUTOFF, lowpass, mae_star
-from reathm_sim.one_dof_rig import OneDofRig, OneDofRigParameters, one_dof_rig_parameters_from_params
+from reathm_sim.one_dof_rig import (
+    OneDofRig,
+    OneDofRigParameters,
+    one_dof_rig_parameters_from_params,
+)
 from reathm_sim.scenario_player import force_controlled_winch
 from reathm_sim.scenarios import (
     DEFAULT_SETTLE_TIME,
@@ -127,7 +131,8 @@ def load_scenario_parameters(path: str | Path) -> dict[str, Any]:
     return load_parameter_files([rig_path, path])
 
 
-def _controller_config(params: Mapping[str, Any], winch: str, plan: RunPlan) -> WinchControllerConfig:
+def _controller_config(params: Mapping[str, Any], winch: str,
+                       plan: RunPlan) -> WinchControllerConfig:
     config = controller_config_from_params(params, winch)
     if plan.spring_estimator_mode is not None:
         config = replace(config, spring_estimator=replace(config.spring_estimator,
@@ -181,7 +186,8 @@ def simulate_run(params: Mapping[str, Any], scenario: Scenario, plan: RunPlan,
         if math.isfinite(output.shaft_angle_command):
             rig_model.command(time + period + added, output.shaft_angle_command)
         if moving:
-            rig_model.command_actuator_2(time, rest_angle + scenario.trajectory.offset_from_rest(time))
+            rig_model.command_actuator_2(time,
+                                         rest_angle + scenario.trajectory.offset_from_rest(time))
         log["time"][k] = time
         log["target_force"][k] = target
         log["measured_force"][k] = sample.measured_force
@@ -279,8 +285,9 @@ def analyse_run(log: RunLog, scenario: Scenario, rig_parameters: OneDofRigParame
             "mae_star_true_force": mae_star(error_true[settled]),
             "mae": float(np.mean(np.abs(error[settled]))) if settled.any() else None,
             "max_abs_error": float(np.max(np.abs(error[settled]))) if settled.any() else None,
-            "max_abs_error_bias_adjusted": (float(np.max(np.abs(error[settled] - error[settled].mean())))
-                                            if settled.any() else None),
+            "max_abs_error_bias_adjusted": (
+                float(np.max(np.abs(error[settled] - error[settled].mean())))
+                if settled.any() else None),
             "per_cycle": per_cycle,
         })
     result: dict[str, Any] = {
@@ -326,7 +333,8 @@ def analyse_run(log: RunLog, scenario: Scenario, rig_parameters: OneDofRigParame
             if mask.sum() < 100:
                 continue
             levels.append({"added_delay": float(delay),
-                           "force_error_amplitude": _harmonic_amplitude(error[mask], trajectory_phase[mask]),
+                           "force_error_amplitude": _harmonic_amplitude(error[mask],
+                                                                        trajectory_phase[mask]),
                            "drum_speed_amplitude": _harmonic_amplitude(log.drum_velocity[mask],
                                                                        trajectory_phase[mask]),
                            "spring_stiffness": float(np.mean(log.true_spring_stiffness[mask]))})
@@ -334,7 +342,8 @@ def analyse_run(log: RunLog, scenario: Scenario, rig_parameters: OneDofRigParame
             change = level["added_delay"] - levels[0]["added_delay"]
             level["predicted_increase"] = (change * level["drum_speed_amplitude"]
                                            * level["spring_stiffness"])
-            level["observed_increase"] = level["force_error_amplitude"] - levels[0]["force_error_amplitude"]
+            level["observed_increase"] = (level["force_error_amplitude"]
+                                          - levels[0]["force_error_amplitude"])
         result["remark_1"] = levels
     return result
 
@@ -371,19 +380,22 @@ def _checks(result: dict[str, Any]) -> list[dict[str, Any]]:
                            "value": ff / mc, "threshold": 3.0, "passed": bool(ff / mc >= 3.0)})
     single = {run["phases"][0]["controller"]: run for run in runs if len(run["phases"]) == 1}
     if all(name in single for name in CONTROLLER_NAMES) and "per_period" in single["feedforward"]:
-        per = {name: [entry["mae_star"] for entry in single[name]["per_period"]] for name in CONTROLLER_NAMES}
+        per = {name: [entry["mae_star"] for entry in single[name]["per_period"]]
+               for name in CONTROLLER_NAMES}
         ordered = [a > b > c for a, b, c in zip(*(per[name] for name in CONTROLLER_NAMES))]
         totals = {name: single[name]["phases"][0]["mae_star"] for name in CONTROLLER_NAMES}
         checks.append({"claim": "sweep: MAE* falls (7) -> (17) -> (21) over the whole sweep",
                        "values": [totals[name] for name in CONTROLLER_NAMES],
-                       "passed": bool(totals["feedforward"] > totals["predictive"] > totals["model_correcting"])})
+                       "passed": bool(totals["feedforward"] > totals["predictive"]
+                                      > totals["model_correcting"])})
         checks.append({"claim": "sweep: share of periods where MAE* falls (7) -> (17) -> (21)",
                        "value": float(np.mean(ordered)), "passed": bool(np.mean(ordered) >= 0.9)})
     for run in runs:
         for phase in run["phases"]:
             if "max_error_limit" in result and phase["controller"] == "model_correcting":
                 limit = result["max_error_limit"]
-                checks.append({"claim": f"{run['name']}: filtered |f' - f_c| of (21) within {limit} N",
+                checks.append({"claim": f"{run['name']}: filtered |f' - f_c| of (21) "
+                                        f"within {limit} N",
                                "value": phase["max_abs_error"], "threshold": limit,
                                "passed": bool(phase["max_abs_error"] is not None
                                               and phase["max_abs_error"] <= limit)})
@@ -391,8 +403,10 @@ def _checks(result: dict[str, Any]) -> list[dict[str, Any]]:
         effective = result["delays"]["effective_delay"]
         for run in runs:
             horizon = run["timeline"]["prediction_horizon"][-1]
-            if any(phase["controller"] != "feedforward" for phase in run["phases"]) and result.get("adaptive_horizon"):
-                checks.append({"claim": f"{run['name']}: adaptive tau_pred within 1.5 ms of the effective delay",
+            if (any(phase["controller"] != "feedforward" for phase in run["phases"])
+                    and result.get("adaptive_horizon")):
+                checks.append({"claim": f"{run['name']}: adaptive tau_pred within 1.5 ms of "
+                                        "the effective delay",
                                "value": horizon, "reference": effective,
                                "passed": bool(abs(horizon - effective) <= 0.0015)})
     for run in runs:
@@ -400,27 +414,31 @@ def _checks(result: dict[str, Any]) -> list[dict[str, Any]]:
         if recovery is None:
             continue
         if run["spring_estimator_mode"] == "adapt":
-            checks.append({"claim": f"{run['name']}: online spring estimate recovers the force error "
+            checks.append({"claim": f"{run['name']}: online spring estimate recovers "
+                                    "the force error "
                                     "within 60 s after the drift",
                            "value": recovery["recovery_time"], "threshold": 60.0,
                            "passed": bool(recovery["recovery_time"] is not None
                                           and recovery["recovery_time"] <= 60.0)})
         else:
-            checks.append({"claim": f"{run['name']}: with {run['spring_estimator_mode']} spring values "
+            checks.append({"claim": f"{run['name']}: with {run['spring_estimator_mode']} "
+                                    "spring values "
                                     "the drift leaves the error raised (control run)",
                            "value": recovery["recovery_time"],
                            "passed": bool(recovery["recovery_time"] is None)})
     for run in runs:
         for level in run.get("remark_1", [])[1:]:
             predicted, observed = level["predicted_increase"], level["observed_increase"]
-            checks.append({"claim": f"{run['name']}: Remark 1, +{level['added_delay'] * 1e3:.0f} ms raises "
+            checks.append({"claim": f"{run['name']}: Remark 1, "
+                                    f"+{level['added_delay'] * 1e3:.0f} ms raises "
                                     "the error amplitude by tau * speed * k_theta_r",
                            "value": observed, "reference": predicted,
                            "passed": bool(abs(observed - predicted) <= 0.25 * abs(predicted))})
     return checks
 
 
-def _drift_recovery(run: dict[str, Any], rig_parameters: OneDofRigParameters) -> dict[str, Any] | None:
+def _drift_recovery(run: dict[str, Any],
+                    rig_parameters: OneDofRigParameters) -> dict[str, Any] | None:
     """Time after the end of the spring drift until every later cycle's MAE (not bias adjusted:
     a wrong theta_0 is a bias) is back within 1.5 x its pre-drift median + 0.005 N."""
     drift = rig_parameters.drift
@@ -438,7 +456,8 @@ def _drift_recovery(run: dict[str, Any], rig_parameters: OneDofRigParameters) ->
         if all(later["mae"] <= limit for later in after[index:]):
             recovered = cycle["start"] - drift.end
             break
-    peak = max((cycle["mae"] for cycle in cycles if cycle["start"] >= drift.start), default=math.nan)
+    peak = max((cycle["mae"] for cycle in cycles if cycle["start"] >= drift.start),
+               default=math.nan)
     return {"drift_start": drift.start, "drift_end": drift.end, "baseline_mae": baseline,
             "limit": limit, "peak_mae": peak, "recovery_time": recovered}
 
@@ -465,7 +484,8 @@ def check_run_inputs(scenario: Scenario, plans: Sequence[RunPlan], rig: Rig, win
     check_metric_windows(scenario, plans, settle_time)
 
 
-def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = None) -> dict[str, Any]:
+def run_scenario(params: Mapping[str, Any],
+                 run_names: Sequence[str] | None = None) -> dict[str, Any]:
     """Simulate and analyse every run of the scenario in ``params``; the JSON-ready result.
 
     Every key is read and checked before the first run: a value out of range or an unknown
@@ -481,7 +501,8 @@ def run_scenario(params: Mapping[str, Any], run_names: Sequence[str] | None = No
                             minimum=0.0, maximum=MAX_RUN_DURATION)
     plans = [plan for plan in scenario.runs if run_names is None or plan.name in run_names]
     if not plans:
-        raise ParameterError("cosim.runs", f"none of {list(run_names or [])} is a run of the scenario")
+        raise ParameterError("cosim.runs",
+                             f"none of {list(run_names or [])} is a run of the scenario")
     config = controller_config_from_params(params, winch)
     for plan in plans:
         _controller_config(params, winch, plan)
@@ -553,7 +574,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"reathm-cosim: cannot write {out}: {error.strerror or error}", file=sys.stderr)
         return 2
     summary = {"scenario": result["scenario"],
-               "mae_star": {run["name"]: [[phase["controller"], phase["mae_star"]] for phase in run["phases"]]
+               "mae_star": {run["name"]: [[phase["controller"], phase["mae_star"]]
+                                          for phase in run["phases"]]
                             for run in result["runs"]},
                "checks_passed": sum(check["passed"] for check in result["checks"]),
                "checks": len(result["checks"])}

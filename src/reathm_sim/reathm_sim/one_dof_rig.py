@@ -84,10 +84,12 @@ class _DriftingWinchPlant(WinchPlant):
 
     def clockspring_stiffness(self, time: float) -> float:
         base = super().clockspring_stiffness(time)
-        return base + self._drift.stiffness_change * self.parameters.drum_radius * self._drift.fraction(time)
+        return base + (self._drift.stiffness_change * self.parameters.drum_radius
+                       * self._drift.fraction(time))
 
     def _spring_offset(self, time: float) -> float:
-        return super()._spring_offset(time) + self._drift.offset_change * self._drift.fraction(time)
+        return (super()._spring_offset(time)
+                + self._drift.offset_change * self._drift.fraction(time))
 
     def true_spring_stiffness_r(self, time: float) -> float:
         """k_theta_r(t) = k_theta(t) / r_0, N/rad."""
@@ -258,7 +260,8 @@ class OneDofRig:
         self.actuator_2.command(time, shaft_angle)
 
     # ------------------------------------------------------------------ dynamics
-    def _acceleration_at(self, time: float, position: float, velocity: float) -> tuple[float, float, float]:
+    def _acceleration_at(self, time: float, position: float,
+                         velocity: float) -> tuple[float, float, float]:
         """z_ddot and the two cable forces at a state (inertia terms solved with z_ddot)."""
         length = self.parameters.cable_length + position
         outputs = []
@@ -273,8 +276,9 @@ class OneDofRig:
                 added_mass += inertia
                 static += raw
         parameters = self.parameters
-        acceleration = (self._preload - parameters.suspension_stiffness * position
-                        - parameters.mass_damping * velocity - static) / (parameters.mass + added_mass)
+        acceleration = ((self._preload - parameters.suspension_stiffness * position
+                         - parameters.mass_damping * velocity - static)
+                        / (parameters.mass + added_mass))
         forces = [0.0 if slack else max(raw + inertia * acceleration, 0.0)
                   for raw, inertia, slack in outputs]
         return acceleration, forces[0], forces[1]
@@ -295,8 +299,10 @@ class OneDofRig:
                 continue
             z, v = self._position, self._velocity
             a1, _, _ = self._acceleration_at(time, z, v)
-            a2, _, _ = self._acceleration_at(time + 0.5 * step, z + 0.5 * step * v, v + 0.5 * step * a1)
-            a3, _, _ = self._acceleration_at(time + 0.5 * step, z + 0.5 * step * (v + 0.5 * step * a1),
+            a2, _, _ = self._acceleration_at(time + 0.5 * step, z + 0.5 * step * v,
+                                             v + 0.5 * step * a1)
+            a3, _, _ = self._acceleration_at(time + 0.5 * step,
+                                             z + 0.5 * step * (v + 0.5 * step * a1),
                                              v + 0.5 * step * a2)
             a4, _, _ = self._acceleration_at(end, z + step * (v + 0.5 * step * a2), v + step * a3)
             self._position = z + step * v + step * step / 6.0 * (a1 + a2 + a3)
@@ -320,5 +326,6 @@ class OneDofRig:
             true_force=output.force,
             drum_velocity=output.drum_velocity,
             position=self._position,
-            actuator_2_force=self.actuator_2.output.force if self.parameters.configuration == 2 else 0.0,
+            actuator_2_force=(self.actuator_2.output.force
+                              if self.parameters.configuration == 2 else 0.0),
         )

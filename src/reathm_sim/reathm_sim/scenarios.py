@@ -35,8 +35,9 @@ A scenario file (``config/scenarios/*.yaml``, ROS 2 parameter form) holds ``cosi
         model_estimator_mode: adapt             # optional
 
 A trajectory with ``steps`` > 1 sweeps T from periods[0] to periods[-1] in linear or geometric
-steps (two values given) or through the listed values (``steps`` equal to their number), ``cycles_per_period``
-periods each; the phase is accumulated so the signal stays continuous across a change of period.
+steps (two values given) or through the listed values (``steps`` equal to their number),
+``cycles_per_period`` periods each; the phase is accumulated so the signal stays continuous
+across a change of period.
 
 Limits (a value outside makes the run meaningless or endless; each raises ParameterError
 naming the key):
@@ -155,8 +156,8 @@ class PeriodicSweep:
         if time <= self.start_time:
             return 0.0
         index, local, offset = self._locate(time)
-        return offset + float(self._phases[index]) + 2.0 * math.pi * (local - self._boundaries[index]) \
-            / self.periods[index]
+        return (offset + float(self._phases[index])
+                + 2.0 * math.pi * (local - self._boundaries[index]) / self.periods[index])
 
     def period_at(self, time: float) -> float:
         """The period in force at ``time``, s."""
@@ -182,7 +183,8 @@ class Trajectory:
         """theta_c2 - Delta_0, rad; the amplitude ramps up over ``ramp_time`` from start_time."""
         if not self.amplitude or time <= self.sweep.start_time:
             return 0.0
-        ramp = 1.0 if self.ramp_time <= 0.0 else min((time - self.sweep.start_time) / self.ramp_time, 1.0)
+        ramp = (1.0 if self.ramp_time <= 0.0
+                else min((time - self.sweep.start_time) / self.ramp_time, 1.0))
         return ramp * self.amplitude * math.cos(self.sweep.phase(time))
 
 
@@ -328,14 +330,16 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         raise ParameterError("cosim.runs", f"at most {MAX_RUNS} runs, got {len(run_names)}")
     for run_name in run_names:
         prefix = f"cosim.{run_name}"
-        controllers = get_str_array(params, f"{prefix}.phase_controllers", min_length=1, unique=False)
+        controllers = get_str_array(params, f"{prefix}.phase_controllers", min_length=1,
+                                    unique=False)
         if len(controllers) > MAX_PHASES:
             raise ParameterError(f"{prefix}.phase_controllers",
                                  f"at most {MAX_PHASES} phases, got {len(controllers)}")
         for index, controller in enumerate(controllers):
             if controller not in CONTROLLER_NAMES:
                 raise ParameterError(f"{prefix}.phase_controllers[{index}]",
-                                     f"must be one of {list(CONTROLLER_NAMES)}, got {controller!r}")
+                                     f"must be one of {list(CONTROLLER_NAMES)}, "
+                                     f"got {controller!r}")
         durations_key = f"{prefix}.phase_durations"
         if durations_key not in params and len(controllers) > 1:
             raise ParameterError(durations_key, "missing (required with several phases)")
@@ -354,7 +358,8 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
             value = params[adaptive_key]
             if not isinstance(value, (list, tuple)) or len(value) != len(controllers) \
                     or not all(isinstance(item, bool) for item in value):
-                raise ParameterError(adaptive_key, f"expected {len(controllers)} booleans, got {value!r}")
+                raise ParameterError(adaptive_key,
+                                     f"expected {len(controllers)} booleans, got {value!r}")
             adaptive = tuple(value)
         else:
             adaptive = (None,) * len(controllers)

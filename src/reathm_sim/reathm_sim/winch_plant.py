@@ -147,7 +147,8 @@ class WinchPlantErrors:
               spring_offset: float) -> WinchPlantParameters:
         """True parameters from the nominal r_0 [m], k_r [m/rad], k_theta_r [N/rad], theta_0."""
         if not math.isfinite(self.spring_stiffness_scale) or self.spring_stiffness_scale <= 0:
-            raise ValueError(f"spring_stiffness_scale must be > 0, got {self.spring_stiffness_scale}")
+            raise ValueError(
+                f"spring_stiffness_scale must be > 0, got {self.spring_stiffness_scale}")
         if not math.isfinite(self.drum_radius_scale) or self.drum_radius_scale <= 0:
             raise ValueError(f"drum_radius_scale must be > 0, got {self.drum_radius_scale}")
         return WinchPlantParameters(
@@ -281,7 +282,8 @@ class WinchPlant:
     def _cable_length_now(self) -> float:
         p = self.parameters
         theta = self._state.drum_angle
-        return self._unwound_zero_length - p.drum_radius * theta - 0.5 * p.drum_radius_growth * theta ** 2
+        return (self._unwound_zero_length - p.drum_radius * theta
+                - 0.5 * p.drum_radius_growth * theta ** 2)
 
     def static_shaft_angle(self, force: float, cable_length: float | None = None,
                            time: float | None = None) -> float:
@@ -349,7 +351,8 @@ class WinchPlant:
         time = _finite("time", time)
         if time < self._time:
             raise ValueError(f"time {time} s precedes the plant time {self._time} s")
-        for name, value in (("cable_length", cable_length), ("cable_length_rate", cable_length_rate),
+        for name, value in (("cable_length", cable_length),
+                            ("cable_length_rate", cable_length_rate),
                             ("cable_length_acceleration", cable_length_acceleration)):
             _finite(name, value)
         self._state = self.force_at(time, cable_length, cable_length_rate,

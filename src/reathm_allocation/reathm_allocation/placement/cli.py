@@ -37,8 +37,17 @@ from reathm_common.output import (
 )
 from reathm_common.params import ParameterError
 
-from reathm_allocation.placement.feasibility import FeasibilityMap, feasibility_map, pose_feasibility, structure_matrices
-from reathm_allocation.placement.performance import AllocationFailure, weighted_terms, workspace_terms
+from reathm_allocation.placement.feasibility import (
+    FeasibilityMap,
+    feasibility_map,
+    pose_feasibility,
+    structure_matrices,
+)
+from reathm_allocation.placement.performance import (
+    AllocationFailure,
+    weighted_terms,
+    workspace_terms,
+)
 from reathm_allocation.placement.search import (
     NoAdmissiblePlacement,
     PlacementEvaluation,
@@ -64,13 +73,15 @@ def _number(value: float | None):
 def _array(value) -> list | None:
     if value is None:
         return None
-    return [_number(item) if np.ndim(item) == 0 else _array(item) for item in np.asarray(value, dtype=float)]
+    return [_number(item) if np.ndim(item) == 0 else _array(item)
+            for item in np.asarray(value, dtype=float)]
 
 
 def _pose(pose) -> dict | None:
     if pose is None:
         return None
-    return {"x": float(pose[0]), "y": float(pose[1]), "yaw_rad": float(pose[2]), "yaw_deg": math.degrees(pose[2])}
+    return {"x": float(pose[0]), "y": float(pose[1]), "yaw_rad": float(pose[2]),
+            "yaw_deg": math.degrees(pose[2])}
 
 
 def _terms(problem: PlacementProblem, mean_terms: np.ndarray | None) -> dict | None:
@@ -90,8 +101,8 @@ def _evaluation(problem: PlacementProblem, evaluation: PlacementEvaluation) -> d
     data = {
         "label": evaluation.label,
         "l_pa": _number(evaluation.parameter),
-        "lead_exit": None if evaluation.lead_exit is None else {"x_act": float(evaluation.lead_exit[0]),
-                                                                 "y_act": float(evaluation.lead_exit[1])},
+        "lead_exit": None if evaluation.lead_exit is None else {
+            "x_act": float(evaluation.lead_exit[0]), "y_act": float(evaluation.lead_exit[1])},
         "crossed": evaluation.crossed,
         "exit_points": _array(evaluation.exit_points),
         "admissible": evaluation.admissible,
@@ -104,7 +115,8 @@ def _evaluation(problem: PlacementProblem, evaluation: PlacementEvaluation) -> d
         "mean_terms": _terms(problem, evaluation.mean_terms),
     }
     if evaluation.mean_terms is not None:
-        data["global_measure"] = {weights.name: evaluation.global_measure(weights) for weights in problem.prioritisations}
+        data["global_measure"] = {weights.name: evaluation.global_measure(weights)
+                                  for weights in problem.prioritisations}
         data["weighted_terms"] = {
             weights.name: dict(zip(("c_pg", "c_p1", "c_p2", "c_p3"),
                                    map(float, weighted_terms(evaluation.mean_terms, weights))))
@@ -124,7 +136,8 @@ def example_1(problem: PlacementProblem) -> list[dict]:
             reports.append({"name": reference.name, "configuration": reference.configuration,
                             "pose": _pose(reference.pose), "error": str(error)})
             continue
-        report = {"name": reference.name, "configuration": reference.configuration, "pose": _pose(reference.pose)}
+        report = {"name": reference.name, "configuration": reference.configuration,
+                  "pose": _pose(reference.pose)}
         report.update(_proposition_1(problem, W, reference.pose, reference.pose))
         if np.any(problem.wrench.pose_gain != 0.0):
             # W_req(0): the box of eq. (15) without its pose dependence (what J-2 Fig. 10 draws).
@@ -133,15 +146,17 @@ def example_1(problem: PlacementProblem) -> list[dict]:
     return reports
 
 
-def _proposition_1(problem: PlacementProblem, W: np.ndarray, box_pose: np.ndarray, pose: np.ndarray) -> dict:
+def _proposition_1(problem: PlacementProblem, W: np.ndarray, box_pose: np.ndarray,
+                   pose: np.ndarray) -> dict:
     lower, upper = problem.wrench.box(box_pose)
     check = pose_feasibility(W, lower, upper, problem.cost.force_min, problem.cost.force_max, pose)
     return {
         "wrench_box": {"lower": _array(lower), "upper": _array(upper)},
         "wrench_feasible": check.feasible,
         "min_margin_N": _number(check.margin),
-        "vertices": [{"signs": vertex.signs, "wrench": _array(vertex.wrench), "margin_N": _number(vertex.margin),
-                      "feasible": vertex.feasible} for vertex in check.vertices],
+        "vertices": [{"signs": vertex.signs, "wrench": _array(vertex.wrench),
+                      "margin_N": _number(vertex.margin), "feasible": vertex.feasible}
+                     for vertex in check.vertices],
         "failing_vertices": [vertex.signs for vertex in check.failing],
     }
 
@@ -158,7 +173,8 @@ def _prioritisation(problem: PlacementProblem, item) -> dict:
     return {
         "name": item.weights.name,
         "weights": {"kappa_g": item.weights.kappa_g, "kappa_1": _array(item.weights.kappa_1),
-                    "kappa_2": _array(item.weights.kappa_2), "kappa_3": _array(item.weights.kappa_3)},
+                    "kappa_2": _array(item.weights.kappa_2),
+                    "kappa_3": _array(item.weights.kappa_3)},
         "optimum": optimum(item.optimum),
         "runner_up": optimum(item.runner_up),
         "uncrossed": optimum(item.uncrossed),
@@ -176,7 +192,8 @@ def _curve(problem: PlacementProblem, evaluations) -> dict:
         "reason": [item.reason for item in evaluations],
         "min_feasibility_margin_N": [_number(item.min_margin) for item in evaluations],
         "min_collision_clearance_m": [_number(item.min_clearance) for item in evaluations],
-        "global_measure": {weights.name: [_number(item.global_measure(weights)) for item in evaluations]
+        "global_measure": {weights.name: [_number(item.global_measure(weights))
+                                          for item in evaluations]
                            for weights in problem.prioritisations},
     }
 
@@ -187,7 +204,8 @@ def _curve(problem: PlacementProblem, evaluations) -> dict:
 def _map_job(problem: PlacementProblem, exit_points: np.ndarray) -> FeasibilityMap:
     reach = np.abs(exit_points[:, :2]).max(axis=0)
     return feasibility_map(problem, exit_points, (-reach[0], reach[0]), (-reach[1], reach[1]),
-                           problem.plots.map_spacing, problem.plots.map_yaw_step, problem.plots.map_yaw_max)
+                           problem.plots.map_spacing, problem.plots.map_yaw_step,
+                           problem.plots.map_yaw_max)
 
 
 def _cost_map_job(problem: PlacementProblem, exit_points: np.ndarray):
@@ -213,14 +231,18 @@ def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, 
             for entry in (item.uncrossed, item.crossed):
                 if entry is not None:
                     lead = entry.evaluation.lead_exit
-                    configurations.append((f"{item.weights.name}, {'crossed' if entry.crossed else 'uncrossed'} "
-                                           f"optimum ({lead[0]:.2f}, {lead[1]:.2f})", entry.evaluation.exit_points))
+                    configurations.append((f"{item.weights.name}, "
+                                           f"{'crossed' if entry.crossed else 'uncrossed'} "
+                                           f"optimum ({lead[0]:.2f}, {lead[1]:.2f})",
+                                           entry.evaluation.exit_points))
     references = [(name, points) for name, points in configurations[:len(problem.references)]]
     jobs_map = configurations
     if workers > 1:
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            maps = list(pool.map(_map_job, [problem] * len(jobs_map), [points for _, points in jobs_map]))
-            cost_maps = list(pool.map(_cost_map_job, [problem] * len(references), [points for _, points in references]))
+            maps = list(pool.map(_map_job, [problem] * len(jobs_map),
+                                 [points for _, points in jobs_map]))
+            cost_maps = list(pool.map(_cost_map_job, [problem] * len(references),
+                                      [points for _, points in references]))
     else:
         maps = [_map_job(problem, points) for _, points in jobs_map]
         cost_maps = [_cost_map_job(problem, points) for _, points in references]
@@ -232,7 +254,8 @@ def _figures(problem: PlacementProblem, result: SearchResult | None, out: Path, 
     plots.plot_feasibility_maps(
         staged("wrench_feasible_workspace"), problem,
         [(name, points, feasibility) for (name, points), feasibility in zip(jobs_map, maps)])
-    usable = [(name, points, xy, weighted) for (name, points), (xy, weighted) in zip(references, cost_maps)
+    usable = [(name, points, xy, weighted)
+              for (name, points), (xy, weighted) in zip(references, cost_maps)
               if weighted is not None]
     if usable:
         plots.plot_cost_maps(staged("cost_maps"), problem, usable)
@@ -268,7 +291,8 @@ def run(spec: Path, out: Path, workers: int = 1, plots: bool = True, progress: b
     mark = time.perf_counter()
     document["example_1"] = example_1(problem)
     document["reference_configurations"] = [
-        _evaluation(problem, evaluate_configuration(problem, reference.exit_points, grid, label=reference.name,
+        _evaluation(problem, evaluate_configuration(problem, reference.exit_points, grid,
+                                                    label=reference.name,
                                                     cost_when_inadmissible=True))
         for reference in problem.references]
     timings["references_s"] = time.perf_counter() - mark
@@ -283,9 +307,11 @@ def run(spec: Path, out: Path, workers: int = 1, plots: bool = True, progress: b
         status = EXIT_NO_PLACEMENT
     timings["search_s"] = time.perf_counter() - mark
     if result is not None:
-        document["search"] = {"coarse_placements": result.coarse_count, "refined_placements": result.refined_count,
+        document["search"] = {"coarse_placements": result.coarse_count,
+                              "refined_placements": result.refined_count,
                               "coarse_counts": result.counts}
-        document["prioritisations"] = [_prioritisation(problem, item) for item in result.prioritisations]
+        document["prioritisations"] = [_prioritisation(problem, item)
+                                       for item in result.prioritisations]
         document["cost_curve"] = _curve(problem, result.evaluations)
     out.parent.mkdir(parents=True, exist_ok=True)
     with StagedOutputs() as outputs:
@@ -322,31 +348,37 @@ def _summary(document: dict, out: Path) -> None:
             f"NOT wrench feasible, failing vertices {', '.join(report['failing_vertices'])}"
         lines.append(f"  {report['name']}: {verdict} (min margin {report['min_margin_N']:.2f} N)")
         if "box_at_origin" in report and not report["box_at_origin"]["wrench_feasible"]:
-            lines.append(f"    with W_req(0): failing vertices {', '.join(report['box_at_origin']['failing_vertices'])}")
+            lines.append(f"    with W_req(0): failing vertices "
+                         f"{', '.join(report['box_at_origin']['failing_vertices'])}")
     for item in document.get("prioritisations", []):
         parts = []
         for key in ("uncrossed", "crossed"):
             entry = item[key]
             if entry is not None:
-                parts.append(f"{key} ({entry['lead_exit']['x_act']:.2f}, {entry['lead_exit']['y_act']:.2f}) "
+                parts.append(f"{key} ({entry['lead_exit']['x_act']:.2f}, "
+                             f"{entry['lead_exit']['y_act']:.2f}) "
                              f"k = {entry['value']:.2f}")
         lines.append(f"  {item['name']}: " + "; ".join(parts))
     print("\n".join(lines), file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="reathm-placement",
-                                     description="Actuator placement for ReaTHM testing (J-2 Procedure 1).")
+    parser = argparse.ArgumentParser(
+        prog="reathm-placement",
+        description="Actuator placement for ReaTHM testing (J-2 Procedure 1).")
     parser.add_argument("spec", type=Path, help="problem specification (ROS 2 parameter YAML)")
-    parser.add_argument("--out", type=Path, required=True, help="result JSON; PNG plots are written beside it")
-    parser.add_argument("--workers", type=int, default=1, help="processes for the search (default 1)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="result JSON; PNG plots are written beside it")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes for the search (default 1)")
     parser.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     arguments = parser.parse_args(argv)
     if arguments.workers < 1:
         parser.error(f"--workers must be >= 1, got {arguments.workers}")
     try:
-        return run(arguments.spec, arguments.out, arguments.workers, not arguments.no_plots, not arguments.quiet)
+        return run(arguments.spec, arguments.out, arguments.workers, not arguments.no_plots,
+                   not arguments.quiet)
     except (ParameterError, ValueError) as error:
         print(f"reathm-placement: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -28,7 +28,8 @@ __all__ = ["segment_distances", "CollisionCheck", "check_collisions"]
 _PARALLEL = 1e-12
 
 
-def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray,
+                      q1: np.ndarray) -> np.ndarray:
     """Shortest distances between segments [p0, p1] and [q0, q1], arrays (..., 3) broadcast
     against each other; returns (...). Degenerate (point) segments are handled."""
     d1 = np.asarray(p1, dtype=float) - p0
@@ -45,10 +46,13 @@ def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nda
     denominator = a * e - b * b
     # s on the first segment: from the infinite-line solution (0 for parallel lines), clamped.
     s = np.where(denominator > _PARALLEL * np.maximum(a * e, 1e-300),
-                 np.clip((b * f - c * e) / np.where(denominator > 0.0, denominator, 1.0), 0.0, 1.0), 0.0)
+                 np.clip((b * f - c * e) / np.where(denominator > 0.0, denominator, 1.0),
+                         0.0, 1.0),
+                 0.0)
     t = (b * s + f) / safe_e
     # t outside [0, 1]: clamp it and recompute s for that end of the second segment.
-    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0),
+                 np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
     t = np.clip(t, 0.0, 1.0)
     # Point segments.
     s = np.where(a > _PARALLEL, s, 0.0)
@@ -98,15 +102,17 @@ class CollisionCheck:
         return f"cable {k + 1} and the platform hull ({1000 * hull[k]:.1f} mm)"
 
 
-def check_collisions(problem: PlacementProblem, exit_points: np.ndarray, poses: np.ndarray) -> CollisionCheck:
+def check_collisions(problem: PlacementProblem, exit_points: np.ndarray,
+                     poses: np.ndarray) -> CollisionCheck:
     """Algorithm 1 at each (x, y, yaw) pose for the given exit points (n, 3)."""
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     exit_points = np.asarray(exit_points, dtype=float)
     hull = problem.hull
     anchors_b = problem.anchors
-    rotations = np.array([rotation_matrix(0.0, 0.0, yaw) for yaw in poses[:, 2]])          # (P, 3, 3)
-    translations = np.column_stack([poses[:, :2], np.zeros(len(poses))])                    # (P, 3)
-    anchors = translations[:, None, :] + np.einsum("pab,nb->pna", rotations, anchors_b)      # (P, n, 3)
+    rotations = np.array([rotation_matrix(0.0, 0.0, yaw) for yaw in poses[:, 2]])  # (P, 3, 3)
+    translations = np.column_stack([poses[:, :2], np.zeros(len(poses))])           # (P, 3)
+    anchors = (translations[:, None, :]
+               + np.einsum("pab,nb->pna", rotations, anchors_b))                   # (P, n, 3)
     exits = np.broadcast_to(exit_points, anchors.shape)
     count = anchors_b.shape[0]
 
@@ -114,16 +120,20 @@ def check_collisions(problem: PlacementProblem, exit_points: np.ndarray, poses: 
                                         anchors[:, None, :, :], exits[:, None, :, :])
     cable_distances[:, np.arange(count), np.arange(count)] = np.inf
 
-    corners = translations[:, None, :] + np.einsum("pab,kb->pka", rotations, hull.vertices)  # (P, k, 3)
+    corners = (translations[:, None, :]
+               + np.einsum("pab,kb->pka", rotations, hull.vertices))               # (P, k, 3)
     next_corners = np.roll(corners, -1, axis=1)
     edge_distances = segment_distances(anchors[:, :, None, :], exits[:, :, None, :],
-                                       corners[:, None, :, :], next_corners[:, None, :, :])  # (P, n, k)
-    directions_b = np.einsum("pba,pnb->pna", rotations, exits - anchors)[:, :, :2]            # R^T (p_a - p_e)
+                                       corners[:, None, :, :],
+                                       next_corners[:, None, :, :])                # (P, n, k)
+    # R^T (p_a - p_e)
+    directions_b = np.einsum("pba,pnb->pna", rotations, exits - anchors)[:, :, :2]
     normals = hull.inward_normals()
     hull_distances = np.empty((len(poses), count))
     for cable, own_edges in enumerate(hull.anchor_edges):
         others = [edge for edge in range(hull.edge_count) if edge not in own_edges]
-        distance = edge_distances[:, cable, others].min(axis=1) if others else np.full(len(poses), np.inf)
+        distance = (edge_distances[:, cable, others].min(axis=1) if others
+                    else np.full(len(poses), np.inf))
         inward = np.all(directions_b[:, cable, :] @ normals[list(own_edges)].T > 1e-12, axis=1)
         hull_distances[:, cable] = np.where(inward, 0.0, distance)
     return CollisionCheck(poses, cable_distances, hull_distances, hull.critical_distance)

@@ -64,7 +64,8 @@ def sign_pattern(signs) -> str:
     return "(" + ",".join("+" if sign > 0 else "-" for sign in signs) + ")"
 
 
-def lp_vertex_margin(W: np.ndarray, vertex: np.ndarray, force_min: np.ndarray, force_max: np.ndarray) -> float:
+def lp_vertex_margin(W: np.ndarray, vertex: np.ndarray, force_min: np.ndarray,
+                     force_max: np.ndarray) -> float:
     """margin(v) of the module docstring by linear programming (HiGHS); -inf when W f = v has
     no solution at all."""
     W = np.asarray(W, dtype=float)
@@ -79,7 +80,8 @@ def lp_vertex_margin(W: np.ndarray, vertex: np.ndarray, force_min: np.ndarray, f
     inequality = np.vstack([np.hstack([-identity, ones]), np.hstack([identity, ones])])
     bounds_rhs = np.concatenate([-force_min, force_max])
     equality = np.hstack([W, np.zeros((dof_count, 1))])
-    result = linprog(objective, A_ub=inequality, b_ub=bounds_rhs, A_eq=equality, b_eq=np.asarray(vertex, dtype=float),
+    result = linprog(objective, A_ub=inequality, b_ub=bounds_rhs, A_eq=equality,
+                     b_eq=np.asarray(vertex, dtype=float),
                      bounds=[(None, None)] * (cable_count + 1), method="highs")
     if result.status == 2:
         return -math.inf
@@ -88,20 +90,25 @@ def lp_vertex_margin(W: np.ndarray, vertex: np.ndarray, force_min: np.ndarray, f
     return float(-result.fun)
 
 
-def _line_margins(particular: np.ndarray, null: np.ndarray, force_min: np.ndarray, force_max: np.ndarray) -> np.ndarray:
-    """max_s min_i min(f_p,i + s n_i - f_min,i, f_max,i - f_p,i - s n_i) for f_p (P, V, n), n (P, n)."""
-    offsets = np.concatenate([particular - force_min, force_max - particular], axis=2)       # (P, V, 2n)
-    slopes = np.concatenate([null, -null], axis=1)                                           # (P, 2n)
+def _line_margins(particular: np.ndarray, null: np.ndarray, force_min: np.ndarray,
+                  force_max: np.ndarray) -> np.ndarray:
+    """max_s min_i min(f_p,i + s n_i - f_min,i, f_max,i - f_p,i - s n_i) for f_p (P, V, n),
+    n (P, n)."""
+    offsets = np.concatenate([particular - force_min,
+                              force_max - particular], axis=2)                   # (P, V, 2n)
+    slopes = np.concatenate([null, -null], axis=1)                               # (P, 2n)
     rising = slopes > _NULL_TOLERANCE
     falling = slopes < -_NULL_TOLERANCE
-    pair_valid = rising[:, :, None] & falling[:, None, :]                                   # (P, 2n, 2n)
+    pair_valid = rising[:, :, None] & falling[:, None, :]                        # (P, 2n, 2n)
     slope_gap = slopes[:, :, None] - slopes[:, None, :]
     safe_gap = np.where(pair_valid, slope_gap, 1.0)
     # s where rising line j meets falling line k.
-    crossings = (offsets[:, :, None, :] - offsets[:, :, :, None]) / safe_gap[:, None, :, :]  # (P, V, 2n, 2n)
+    crossings = ((offsets[:, :, None, :] - offsets[:, :, :, None])
+                 / safe_gap[:, None, :, :])                                      # (P, V, 2n, 2n)
     count = slopes.shape[1]
     crossings = crossings.reshape(crossings.shape[0], crossings.shape[1], count * count)
-    values = np.min(offsets[:, :, None, :] + slopes[:, None, None, :] * crossings[..., None], axis=3)
+    values = np.min(offsets[:, :, None, :] + slopes[:, None, None, :] * crossings[..., None],
+                    axis=3)
     values = np.where(pair_valid.reshape(pair_valid.shape[0], 1, count * count), values, -np.inf)
     return values.max(axis=2)
 
@@ -131,9 +138,11 @@ def vertex_margins(W: np.ndarray, vertices: np.ndarray, force_min, force_max) ->
         fast = full_rank if cable_count == dof_count + 1 else np.zeros(stop - start, dtype=bool)
         if np.any(fast):
             rows = np.flatnonzero(fast)
-            projected = np.einsum("pji,pvj->pvi", left[rows], vertices[start:stop][rows]) / singular[rows, None, :]
+            projected = (np.einsum("pji,pvj->pvi", left[rows], vertices[start:stop][rows])
+                         / singular[rows, None, :])
             particular = np.einsum("pin,pvi->pvn", right[rows, :dof_count, :], projected)
-            margins[start + rows] = _line_margins(particular, right[rows, -1, :], force_min, force_max)
+            margins[start + rows] = _line_margins(particular, right[rows, -1, :], force_min,
+                                                  force_max)
         for row in np.flatnonzero(~fast):
             margins[start + row] = [lp_vertex_margin(block[row], vertex, force_min, force_max)
                                     for vertex in vertices[start + row]]
@@ -185,15 +194,18 @@ def pose_feasibility(W: np.ndarray, lower: np.ndarray, upper: np.ndarray, force_
               for sign, vertex, margin in zip(signs, vertices, margins)))
 
 
-def structure_matrices(problem: PlacementProblem, exit_points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+def structure_matrices(problem: PlacementProblem, exit_points: np.ndarray,
+                       poses: np.ndarray) -> np.ndarray:
     """W(eta) (J-2 eq. (3)) of the controlled DOFs at each (x, y, yaw) pose, (P, m, n).
     Raises reathm_allocation.kinematics.KinematicsError (a ValueError) at a zero-length cable."""
     dofs = problem.dof_indices
-    return np.array([structure_matrix(full_pose(pose), exit_points, problem.anchors, dofs) for pose in poses]) \
-        .reshape(len(poses), problem.dof_count, problem.cable_count)
+    return np.array(
+        [structure_matrix(full_pose(pose), exit_points, problem.anchors, dofs) for pose in poses]
+    ).reshape(len(poses), problem.dof_count, problem.cable_count)
 
 
-def requirement_vertices(problem: PlacementProblem, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def requirement_vertices(problem: PlacementProblem,
+                         poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The vertices of W_req(eta) at each pose, (P, 2^m, m), and their sign patterns (2^m, m)."""
     _, signs = box_vertices(problem.wrench.lower, problem.wrench.upper)
     shifts = np.asarray(poses, dtype=float) @ problem.wrench.pose_gain.T                  # (P, m)
@@ -201,7 +213,8 @@ def requirement_vertices(problem: PlacementProblem, poses: np.ndarray) -> tuple[
     return base[None, :, :] + shifts[:, None, :], signs
 
 
-def workspace_margins(problem: PlacementProblem, poses: np.ndarray, matrices: np.ndarray) -> np.ndarray:
+def workspace_margins(problem: PlacementProblem, poses: np.ndarray,
+                      matrices: np.ndarray) -> np.ndarray:
     """The feasibility margin of each pose (the smallest over the vertices of W_req), (P,):
     the pose is wrench feasible (in N) iff its margin is >= 0."""
     vertices, _ = requirement_vertices(problem, poses)

@@ -2,10 +2,10 @@
 
 At each pose, f'* is the optimal allocation (J-2 eq. (4) with the cost (5)) for w_ref = 0, and
 
-    c_p = kappa_g (g(f'*) - g(f_0))                                  c_pg, tension distribution
-        + sum_i | kappa_1[i] d f'* / d w_ref[i] |_1                    c_p1, load vector sensitivity
-        + sum_i | kappa_2[i] d f'* / d eta[i] |_1                      c_p2, motion sensitivity
-        + sum_i | kappa_3[i] (d W / d eta[i]) f'* |_1                  c_p3, kinematic mapping sensitivity
+    c_p = kappa_g (g(f'*) - g(f_0))                        c_pg, tension distribution
+        + sum_i | kappa_1[i] d f'* / d w_ref[i] |_1        c_p1, load vector sensitivity
+        + sum_i | kappa_2[i] d f'* / d eta[i] |_1          c_p2, motion sensitivity
+        + sum_i | kappa_3[i] (d W / d eta[i]) f'* |_1      c_p3, kinematic mapping sensitivity
 
 over the m controlled DOFs (eta[i] the controlled pose coordinates), the sensitivities from the
 KKT system (J-2 Appendix A, reathm_allocation.sensitivity) and dW/deta from (A4)-(A5)
@@ -65,7 +65,8 @@ class PoseCostTerms:
 
 
 def pose_cost_terms(allocator: ForceAllocator, W: np.ndarray, structure_derivatives: np.ndarray,
-                    preferred_cost: float, warm_start=None) -> tuple[PoseCostTerms, AllocationSolution]:
+                    preferred_cost: float,
+                    warm_start=None) -> tuple[PoseCostTerms, AllocationSolution]:
     """The terms of eq. (8) at a pose from W (m, n) and dW/deta (m pose DOFs, (m, m, n)).
 
     preferred_cost: g(f_0). Raises AllocationFailure when f'* is not found (also cold)."""
@@ -74,7 +75,8 @@ def pose_cost_terms(allocator: ForceAllocator, W: np.ndarray, structure_derivati
     if not (solution.converged and solution.feasible) and warm_start is not None:
         solution = allocator.solve(W, zero)
     if not (solution.converged and solution.feasible):
-        raise AllocationFailure(f"the force allocation at w_ref = 0 did not converge (status '{solution.status}')")
+        raise AllocationFailure(f"the force allocation at w_ref = 0 did not converge "
+                                f"(status '{solution.status}')")
     sensitivities = allocation_sensitivities(allocator, solution, W, structure_derivatives)
     terms = PoseCostTerms(
         cost_excess=solution.cost - preferred_cost,
@@ -89,7 +91,8 @@ def weighted_terms(terms: np.ndarray, weights: PerformanceWeights) -> np.ndarray
     terms = np.asarray(terms, dtype=float)
     dof_count = weights.kappa_1.shape[0]
     if terms.shape[-1] != 1 + 3 * dof_count:
-        raise ValueError(f"terms have {terms.shape[-1]} entries, the weights expect 1 + 3m = {1 + 3 * dof_count}")
+        raise ValueError(f"terms have {terms.shape[-1]} entries, "
+                         f"the weights expect 1 + 3m = {1 + 3 * dof_count}")
     blocks = [weights.kappa_g * terms[..., 0]]
     for index, kappa in enumerate((weights.kappa_1, weights.kappa_2, weights.kappa_3)):
         start = 1 + index * dof_count
@@ -106,7 +109,8 @@ def global_measure(pose_measures: np.ndarray) -> float:
     """k of eq. (7): (1/K) sum_i c_p(eta_i) over the K equal cells of N_req."""
     pose_measures = np.asarray(pose_measures, dtype=float)
     if pose_measures.size == 0:
-        raise ValueError("the global performance measure needs at least one workspace cell (K >= 1)")
+        raise ValueError(
+            "the global performance measure needs at least one workspace cell (K >= 1)")
     return float(pose_measures.mean())
 
 
@@ -122,10 +126,13 @@ def workspace_terms(problem: PlacementProblem, exit_points: np.ndarray, poses: n
     terms = np.empty((len(poses), 1 + 3 * problem.dof_count))
     solution = None
     for index, pose in enumerate(poses):
-        W, derivatives = structure_matrix_with_derivatives(full_pose(pose), exit_points, problem.anchors, dofs, dofs)
+        W, derivatives = structure_matrix_with_derivatives(full_pose(pose), exit_points,
+                                                           problem.anchors, dofs, dofs)
         try:
-            pose_terms, solution = pose_cost_terms(allocator, W, derivatives, preferred_cost, solution)
+            pose_terms, solution = pose_cost_terms(allocator, W, derivatives, preferred_cost,
+                                                   solution)
         except AllocationFailure as failure:
-            raise AllocationFailure(f"{failure} at pose (x, y, yaw) = {np.round(pose, 4).tolist()}") from None
+            raise AllocationFailure(
+                f"{failure} at pose (x, y, yaw) = {np.round(pose, 4).tolist()}") from None
         terms[index] = pose_terms.stacked()
     return terms

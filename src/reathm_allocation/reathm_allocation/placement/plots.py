@@ -30,7 +30,8 @@ TERM_LABELS = ("$c_{pg}$ (tension distribution)", "$c_{p1}$ (load vector sensiti
                "$c_{p2}$ (motion sensitivity)", "$c_{p3}$ (kinematic mapping sensitivity)")
 
 
-def _cables(axis, problem: PlacementProblem, exit_points: np.ndarray, colour="k", width=1.0, label=None) -> None:
+def _cables(axis, problem: PlacementProblem, exit_points: np.ndarray, colour="k", width=1.0,
+            label=None) -> None:
     anchors = problem.anchors
     for index, (anchor, exit_point) in enumerate(zip(anchors, exit_points)):
         axis.plot([anchor[0], exit_point[0]], [anchor[1], exit_point[1]], color=colour, lw=width,
@@ -43,7 +44,8 @@ def _workspace_outline(axis, problem: PlacementProblem, colour="tab:blue") -> No
     angles = np.linspace(0.0, 2.0 * np.pi, 200)
     half = problem.workspace.semi_axes()
     centre = problem.workspace.centre
-    axis.plot(centre[0] + half[0] * np.cos(angles), centre[1] + half[1] * np.sin(angles), color=colour, lw=1.0, ls="--")
+    axis.plot(centre[0] + half[0] * np.cos(angles), centre[1] + half[1] * np.sin(angles),
+              color=colour, lw=1.0, ls="--")
 
 
 def _walls(axis, problem: PlacementProblem) -> None:
@@ -64,9 +66,10 @@ def plot_feasibility_maps(path: Path, problem: PlacementProblem,
     figure, axes = plt.subplots(rows, columns, figsize=(6.5 * columns, 4.2 * rows), squeeze=False)
     top = math.degrees(problem.plots.map_yaw_max)
     for axis, (title, exit_points, feasibility) in zip(axes.ravel(), maps):
-        degrees = np.where(feasibility.yaw_extent >= 0.0, np.degrees(feasibility.yaw_extent), np.nan)
-        mesh = axis.pcolormesh(feasibility.xs, feasibility.ys, degrees.T, shading="nearest", cmap="viridis",
-                               vmin=0.0, vmax=top)
+        degrees = np.where(feasibility.yaw_extent >= 0.0, np.degrees(feasibility.yaw_extent),
+                           np.nan)
+        mesh = axis.pcolormesh(feasibility.xs, feasibility.ys, degrees.T, shading="nearest",
+                               cmap="viridis", vmin=0.0, vmax=top)
         figure.colorbar(mesh, ax=axis, label="feasible for |yaw| <= (deg)")
         _cables(axis, problem, exit_points)
         _workspace_outline(axis, problem, colour="w")
@@ -90,8 +93,8 @@ def plot_cost_maps(path: Path, problem: PlacementProblem,
     for row, (title, exit_points, points, weighted) in enumerate(maps):
         for column in range(4):
             axis = axes[row, column]
-            scatter = axis.scatter(points[:, 0], points[:, 1], c=weighted[:, column], s=12, marker="s",
-                                   cmap="viridis")
+            scatter = axis.scatter(points[:, 0], points[:, 1], c=weighted[:, column], s=12,
+                                   marker="s", cmap="viridis")
             figure.colorbar(scatter, ax=axis)
             _cables(axis, problem, exit_points, width=0.8)
             _workspace_outline(axis, problem)
@@ -100,7 +103,8 @@ def plot_cost_maps(path: Path, problem: PlacementProblem,
             axis.set_ylim(-1.3 * max(half[1], 1.0), 1.3 * max(half[1], 1.0))
             axis.set_aspect("equal")
             axis.set_title(f"{title}\n{TERM_LABELS[column]}", fontsize=8)
-    figure.suptitle(f"Cost terms of eq. (8) over N_req,xy at yaw = 0, weights '{problem.prioritisations[0].name}' "
+    figure.suptitle(f"Cost terms of eq. (8) over N_req,xy at yaw = 0, "
+                    f"weights '{problem.prioritisations[0].name}' "
                     "(J-2 Fig. 12)")
     figure.tight_layout()
     figure.savefig(path, dpi=100)
@@ -123,12 +127,14 @@ def plot_cost_curve(path: Path, problem: PlacementProblem, result: SearchResult)
         low, high = np.nanmin(values), np.nanmax(values)
         for index in np.flatnonzero(~admissible):
             axis.axvspan(parameters[index] - 0.5 * problem.search.parameter_step,
-                         parameters[index] + 0.5 * problem.search.parameter_step, color="0.9", lw=0)
+                         parameters[index] + 0.5 * problem.search.parameter_step,
+                         color="0.9", lw=0)
         for optimum, colour, label in ((prioritisation.uncrossed, "k", "uncrossed optimum"),
                                        (prioritisation.crossed, "0.55", "crossed optimum")):
             if optimum is not None:
-                axis.plot(optimum.evaluation.parameter, optimum.global_measure, "o", color=colour, ms=8,
-                          label=f"{label}: l_pa = {optimum.evaluation.parameter:.2f}, k = {optimum.global_measure:.2f}")
+                axis.plot(optimum.evaluation.parameter, optimum.global_measure, "o", color=colour,
+                          ms=8, label=f"{label}: l_pa = {optimum.evaluation.parameter:.2f}, "
+                                      f"k = {optimum.global_measure:.2f}")
         if crossing is not None:
             axis.axvline(crossing, color="tab:red", lw=0.8, ls="--")
         axis.set_ylim(low - 0.05 * (high - low), high + 0.05 * (high - low) + 1e-9)

@@ -97,9 +97,11 @@ class PlacementEvaluation:
         return float(weights.stacked() @ self.mean_terms)
 
 
-def evaluate_configuration(problem: PlacementProblem, exit_points: np.ndarray, grid: WorkspaceGrid | None = None,
+def evaluate_configuration(problem: PlacementProblem, exit_points: np.ndarray,
+                           grid: WorkspaceGrid | None = None,
                            *, label: str = "", parameter: float | None = None, lead_exit=None,
-                           crossed: bool | None = None, cost_when_inadmissible: bool = False) -> PlacementEvaluation:
+                           crossed: bool | None = None,
+                           cost_when_inadmissible: bool = False) -> PlacementEvaluation:
     """Feasibility (Proposition 1), collisions (Algorithm 1) and the eq. (8) terms over N_req
     for fixed exit points (n, 3). Never raises for a geometric failure: a zero-length cable, a
     collision or a wrench-infeasible pose make the evaluation inadmissible with the reason."""
@@ -114,8 +116,10 @@ def evaluate_configuration(problem: PlacementProblem, exit_points: np.ndarray, g
     worst = int(np.argmin(clearances))
     clearance, clearance_pose = float(clearances[worst]), grid.check_poses[worst]
     if collisions.collides.any():
-        reasons.append(f"cable collision at {int(collisions.collides.sum())} of {len(grid.check_poses)} poses "
-                       f"(closest: {collisions.describe(worst)} at pose (x, y, yaw) = {_pose_text(clearance_pose)})")
+        reasons.append(f"cable collision at {int(collisions.collides.sum())} of "
+                       f"{len(grid.check_poses)} poses "
+                       f"(closest: {collisions.describe(worst)} at pose (x, y, yaw) = "
+                       f"{_pose_text(clearance_pose)})")
     try:
         matrices = structure_matrices(problem, exit_points, grid.check_poses)
     except KinematicsError as error:
@@ -128,7 +132,8 @@ def evaluate_configuration(problem: PlacementProblem, exit_points: np.ndarray, g
         infeasible = int(np.count_nonzero(margins < 0.0))
         if infeasible:
             reasons.append(f"N_req is not inside the wrench-feasible workspace N: {infeasible} of "
-                           f"{len(grid.check_poses)} poses are not wrench feasible (worst margin {margin:.3g} N "
+                           f"{len(grid.check_poses)} poses are not wrench feasible "
+                           f"(worst margin {margin:.3g} N "
                            f"at pose (x, y, yaw) = {_pose_text(margin_pose)})")
     mean_terms = None
     if matrices is not None and (not reasons or cost_when_inadmissible):
@@ -136,22 +141,24 @@ def evaluate_configuration(problem: PlacementProblem, exit_points: np.ndarray, g
             mean_terms = workspace_terms(problem, exit_points, grid.cells).mean(axis=0)
         except (AllocationFailure, KinematicsError) as error:
             reasons.append(f"the performance measure is undefined: {error}")
-    return PlacementEvaluation(label, parameter, None if lead_exit is None else np.asarray(lead_exit, dtype=float),
-                               exit_points, crossed, not reasons, "; ".join(reasons), margin, margin_pose,
-                               infeasible, clearance, clearance_pose, mean_terms)
+    return PlacementEvaluation(label, parameter,
+                               None if lead_exit is None else np.asarray(lead_exit, dtype=float),
+                               exit_points, crossed, not reasons, "; ".join(reasons), margin,
+                               margin_pose, infeasible, clearance, clearance_pose, mean_terms)
 
 
 def _pose_text(pose) -> str:
     return f"({pose[0]:.3f}, {pose[1]:.3f}, {math.degrees(pose[2]):.2f} deg)"
 
 
-def evaluate_placement(problem: PlacementProblem, parameter: float, grid: WorkspaceGrid | None = None) -> PlacementEvaluation:
+def evaluate_placement(problem: PlacementProblem, parameter: float,
+                       grid: WorkspaceGrid | None = None) -> PlacementEvaluation:
     """evaluate_configuration for the exit points of eq. (9) at l_pa."""
     placement = problem.placement
     lead = placement.lead_exit(parameter)
     return evaluate_configuration(problem, placement.exit_points(parameter), grid,
-                                  label=f"l_pa = {parameter:.4f}", parameter=float(parameter), lead_exit=lead,
-                                  crossed=placement.is_crossed(parameter))
+                                  label=f"l_pa = {parameter:.4f}", parameter=float(parameter),
+                                  lead_exit=lead, crossed=placement.is_crossed(parameter))
 
 
 # --------------------------------------------------------------------------- parallel evaluation
@@ -169,7 +176,8 @@ def _worker_evaluate(parameter: float) -> PlacementEvaluation:
 
 
 class ProgressBar:
-    """A plain progress bar on stderr: redrawn in place on a terminal, one line per 10 % elsewhere."""
+    """A plain progress bar on stderr: redrawn in place on a terminal, one line per 10 %
+    elsewhere."""
 
     def __init__(self, total: int, label: str, enabled: bool = True, stream=None, width: int = 30):
         self.total = max(int(total), 1)
@@ -193,7 +201,8 @@ class ProgressBar:
         fraction = self.done / self.total
         elapsed = time.perf_counter() - self.started
         filled = int(round(self.width * fraction))
-        line = (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} "
+        line = (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
+                f"{self.done}/{self.total} "
                 f"{elapsed:6.1f} s")
         if self._interactive:
             self.stream.write("\r" + line + ("\n" if self.done >= self.total else ""))
@@ -223,8 +232,10 @@ def evaluate_placements(problem: PlacementProblem, parameters: Sequence[float], 
         return results
     context = multiprocessing.get_context("spawn")
     results: dict[int, PlacementEvaluation] = {}
-    with context.Pool(min(workers, len(parameters)), initializer=_worker_start, initargs=(problem,)) as pool:
-        for index, evaluation in pool.imap_unordered(_indexed_evaluate, list(enumerate(parameters))):
+    with context.Pool(min(workers, len(parameters)), initializer=_worker_start,
+                      initargs=(problem,)) as pool:
+        for index, evaluation in pool.imap_unordered(_indexed_evaluate,
+                                                     list(enumerate(parameters))):
             results[index] = evaluation
             bar.update()
     return [results[index] for index in range(len(parameters))]
@@ -301,7 +312,8 @@ def _parameter_grid(start: float, stop: float, step: float) -> np.ndarray:
 
 
 def _summarise_reasons(evaluations: Sequence[PlacementEvaluation]) -> dict[str, int]:
-    counts = {"admissible": 0, "wrench_infeasible": 0, "collision": 0, "zero_length_cable": 0, "cost_undefined": 0}
+    counts = {"admissible": 0, "wrench_infeasible": 0, "collision": 0, "zero_length_cable": 0,
+              "cost_undefined": 0}
     for evaluation in evaluations:
         if evaluation.admissible:
             counts["admissible"] += 1
@@ -316,7 +328,8 @@ def _summarise_reasons(evaluations: Sequence[PlacementEvaluation]) -> dict[str, 
     return counts
 
 
-def search_placements(problem: PlacementProblem, workers: int = 1, progress: bool = False) -> SearchResult:
+def search_placements(problem: PlacementProblem, workers: int = 1,
+                      progress: bool = False) -> SearchResult:
     """Procedure 1 step 2 over l_pa (module docstring). Raises NoAdmissiblePlacement, with the
     reasons counted, when no placement of the coarse grid is admissible."""
     started = time.perf_counter()
@@ -324,14 +337,18 @@ def search_placements(problem: PlacementProblem, workers: int = 1, progress: boo
     settings = problem.search
     grid = WorkspaceGrid.of(problem)
     coarse_parameters = _parameter_grid(0.0, placement.total_length, settings.parameter_step)
-    coarse = evaluate_placements(problem, coarse_parameters, workers, progress, "coarse search", grid)
+    coarse = evaluate_placements(problem, coarse_parameters, workers, progress, "coarse search",
+                                 grid)
     counts = _summarise_reasons(coarse)
     if counts["admissible"] == 0:
         raise NoAdmissiblePlacement(
-            f"no placement meets the requirements (N_req inside N, no cable collision): of {len(coarse)} placements "
+            f"no placement meets the requirements (N_req inside N, no cable collision): "
+            f"of {len(coarse)} placements "
             f"along the walls, {counts['wrench_infeasible']} are not wrench feasible over N_req, "
-            f"{counts['collision']} have cable collisions, {counts['zero_length_cable']} have a zero-length cable, "
-            f"{counts['cost_undefined']} have an undefined performance measure. First reason: {coarse[0].reason}",
+            f"{counts['collision']} have cable collisions, "
+            f"{counts['zero_length_cable']} have a zero-length cable, "
+            f"{counts['cost_undefined']} have an undefined performance measure. "
+            f"First reason: {coarse[0].reason}",
             coarse)
 
     known = {round(evaluation.parameter, 9) for evaluation in coarse}
@@ -347,7 +364,9 @@ def search_placements(problem: PlacementProblem, workers: int = 1, progress: boo
                 key = round(float(value), 9)
                 if key not in known:
                     refine.add(key)
-    refined = evaluate_placements(problem, sorted(refine), workers, progress, "refinement   ", grid) if refine else []
+    refined = (evaluate_placements(problem, sorted(refine), workers, progress, "refinement   ",
+                                   grid)
+               if refine else [])
     evaluations = tuple(sorted(list(coarse) + list(refined), key=lambda item: item.parameter))
 
     results = []
@@ -357,5 +376,5 @@ def search_placements(problem: PlacementProblem, workers: int = 1, progress: boo
             weights,
             None if best[False] is None else ClassOptimum(False, best[False][1], best[False][0]),
             None if best[True] is None else ClassOptimum(True, best[True][1], best[True][0])))
-    return SearchResult(evaluations, tuple(results), len(grid.cells), len(grid.check_poses), len(coarse),
-                        len(refined), time.perf_counter() - started, counts)
+    return SearchResult(evaluations, tuple(results), len(grid.cells), len(grid.check_poses),
+                        len(coarse), len(refined), time.perf_counter() - started, counts)

@@ -45,7 +45,8 @@ File layout (``/**: ros__parameters: placement_problem: ...``; every key below i
       hull_z: 0.0
     prioritisations: [prioritisation_1]   # performance weights of J-2 eq. (8), one set each
     prioritisation_1: {kappa_g: 10.0, kappa_1: [5.0, 5.0, 2.5], kappa_2: [...], kappa_3: [...]}
-    search: {parameter_step: 0.1, refine_step: 0.01, refine_window: 1, allocation_tolerance: 1.0e-6}
+    search: {parameter_step: 0.1, refine_step: 0.01, refine_window: 1,
+             allocation_tolerance: 1.0e-6}
     references: [actuator_configuration_1]          # optional fixed configurations to assess
     actuator_configuration_1: {exit_x: [...], exit_y: [...], exit_z: [...]}
     reference_poses: [platform_configuration_1]     # optional poses for Proposition 1 reports
@@ -237,7 +238,8 @@ class WorkspaceRequirement:
     def yaw_limits(self, rho) -> tuple[np.ndarray, np.ndarray]:
         """(psi_min, psi_max) in rad at normalised radius rho."""
         rho = np.asarray(rho, dtype=float)
-        return self.yaw_lower[0] + self.yaw_lower[1] * rho, self.yaw_upper[0] + self.yaw_upper[1] * rho
+        return (self.yaw_lower[0] + self.yaw_lower[1] * rho,
+                self.yaw_upper[0] + self.yaw_upper[1] * rho)
 
     def contains(self, poses: np.ndarray) -> np.ndarray:
         """Whether each (x, y, yaw) pose lies in N_req (boolean array)."""
@@ -333,14 +335,17 @@ class PerformanceWeights:
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.kappa_g) or self.kappa_g < 0.0:
-            raise ValueError(f"weights '{self.name}': kappa_g must be finite and >= 0, got {self.kappa_g}")
+            raise ValueError(
+                f"weights '{self.name}': kappa_g must be finite and >= 0, got {self.kappa_g}")
         for label in ("kappa_1", "kappa_2", "kappa_3"):
             values = np.asarray(getattr(self, label), dtype=float)
             if values.ndim != 1 or not np.all(np.isfinite(values)) or np.any(values < 0.0):
-                raise ValueError(f"weights '{self.name}': {label} must be finite and >= 0, got {values.tolist()}")
+                raise ValueError(f"weights '{self.name}': {label} must be finite and >= 0, "
+                                 f"got {values.tolist()}")
             object.__setattr__(self, label, values)
         if not (self.kappa_1.shape == self.kappa_2.shape == self.kappa_3.shape):
-            raise ValueError(f"weights '{self.name}': kappa_1, kappa_2, kappa_3 must have one length m")
+            raise ValueError(
+                f"weights '{self.name}': kappa_1, kappa_2, kappa_3 must have one length m")
 
     def stacked(self) -> np.ndarray:
         """[kappa_g, kappa_1, kappa_2, kappa_3] as one vector of length 1 + 3m, the weights of
@@ -385,7 +390,8 @@ class WallPlacement:
         return min(max(index, 0), len(self.exit_lines) - 1)
 
     def _check_parameter(self, parameter: float) -> None:
-        if not math.isfinite(parameter) or parameter < -1e-12 or parameter > self.total_length + 1e-12:
+        if (not math.isfinite(parameter) or parameter < -1e-12
+                or parameter > self.total_length + 1e-12):
             raise ValueError(
                 f"placement parameter l_pa = {parameter} outside [0, {self.total_length:.6g}] "
                 f"(the length of the exit lines along {list(self.wall_names)})")
@@ -532,11 +538,13 @@ def _read_cost(params, count: int) -> CableCost:
     force_max = _per_cable(params, "cost.force_max", count)
     if np.any(force_min >= force_max):
         raise PlacementSpecError(_key("cost.force_max"),
-                                 f"must exceed cost.force_min, got f_min={force_min.tolist()}, f_max={force_max.tolist()}")
+                                 f"must exceed cost.force_min, got f_min={force_min.tolist()}, "
+                                 f"f_max={force_max.tolist()}")
     preferred = _per_cable(params, "cost.preferred_force", count)
     if np.any(preferred <= force_min) or np.any(preferred >= force_max):
         raise PlacementSpecError(_key("cost.preferred_force"),
-                                 f"must lie strictly between cost.force_min and cost.force_max, got {preferred.tolist()}")
+                                 f"must lie strictly between cost.force_min and cost.force_max, "
+                                 f"got {preferred.tolist()}")
     values = {}
     for name in ("alpha", "c1", "c2"):
         values[name] = _per_cable(params, f"cost.{name}", count, positive=True)
@@ -548,18 +556,23 @@ def _read_workspace(params) -> WorkspaceRequirement:
     quadratic = np.array(_wrap(get_float_array, params, "workspace.quadratic", length=2))
     if np.any(quadratic <= 0.0):
         raise PlacementSpecError(_key("workspace.quadratic"),
-                                 f"both coefficients must be > 0 (an ellipse), got {quadratic.tolist()}")
+                                 f"both coefficients must be > 0 (an ellipse), "
+                                 f"got {quadratic.tolist()}")
     bound = _wrap(get_float, params, "workspace.bound")
     if bound <= 0.0:
         raise PlacementSpecError(_key("workspace.bound"),
-                                 f"must be > 0, got {bound}: the workspace requirement N_req would be empty")
+                                 f"must be > 0, got {bound}: "
+                                 f"the workspace requirement N_req would be empty")
     yaw_lower = np.radians(_wrap(get_float_array, params, "workspace.yaw_lower_deg", length=2))
     yaw_upper = np.radians(_wrap(get_float_array, params, "workspace.yaw_upper_deg", length=2))
-    # The yaw range is linear in rho on [0, 1): it is empty everywhere iff it is empty at both ends.
-    width = [yaw_upper[0] - yaw_lower[0], (yaw_upper[0] + yaw_upper[1]) - (yaw_lower[0] + yaw_lower[1])]
+    # The yaw range is linear in rho on [0, 1): it is empty everywhere iff it is empty at both
+    # ends.
+    width = [yaw_upper[0] - yaw_lower[0],
+             (yaw_upper[0] + yaw_upper[1]) - (yaw_lower[0] + yaw_lower[1])]
     if max(width) < 0.0:
         raise PlacementSpecError(_key("workspace.yaw_upper_deg"),
-                                 "the yaw range psi_min(rho) <= psi <= psi_max(rho) is empty for every rho in [0, 1): "
+                                 "the yaw range psi_min(rho) <= psi <= psi_max(rho) is empty "
+                                 "for every rho in [0, 1): "
                                  "the workspace requirement N_req is empty")
     spacing = _wrap(get_positive_float, params, "workspace.grid.spacing")
     yaw_spacing = math.radians(_wrap(get_positive_float, params, "workspace.grid.yaw_spacing_deg"))
@@ -597,7 +610,8 @@ def _read_wrench(params, dof_count: int) -> WrenchRequirement:
     upper = np.array(_wrap(get_float_array, params, "wrench_requirement.upper", length=dof_count))
     if np.any(lower > upper):
         raise PlacementSpecError(_key("wrench_requirement.upper"),
-                                 f"must be >= wrench_requirement.lower, got lower={lower.tolist()}, upper={upper.tolist()}")
+                                 f"must be >= wrench_requirement.lower, "
+                                 f"got lower={lower.tolist()}, upper={upper.tolist()}")
     gain = np.array(_wrap(get_float_array, params, "wrench_requirement.pose_gain",
                           [0.0] * (3 * dof_count), length=3 * dof_count)).reshape(dof_count, 3)
     return WrenchRequirement(lower, upper, gain)
@@ -612,11 +626,13 @@ def _offset_walls(names, walls: np.ndarray, protrusion: float) -> np.ndarray:
         length = float(np.linalg.norm(direction))
         key = _key(f"placement.{names[index]}")
         if length <= _GEOMETRY_TOLERANCE:
-            raise PlacementSpecError(key, "start and end coincide: a wall must have a positive length")
+            raise PlacementSpecError(key,
+                                     "start and end coincide: a wall must have a positive length")
         normal = np.array([-direction[1], direction[0]]) / length
         side = float(np.dot(normal, -start))
         if abs(side) <= _GEOMETRY_TOLERANCE:
-            raise PlacementSpecError(key, "the wall line passes through the basin origin: its inner side is undefined")
+            raise PlacementSpecError(key, "the wall line passes through the basin origin: "
+                                          "its inner side is undefined")
         normals[index] = normal if side > 0.0 else -normal
     offsets = walls + protrusion * normals[:, None, :]
 
@@ -639,9 +655,11 @@ def _offset_walls(names, walls: np.ndarray, protrusion: float) -> np.ndarray:
             lines[index, 1] = corner
             lines[index + 1, 0] = corner
     for index in range(count):
-        if np.dot(lines[index, 1] - lines[index, 0], walls[index, 1] - walls[index, 0]) <= _GEOMETRY_TOLERANCE:
+        if (np.dot(lines[index, 1] - lines[index, 0], walls[index, 1] - walls[index, 0])
+                <= _GEOMETRY_TOLERANCE):
             raise PlacementSpecError(_key("placement.protrusion"),
-                                     f"a protrusion of {protrusion} m leaves no room on wall '{names[index]}'")
+                                     f"a protrusion of {protrusion} m leaves no room on wall "
+                                     f"'{names[index]}'")
     return lines
 
 
@@ -658,14 +676,16 @@ def _read_placement(params, anchors: np.ndarray) -> WallPlacement:
     mirror_y = _signs(params, "placement.mirror_y", count)
     if mirror_x[0] != 1.0 or mirror_y[0] != 1.0:
         raise PlacementSpecError(_key("placement.mirror_x"),
-                                 "the first cable carries the placement (x_act, y_act): its mirror signs must be 1.0")
+                                 "the first cable carries the placement (x_act, y_act): "
+                                 "its mirror signs must be 1.0")
     axis = {"x": 0, "y": 1}[_wrap(get_choice, params, "placement.crossing.axis", ["x", "y"], "y")]
     z_offset = _wrap(get_float, params, "placement.crossing.z_offset", 0.0, minimum=0.0)
-    z_sign = _signs(params, "placement.crossing.z_sign", count) if _key("placement.crossing.z_sign") in params \
-        else np.ones(count)
+    z_sign = (_signs(params, "placement.crossing.z_sign", count)
+              if _key("placement.crossing.z_sign") in params else np.ones(count))
     if anchors[0, axis] == 0.0:
         raise PlacementSpecError(_key("placement.crossing.axis"),
-                                 "the first cable's anchor lies on the crossing axis: the crossing class is undefined")
+                                 "the first cable's anchor lies on the crossing axis: "
+                                 "the crossing class is undefined")
     return WallPlacement(tuple(names), walls, protrusion, lines, mirror_x, mirror_y,
                          _wrap(get_float, params, "placement.exit_height", 0.0),
                          axis, z_offset, z_sign, anchors[0].copy())
@@ -680,12 +700,14 @@ def _read_hull(params, anchors: np.ndarray) -> PlatformHull:
     edges = np.roll(polygon, -1, axis=0) - polygon
     if np.any(np.linalg.norm(edges, axis=1) <= _GEOMETRY_TOLERANCE):
         raise PlacementSpecError(_key("collision.hull_x"), "the hull has repeated vertices")
-    turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+    turns = (edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1]
+             - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0])
     if np.all(turns < 0.0):
         polygon = polygon[::-1]
     elif not np.all(turns > 0.0):
         raise PlacementSpecError(_key("collision.hull_x"),
-                                 "the hull polygon (collision.hull_x, collision.hull_y) must be strictly convex")
+                                 "the hull polygon (collision.hull_x, collision.hull_y) "
+                                 "must be strictly convex")
     vertices = np.column_stack([polygon, np.full(len(polygon), z)])
     edges = np.roll(polygon, -1, axis=0) - polygon
     anchor_edges = []
@@ -699,7 +721,8 @@ def _read_hull(params, anchors: np.ndarray) -> PlatformHull:
         if not touching:
             raise PlacementSpecError(
                 _key("collision.hull_x"),
-                f"anchor {cable + 1} at {anchor[:2].tolist()} is not on the hull boundary: the hull is the convex "
+                f"anchor {cable + 1} at {anchor[:2].tolist()} is not on the hull boundary: "
+                f"the hull is the convex "
                 f"outline the cables leave from, each anchor must lie on it (a vertex or an edge)")
         anchor_edges.append(tuple(touching))
     return PlatformHull(vertices, tuple(anchor_edges), critical)
@@ -709,20 +732,23 @@ def _read_weights(params, name: str, dof_count: int) -> PerformanceWeights:
     kappa_g = _wrap(get_float, params, f"{name}.kappa_g")
     if kappa_g < 0.0:
         raise PlacementSpecError(_key(f"{name}.kappa_g"), f"weights must be >= 0, got {kappa_g}")
-    return PerformanceWeights(name, kappa_g, *(_non_negative_array(params, f"{name}.kappa_{index}", dof_count)
-                                               for index in (1, 2, 3)))
+    return PerformanceWeights(name, kappa_g,
+                              *(_non_negative_array(params, f"{name}.kappa_{index}", dof_count)
+                                for index in (1, 2, 3)))
 
 
 def _read_search(params) -> SearchSettings:
     step = _wrap(get_positive_float, params, "search.parameter_step")
     refine = _wrap(get_positive_float, params, "search.refine_step", step)
     if refine > step:
-        raise PlacementSpecError(_key("search.refine_step"), f"must be <= search.parameter_step = {step}")
+        raise PlacementSpecError(_key("search.refine_step"),
+                                 f"must be <= search.parameter_step = {step}")
     tolerance = _wrap(get_positive_float, params, "search.allocation_tolerance", 1e-6)
     if tolerance > MAX_ALLOCATION_TOLERANCE:
         raise PlacementSpecError(_key("search.allocation_tolerance"),
                                  f"must be <= {MAX_ALLOCATION_TOLERANCE:g}, got {tolerance:g}")
-    return SearchSettings(step, refine, _wrap(get_int, params, "search.refine_window", 1, minimum=0),
+    return SearchSettings(step, refine,
+                          _wrap(get_int, params, "search.refine_window", 1, minimum=0),
                           tolerance)
 
 
@@ -770,8 +796,10 @@ def _read_references(params, count: int):
     names = _wrap(get_str_array, params, "references", [])
     references = []
     for name in names:
-        columns = [_wrap(get_float_array, params, f"{name}.exit_{axis}", length=count) for axis in ("x", "y")]
-        columns.append(_wrap(get_float_array, params, f"{name}.exit_z", [0.0] * count, length=count))
+        columns = [_wrap(get_float_array, params, f"{name}.exit_{axis}", length=count)
+                   for axis in ("x", "y")]
+        columns.append(_wrap(get_float_array, params, f"{name}.exit_z", [0.0] * count,
+                             length=count))
         references.append(ReferenceConfiguration(name, np.column_stack(columns)))
     pose_names = _wrap(get_str_array, params, "reference_poses", [])
     poses = []
@@ -791,15 +819,18 @@ def problem_from_params(params: Mapping[str, Any]) -> PlacementProblem:
     dofs = _wrap(get_str_array, params, "controlled_dofs", min_length=2)
     if any(dof not in PLANAR_DOFS for dof in dofs) or "x" not in dofs or "y" not in dofs:
         raise PlacementSpecError(_key("controlled_dofs"),
-                                 f"the placement tool is planar: controlled_dofs must hold x and \"y\" and may hold "
+                                 f"the placement tool is planar: "
+                                 f"controlled_dofs must hold x and \"y\" and may hold "
                                  f"yaw (in that order), got {dofs}")
     dofs = [dof for dof in PLANAR_DOFS if dof in dofs]
     cable_names = _wrap(get_str_array, params, "cables", min_length=1)
     count = len(cable_names)
     if count <= len(dofs):
         raise PlacementSpecError(_key("cables"),
-                                 f"need more cables than controlled DOFs (n > m = {len(dofs)}), got {count}")
-    anchors = np.array([_wrap(get_float_array, params, f"{cable}.anchor", length=3) for cable in cable_names])
+                                 f"need more cables than controlled DOFs (n > m = {len(dofs)}), "
+                                 f"got {count}")
+    anchors = np.array([_wrap(get_float_array, params, f"{cable}.anchor", length=3)
+                        for cable in cable_names])
     prioritisation_names = _wrap(get_str_array, params, "prioritisations", min_length=1)
     references, reference_poses = _read_references(params, count)
     plots = PlotSettings(
@@ -818,7 +849,8 @@ def problem_from_params(params: Mapping[str, Any]) -> PlacementProblem:
         wrench=_read_wrench(params, len(dofs)),
         placement=_read_placement(params, anchors),
         hull=_read_hull(params, anchors),
-        prioritisations=tuple(_read_weights(params, item, len(dofs)) for item in prioritisation_names),
+        prioritisations=tuple(_read_weights(params, item, len(dofs))
+                              for item in prioritisation_names),
         search=_read_search(params),
         references=references,
         reference_poses=reference_poses,

@@ -105,7 +105,7 @@ bench: setup
 ifeq ($(ROS_MODE),none)
 	@echo "bench/loop.py: skipped, it measures the DDS graph (ROS-free set-up)"
 else
-	$(BIN)/python bench/loop.py
+	$(BIN)/python bench/loop.py --compare-separate
 endif
 
 clean:

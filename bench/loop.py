@@ -3,9 +3,11 @@
 1. Baseline: two processes ping-pong a std_msgs/Float64 at 200 Hz over DDS with the
    executor the nodes use (EventsExecutor), for ``--baseline`` seconds: the round-trip time
    of one message pair is the floor of what a hop costs on this machine now.
-2. The graph: config/graphs/barge_surge_decay.yaml, every node a process (real-time
-   priorities as configured), recorded, for a decay run of ``--duration`` seconds; while it
-   runs, each process's CPU time is sampled from /proc.
+2. The graph: config/graphs/barge_surge_decay.yaml as configured (the control computer's
+   nodes composed in one process, real-time priorities), recorded, for a decay run of
+   ``--duration`` seconds; while it runs, each process's CPU time is sampled from /proc.
+3. With ``--compare-separate``: the same graph once more with every node a process of its
+   own, for the CPU the composition saves (printed side by side).
 
 Prints human-readable lines, then one JSON line: the baseline round trip (median, p99), the
 graph's end-to-end latency pose -> theta_c at the drive (median, p99, from basin_sim's
@@ -87,19 +89,21 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
 
 
-def run_graph(duration: float, workdir: Path) -> dict:
+def run_graph(duration: float, workdir: Path, composed: bool = True) -> dict:
     short = workdir / "bench.yaml"
     short.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
     layout = load_graph(ROOT / "config/graphs/barge_surge_decay.yaml", [short])
+    if not composed:
+        layout = layout.without_composition()
     processes = GraphProcesses(graph_environment(45), workdir / "logs")
     recorder = [resolve_executable("reathm_bringup", "reathm-record"), "--output",
                 str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder"]
     for path in layout.parameter_files:
         recorder += ["--params-file", str(path)]
     processes.start("reathm_recorder", recorder, layout.recorder_priority)
-    for spec in layout.nodes:
-        processes.start_node(spec, layout.parameter_files)
-    simulator = processes.process("basin_sim")
+    for spec in layout.processes_for(None):
+        processes.start_process(spec, layout.parameter_files)
+    simulator = processes.process(layout.process_of("basin_sim"))
     cpu: dict[str, list[tuple[float, float]]] = {entry.spec_name: [] for entry in processes.running}
     try:
         while simulator.poll() is None:
@@ -128,12 +132,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="decay run, s after release")
     parser.add_argument("--baseline", type=float, default=10.0, help="ping-pong run, s")
+    parser.add_argument("--compare-separate", action="store_true",
+                        help="also run every node as a process of its own")
     args = parser.parse_args()
     baseline = baseline_round_trip(args.baseline)
     print(f"baseline DDS round trip (2 hops): median {baseline['median_ms']:.3f} ms, "
           f"p99 {baseline['p99_ms']:.3f} ms")
     with tempfile.TemporaryDirectory() as directory:
         graph = run_graph(args.duration, Path(directory))
+    separate = None
+    if args.compare_separate:
+        with tempfile.TemporaryDirectory() as directory:
+            separate = run_graph(args.duration, Path(directory), composed=False)
     summary = graph["summary"]
     latency = summary["latency"]
     mocap_delay = 0.010e3
@@ -144,6 +154,18 @@ def main() -> int:
     for name, share in sorted(shares.items(), key=lambda item: -item[1]):
         print(f"  cpu {name:28s} {share:5.1f} % of one core")
     print(f"graph cpu: {total:.1f} % of this {os.cpu_count()}-core machine")
+    separate_total = None
+    if separate is not None:
+        separate_shares = separate["cpu_percent_of_one_core"]
+        separate_total = sum(separate_shares.values()) / os.cpu_count()
+        for name, share in sorted(separate_shares.items(), key=lambda item: -item[1]):
+            print(f"  cpu (one process per node) {name:28s} {share:5.1f} % of one core")
+        print(f"graph cpu, one process per node: {separate_total:.1f} % of this machine "
+              f"(composed: {total:.1f} %)")
+        separate_drive = separate["summary"]["latency"]["shaft_angle_command_at_drive"]
+        print(f"pose -> theta_c at the drive, one process per node: median "
+              f"{separate_drive['median_ms']:.2f} ms, p99 {separate_drive['p99_ms']:.2f} ms "
+              f"(composed: {drive['median_ms']:.2f}, {drive['p99_ms']:.2f} ms)")
     print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, p99 {drive['p99_ms']:.2f} ms "
           f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms")
     result = {
@@ -159,6 +181,7 @@ def main() -> int:
         "allocation": summary.get("allocation"),
         "cpu_percent_of_one_core": shares,
         "graph_cpu_percent_of_machine": total,
+        "graph_cpu_percent_of_machine_one_process_per_node": separate_total,
         "period_relative_difference": summary.get("decay", {}).get("period_relative_difference"),
     }
     print(json.dumps(result))

@@ -16,6 +16,7 @@ def test_barge_graph_has_one_controller_per_winch(repo):
     assert set(layout.roles) == {"simulator", "numerical", "control"}
     assert [n.name for n in layout.nodes_for("numerical")] == ["numerical_substructure"]
     controller = layout.nodes[-1]
+    assert controller.process == "winch_controllers"
     arguments = controller.ros_arguments(layout.parameter_files)
     assert arguments[:3] == ["--ros-args", "-r", "__node:=winch_controller_winch_4"]
     assert arguments[-2:] == ["-p", "winch_name:=winch_4"]
@@ -44,19 +45,78 @@ def test_unknown_role_and_bad_layout_are_named(repo, tmp_path):
         load_graph(path)
 
 
-def test_launch_entries_are_the_launchers_nodes(repo):
+def test_launch_entries_are_the_launchers_processes(repo):
     from reathm_bringup.graph import REALTIME_PRIORITY_VARIABLE, launch_entries
-    layout = load_graph(repo / "config/graphs/barge_surge_decay.yaml")
+    layout = load_graph(repo / "config/graphs/barge_surge_decay.yaml").without_composition()
     entries = launch_entries(layout)
     assert [entry.name for entry in entries] == [node.name for node in layout.nodes]
+    assert not any(entry.composed for entry in entries)
     controller = entries[-1]
-    assert (controller.package, controller.executable) == ("reathm_winch_driver", "winch_controller")
+    assert (controller.package, controller.executable) == ("reathm_winch_driver",
+                                                           "winch_controller")
     assert controller.parameters == {"winch_name": "winch_4"}
     assert controller.parameter_files == tuple(str(p) for p in layout.parameter_files)
     assert controller.environment == {REALTIME_PRIORITY_VARIABLE: "35"}
-    assert [entry.name for entry in launch_entries(layout, "numerical")] == ["numerical_substructure"]
+    assert [entry.name for entry in launch_entries(layout, "numerical")] == [
+        "numerical_substructure"]
     with pytest.raises(ParameterError, match="unknown role"):
         launch_entries(layout, "wavemaker")
+
+
+def test_a_process_group_runs_its_nodes_in_one_container(repo):
+    """graph.<entry>.process: the barge's control computer runs two processes, each a
+    reathm-container given every node's own ROS arguments, at the highest priority."""
+    from reathm_bringup.graph import CONTAINER, REALTIME_PRIORITY_VARIABLE, launch_entries
+    layout = load_graph(repo / "config/graphs/barge_surge_decay.yaml")
+    processes = layout.processes_for(None)
+    assert [p.name for p in processes] == ["basin_sim", "numerical_substructure", "allocation",
+                                           "winch_controllers"]
+    assert [p.name for p in layout.processes_for("control")] == ["allocation",
+                                                                 "winch_controllers"]
+    assert layout.process_of("winch_controller_winch_3") == "winch_controllers"
+    assert layout.process_of("basin_sim") == "basin_sim"
+    controllers = processes[-1]
+    assert controllers.composed and controllers.realtime_priority == 35
+    package, executable, arguments = controllers.command(layout.parameter_files)
+    assert (package, executable) == CONTAINER
+    groups = " ".join(arguments).split("--node ")[1:]
+    assert len(groups) == 4
+    for cable, group in zip(("winch_1", "winch_2", "winch_3", "winch_4"), groups):
+        words = group.split()
+        assert words[0] == "reathm_winch_driver/winch_controller"
+        expected = controllers.nodes[int(cable[-1]) - 1].ros_arguments(layout.parameter_files)
+        assert words[1:] == expected
+        assert f"__node:=winch_controller_{cable}" in words and f"winch_name:={cable}" in words
+    allocation = processes[2]
+    assert [n.name for n in allocation.nodes] == ["load_reference", "force_allocation"]
+    assert allocation.realtime_priority == 30
+    entry = launch_entries(layout, "control")[1]
+    assert entry.composed and (entry.package, entry.executable) == CONTAINER
+    assert list(entry.arguments) == arguments and entry.parameters == {}
+    assert entry.environment == {REALTIME_PRIORITY_VARIABLE: "35"}
+    single = processes[0]
+    assert not single.composed
+    assert single.command(layout.parameter_files) == (
+        "reathm_sim", "basin_sim", single.nodes[0].ros_arguments(layout.parameter_files))
+
+
+@pytest.mark.parametrize("second, message", [
+    ({"process": "shared", "role": "other"}, "two computer roles"),
+    ({"process": "a", "role": "r"}, "the name of a node"),
+    ({"process": "2nd", "role": "r"}, "letters, digits"),
+    ({"process": "", "role": "r"}, "non-empty string"),
+])
+def test_a_bad_process_group_is_named(repo, tmp_path, second, message):
+    rig = repo / "config/rigs/barge_configuration_2.yaml"
+    graph = {"graph": {"name": "g", "parameter_files": [str(rig)], "nodes": ["a", "b", "c"],
+                       "a": {"package": "p", "executable": "e", "role": "r"},
+                       "b": {"package": "p", "executable": "e", "role": "r",
+                             "process": "shared"},
+                       "c": {"package": "p", "executable": "e", **second}}}
+    path = write_parameter_file(tmp_path / "g.yaml", graph, "reathm_launch")
+    with pytest.raises(ParameterError, match=message) as raised:
+        load_graph(path)
+    assert raised.value.key == "graph.c.process"
 
 
 def test_node_environment_keeps_discovery_local_unless_told_otherwise():

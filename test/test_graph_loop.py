@@ -44,7 +44,7 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
     # A quarter of the ~6.5 s surge period after release the barge passes the equilibrium.
     assert x.min() < 0.0
     # Fidelity to the twin is a claim about a loop that kept its timing: on an overloaded
-    # machine the run is reported as XFAIL with the figures that show it (issue 8 notes).
+    # machine the run is reported as XFAIL with the figures that show it (docs/ARCHITECTURE.md, "Timing").
     missed = missed_timing(summary)
     if missed:
         pytest.xfail(f"the graph missed its timing on this machine: {missed}")
@@ -72,7 +72,7 @@ def test_every_topic_flows_at_its_rate(short_run):
         if rate <= 0.8 * 200.0:
             slow[topic] = round(rate)
     # A machine that stalled the whole graph (the simulator's samples are then lost in
-    # bursts on the way) says so in its own timing figures: XFAIL with both (issue 8 notes).
+    # bursts on the way) says so in its own timing figures: XFAIL with both (docs/ARCHITECTURE.md, "Timing").
     missed = missed_timing(summary)
     if slow and missed:
         pytest.xfail(f"topics below 160 Hz {slow} on a machine that missed its timing: {missed}")

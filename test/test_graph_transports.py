@@ -1,6 +1,14 @@
 """One experiment both ways: the barge surge decay over the DDS graph and through the
 in-process co-simulation of the same cores, from the same configuration files, decay alike
-(natural period within 1 %, linear damping within 10 %)."""
+(natural period within 1 %, linear damping within 10 %).
+
+The in-process loop takes the transport delays the DDS run measured on its stamps (the
+report's ``measured_loop_delays``), as the experiment file's ``in_process`` keys are meant to
+be set: what is compared is the co-simulation's model of the graph, not this machine's speed
+(J-3 Remark 1: each ms of delay the load reference's horizon does not compensate adds ~0.4 N
+s/m of surge damping, a quarter of the twin's). A DDS run that missed its timing (safe
+pretension, p99 beyond the budget) is reported as XFAIL with its figures: fidelity is a claim
+about a loop that kept its timing."""
 import pytest
 
 from conftest import lease_domain, require_ros
@@ -13,32 +21,37 @@ from reathm_bringup.inprocess import run_in_process
 from reathm_bringup.report import summarise_run
 
 from conftest import REPO, write_parameter_file
-from graph_support import run_graph
+from graph_support import missed_timing, run_graph
 
 pytestmark = pytest.mark.ros
 
-# Known failure, kept running (XPASS when it holds): on the 2-core x86_64 VMs of 2026-12-18 the
-# nine-process graph takes ~83 % of the machine and the DDS hybrid decays with 15-60 % more
-# damping than in-process (1.75-2.46 against 1.52 N s/m over seven runs; once no decay record
-# at all), i.e. ~1.5 ms more tau_ws than tau_pred = 22 ms compensates (J-3 Remark 1), and the
-# controllers spend ~1.6 % of the run in safe mode on stale winch states. It held on the
-# machines of the earlier sessions (70 % load). Tracked in the notes of issue 8.
-OVERLOADED_GRAPH = ("the DDS graph misses its timing on a 2-core VM at ~83 % load: damping "
-                    "15-60 % above in-process (issue 8 notes)")
+# Known failure, kept running (XPASS when it holds): with the median delays it measured, the
+# in-process loop still decays with ~10-15 % less damping than the DDS graph on the 2-core VMs
+# of 2026-12-18 (1.78 against 1.97 N s/m; 1.72 against over 1.89): the delays jitter (state age
+# median 2.4 ms, p90 4.3 ms, against f_c arriving 3.7 ms after the newest state's stamp), so
+# some cycles use a state 5 ms older, which a constant delay does not model (docs/ARCHITECTURE.md, "The same cores in one process").
+JITTER_NOT_MODELLED = ("the in-process loop models the graph's delays as constants; their "
+                       "jitter adds ~10-15 % of damping over DDS (docs/ARCHITECTURE.md)")
 
 DOMAIN_ID = lease_domain()
 GRAPH = REPO / "config/graphs/barge_surge_decay.yaml"
 DECAY_SECONDS = 25.0
 
 
-@pytest.mark.xfail(reason=OVERLOADED_GRAPH, strict=False)
+@pytest.mark.xfail(reason=JITTER_NOT_MODELLED, strict=False)
 def test_dds_and_in_process_decay_alike(tmp_path):
     short = write_parameter_file(tmp_path / "short.yaml", {"experiment": {
         "duration": DECAY_SECONDS, "start_timeout": 60.0}})
     dds = summarise_run(read_run(run_graph(GRAPH, [short], tmp_path / "dds", DOMAIN_ID,
                                            timeout=240)))
+    missed = missed_timing(dds)
+    if missed:
+        pytest.xfail(f"the DDS graph missed its timing on this machine: {missed}")
+    delays = dds["measured_loop_delays"]
+    params = load_graph(GRAPH, [short]).parameters()
+    params.update({f"in_process.{key}": value for key, value in delays.items()})
     bag = tmp_path / "in_process" / "bag"
-    run_in_process(load_graph(GRAPH, [short]).parameters(), bag)
+    run_in_process(params, bag)
     in_process = summarise_run(read_run(bag))
     assert (dds["transport"], in_process["transport"]) == ("dds", "in-process")
     for summary in (dds, in_process):
@@ -46,4 +59,5 @@ def test_dds_and_in_process_decay_alike(tmp_path):
     periods = [s["decay"]["hybrid"]["period"] for s in (dds, in_process)]
     dampings = [s["decay"]["hybrid"]["damping"] for s in (dds, in_process)]
     assert periods[1] == pytest.approx(periods[0], rel=0.01), periods
-    assert dampings[1] == pytest.approx(dampings[0], rel=0.10), dampings
+    assert dampings[1] == pytest.approx(dampings[0], rel=0.10), (dampings, delays)
+    assert in_process["in_process_delays"] == pytest.approx(delays)

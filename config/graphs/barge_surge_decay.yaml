@@ -22,6 +22,9 @@ reathm_launch:
       # (a recorder wholly at a real-time priority held the simulator's samples up for
       # 100-400 ms every few tens of seconds, measured with a gap monitor over 60 s runs).
       recorder_realtime_priority: 20
+      # The control computer's nodes share one process (reathm-container): on the 2-core test
+      # machine six processes of one message in and one out at 200 Hz cost more in per-process
+      # overhead than in their own work (bench/loop.py prints each process's CPU).
       basin_sim:
         realtime_priority: 40
         package: reathm_sim
@@ -37,15 +40,18 @@ reathm_launch:
         package: reathm_numerical
         executable: load_reference
         role: control
+        process: allocation
       force_allocation:
         realtime_priority: 30
         package: reathm_allocation
         executable: force_allocation
         role: control
+        process: allocation
       winch_controller:
         realtime_priority: 35
         package: reathm_winch_driver
         executable: winch_controller
         role: control
-        # One process per winch of the rig, named winch_controller_<cable>, -p winch_name:=<cable>.
+        process: winch_controllers
+        # One node per winch of the rig, named winch_controller_<cable>, -p winch_name:=<cable>.
         for_each_cable: true

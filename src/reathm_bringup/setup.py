@@ -43,6 +43,7 @@ setup(
             "reathm-record = reathm_bringup.record:main",
             "reathm-report = reathm_bringup.report:main",
             "reathm-demo = reathm_bringup.demo:main",
+            "reathm-container = reathm_bringup.container:main",
         ],
     },
 )

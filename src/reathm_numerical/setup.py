@@ -21,5 +21,11 @@ setup(
             "numerical_substructure = reathm_numerical.nodes.numerical_substructure:main",
             "load_reference = reathm_numerical.nodes.load_reference:main",
         ],
+        # The node classes by executable name, for reathm-container (several nodes in one
+        # process; reathm_bringup.container).
+        "reathm_nodes": [
+            "numerical_substructure = reathm_numerical.nodes.numerical_substructure:NumericalSubstructureNode",
+            "load_reference = reathm_numerical.nodes.load_reference:LoadReferenceNode",
+        ],
     },
 )

@@ -24,5 +24,13 @@ setup(
             "emulated_canopen_bridge = reathm_sim.nodes.emulated_canopen_bridge:main",
             "reathm-cosim = reathm_sim.cosim:main",
         ],
+        # The node classes by executable name, for reathm-container (several nodes in one
+        # process; reathm_bringup.container).
+        "reathm_nodes": [
+            "basin_sim = reathm_sim.nodes.basin_sim:BasinSimNode",
+            "one_dof_sim = reathm_sim.nodes.one_dof_sim:OneDofSimNode",
+            "force_profile = reathm_sim.nodes.force_profile:ForceProfileNode",
+            "emulated_canopen_bridge = reathm_sim.nodes.emulated_canopen_bridge:EmulatedCanopenBridgeNode",
+        ],
     },
 )

@@ -25,5 +25,11 @@ setup(
             "winch_controller = reathm_winch_driver.nodes.winch_controller:main",
             "canopen_bridge = reathm_winch_driver.nodes.canopen_bridge:main",
         ],
+        # The node classes by executable name, for reathm-container (several nodes in one
+        # process; reathm_bringup.container).
+        "reathm_nodes": [
+            "winch_controller = reathm_winch_driver.nodes.winch_controller:WinchControllerNode",
+            "canopen_bridge = reathm_winch_driver.nodes.canopen_bridge:CanopenBridgeNode",
+        ],
     },
 )

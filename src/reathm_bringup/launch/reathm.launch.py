@@ -1,7 +1,7 @@
 """ros2 launch reathm_bringup reathm.launch.py graph:=<layout.yaml> [role:=<role>] [record:=<bag>]
 
-The graph layout of ``config/graphs/`` on a full ROS 2 Jazzy install: the same nodes, names,
-parameter files and real-time priorities as ``reathm-launch``, read by the same ROS-free loader
+The graph layout of ``config/graphs/`` on a full ROS 2 Jazzy install: the same processes,
+nodes, names, parameter files and real-time priorities as ``reathm-launch``, read by the same ROS-free loader
 (reathm_bringup.graph.launch_entries); this file only maps them onto launch_ros actions.
 ``role`` starts the nodes of one computer role (empty: all); ``record`` also starts the
 recorder into that new bag folder. DDS discovery stays on this machine unless the environment
@@ -29,6 +29,11 @@ def _graph_nodes(context):
                             parameters=[str(path) for path in layout.parameter_files],
                             output="screen"))
     for entry in launch_entries(layout, role):
+        if entry.composed:   # a reathm-container: each node's ROS arguments are its own
+            actions.append(Node(package=entry.package, executable=entry.executable,
+                                arguments=list(entry.arguments),
+                                additional_env=entry.environment, output="screen"))
+            continue
         actions.append(Node(package=entry.package, executable=entry.executable, name=entry.name,
                             namespace=entry.namespace,
                             parameters=list(entry.parameter_files) + [entry.parameters],

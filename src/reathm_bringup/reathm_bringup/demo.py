@@ -1,7 +1,8 @@
 """reathm-demo: the main job of ``make demo``: the full graph against the simulator, recorded
 into ``<out>/bag``, reported into ``<out>/report``, headline figures printed.
 
-Where ROS 2 is set up the graph runs over DDS, one process per node. On a ROS-free set-up
+Where ROS 2 is set up the graph runs over DDS, its nodes in the processes its layout gives
+(reathm_bringup.graph). On a ROS-free set-up
 (tools/ros_setup.py: none) the same experiment, from the same configuration files, runs
 through the in-process co-simulation of the same cores (reathm_bringup.inprocess), recorded
 into the same bag layout; the first line printed and summary.json's ``transport`` say so.
@@ -30,8 +31,9 @@ def ros_available() -> bool:
 
 def _run_dds(layout: GraphLayout, out: Path, domain_id: int) -> int:
     from reathm_bringup.launch import run_graph
-    print(f"reathm-demo: running graph '{layout.name}' over DDS ({len(layout.nodes)} nodes, "
-          f"ROS_DOMAIN_ID={domain_id}, loopback only); node logs in {out / 'logs'}", flush=True)
+    print(f"reathm-demo: running graph '{layout.name}' over DDS ({len(layout.nodes)} nodes in "
+          f"{len(layout.processes_for(None))} processes, ROS_DOMAIN_ID={domain_id}, loopback "
+          f"only); process logs in {out / 'logs'}", flush=True)
     code = run_graph(layout, None, domain_id=domain_id, record=out / "bag",
                      log_dir=out / "logs", duration=None)
     if code != 0:

@@ -6,6 +6,12 @@ process's command line (for ``reathm-launch``) or launch entry (for ``ros2 launc
 reathm_bringup reathm.launch.py``, which only maps :func:`launch_entries` onto launch_ros
 ``Node`` actions), and the environment every node gets (:func:`node_environment`).
 
+Nodes of one role may share a process (``graph.<entry>.process: <name>``): they run composed in
+one ``reathm-container`` (one rclpy context and executor, see reathm_bringup.container), as a
+C++ graph composes components. Each keeps its own name, namespace and parameters. What it saves
+is the per-process cost: on the 2-core test machine the four winch controllers of the barge took
+about 80 % of a core as four processes and 57 % in one.
+
 Every node of a graph runs in the graph's namespace ``graph.namespace`` (default
 :data:`DEFAULT_NAMESPACE`, ``/reathm``): the nodes name their topics relative to it
 (``platform/pose``, ``winch/<name>/state``), so two rigs or experiments with their own
@@ -16,7 +22,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +40,16 @@ from reathm_common.params import (
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 from reathm_common.rig import rig_from_params
 
-__all__ = ["NodeSpec", "GraphLayout", "LaunchEntry", "load_graph", "launch_entries",
+__all__ = ["NodeSpec", "ProcessSpec", "GraphLayout", "LaunchEntry", "CONTAINER", "load_graph", "launch_entries",
            "node_environment", "namespace_from_params", "DEFAULT_NAMESPACE",
            "REALTIME_PRIORITY_VARIABLE"]
 
 #: The namespace of a graph's nodes and topics unless ``graph.namespace`` says otherwise.
 DEFAULT_NAMESPACE = "/reathm"
+#: The executable that runs several nodes in one process: (package, executable).
+CONTAINER = ("reathm_bringup", "reathm-container")
+#: A process group's name: a letter, then letters, digits and _ (it names the log file too).
+_PROCESS_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 #: A fully qualified ROS 2 namespace: /token(/token)*, each token a letter then [A-Za-z0-9_].
 _NAMESPACE = re.compile(r"/[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*")
 
@@ -57,7 +67,7 @@ def namespace_from_params(params: Mapping[str, Any]) -> str:
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One process of the graph."""
+    """One node of the graph."""
 
     name: str                     # ROS node name (unique in the graph)
     package: str
@@ -66,6 +76,7 @@ class NodeSpec:
     extra_parameters: tuple[tuple[str, str], ...] = ()   # -p name:=value pairs
     realtime_priority: int = 0    # SCHED_FIFO priority (1-99) of the process; 0 = normal
     namespace: str = DEFAULT_NAMESPACE
+    process: str = ""             # the process group it is composed into; "" = its own process
 
     def ros_arguments(self, parameter_files: Sequence[Path]) -> list[str]:
         arguments = ["--ros-args", "-r", f"__node:={self.name}", "-r", f"__ns:={self.namespace}"]
@@ -74,6 +85,41 @@ class NodeSpec:
         for key, value in self.extra_parameters:
             arguments += ["-p", f"{key}:={value}"]
         return arguments
+
+
+@dataclass(frozen=True)
+class ProcessSpec:
+    """One process of the graph: a node of its own, or the nodes of one ``process`` group
+    composed in a ``reathm-container``."""
+
+    name: str                     # the node's name, or the group's
+    nodes: tuple[NodeSpec, ...]
+
+    @property
+    def composed(self) -> bool:
+        return bool(self.nodes[0].process)
+
+    @property
+    def role(self) -> str:
+        return self.nodes[0].role
+
+    @property
+    def realtime_priority(self) -> int:
+        """The highest of its nodes' (one process has one scheduling priority)."""
+        return max(node.realtime_priority for node in self.nodes)
+
+    def command(self, parameter_files: Sequence[Path]) -> tuple[str, str, list[str]]:
+        """(package, executable, arguments) that start this process: the node's executable
+        with its ROS arguments, or the container with ``--node package/executable`` and the
+        node's own ROS arguments for each of its nodes."""
+        if not self.composed:
+            node = self.nodes[0]
+            return node.package, node.executable, node.ros_arguments(parameter_files)
+        arguments: list[str] = []
+        for node in self.nodes:
+            arguments += ["--node", f"{node.package}/{node.executable}"]
+            arguments += node.ros_arguments(parameter_files)
+        return CONTAINER[0], CONTAINER[1], arguments
 
 
 @dataclass(frozen=True)
@@ -96,6 +142,25 @@ class GraphLayout:
         if role not in self.roles:
             raise ParameterError("--role", f"unknown role {role!r}; the graph has {list(self.roles)}")
         return tuple(node for node in self.nodes if node.role == role)
+
+    def processes_for(self, role: str | None) -> tuple[ProcessSpec, ...]:
+        """The processes of one computer role (all for ``role=None``), in the order of their
+        first node: a node of its own, or a composed group."""
+        groups: dict[str, list[NodeSpec]] = {}
+        for node in self.nodes_for(role):
+            groups.setdefault(node.process or node.name, []).append(node)
+        return tuple(ProcessSpec(name, tuple(nodes)) for name, nodes in groups.items())
+
+    def process_of(self, node_name: str) -> str:
+        """The name of the process a node runs in."""
+        for node in self.nodes:
+            if node.name == node_name:
+                return node.process or node.name
+        raise KeyError(node_name)
+
+    def without_composition(self) -> GraphLayout:
+        """The same graph with every node in a process of its own (for comparisons)."""
+        return replace(self, nodes=tuple(replace(node, process="") for node in self.nodes))
 
     def parameters(self) -> dict[str, Any]:
         """The merged parameters every node of the graph receives."""
@@ -120,18 +185,36 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
     shared = load_parameter_files(parameter_files)
     namespace = namespace_from_params(params)
     nodes: list[NodeSpec] = []
+    process_groups: dict[str, tuple[str, str]] = {}     # process -> (role, key that named it)
     for entry in get_str_array(params, "graph.nodes", min_length=1):
         prefix = f"graph.{entry}."
         package = get_str(params, prefix + "package")
         executable = get_str(params, prefix + "executable")
         role = get_str(params, prefix + "role")
         priority = get_int(params, prefix + "realtime_priority", 0, minimum=0, maximum=99)
+        process = ""
+        if prefix + "process" in params:   # a process runs on one computer: one role
+            process = get_str(params, prefix + "process")
+            if not _PROCESS_NAME.fullmatch(process):
+                raise ParameterError(prefix + "process", f"must be a name of letters, digits "
+                                                         f"and _ starting with a letter, got "
+                                                         f"{process!r}")
+            group_role, _ = process_groups.setdefault(process, (role, prefix + "process"))
+            if group_role != role:
+                raise ParameterError(prefix + "process", f"process {process!r} would run on two "
+                                                         f"computer roles ({group_role!r} and "
+                                                         f"{role!r}); a process has one")
         if get_bool(params, prefix + "for_each_cable", False):
             for cable in rig_from_params(shared).cable_names:
                 nodes.append(NodeSpec(f"{entry}_{cable}", package, executable, role,
-                                      (("winch_name", cable),), priority, namespace))
+                                      (("winch_name", cable),), priority, namespace, process))
         else:
-            nodes.append(NodeSpec(entry, package, executable, role, (), priority, namespace))
+            nodes.append(NodeSpec(entry, package, executable, role, (), priority, namespace,
+                                  process))
+    node_names = {node.name for node in nodes}
+    for process, (_, key) in process_groups.items():
+        if process in node_names:   # each process names its log file
+            raise ParameterError(key, f"process {process!r} has the name of a node")
     until_exit = params.get("graph.until_exit")
     if until_exit is not None and until_exit not in {node.name for node in nodes}:
         raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
@@ -144,24 +227,33 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
 
 @dataclass(frozen=True)
 class LaunchEntry:
-    """One node of the graph as a launch file starts it (launch_ros ``Node``)."""
+    """One process of the graph as a launch file starts it (launch_ros ``Node``): a node, or a
+    container whose nodes' own ROS arguments are in ``arguments``."""
 
     package: str
     executable: str
-    name: str
+    name: str                            # the node's, or the process group's
     parameter_files: tuple[str, ...]     # in order: later files override earlier ones
     parameters: dict[str, str]           # -p name:=value overrides (e.g. winch_name)
     environment: dict[str, str]          # additional environment (real-time priority)
     namespace: str = DEFAULT_NAMESPACE
+    composed: bool = False               # a reathm-container: no name, namespace or parameters
+    arguments: tuple[str, ...] = ()      # of its own (each node's are in ``arguments``)
 
 
 def launch_entries(layout: GraphLayout, role: str | None = None) -> list[LaunchEntry]:
-    """The nodes of one computer role (all for ``role=None``), as a launch file starts them:
-    the same nodes, names, parameter files and priorities as ``reathm-launch``."""
+    """The processes of one computer role (all for ``role=None``), as a launch file starts
+    them: the same nodes, names, parameter files and priorities as ``reathm-launch``."""
     entries = []
-    for spec in layout.nodes_for(role):
-        environment = ({REALTIME_PRIORITY_VARIABLE: str(spec.realtime_priority)}
-                       if spec.realtime_priority else {})
+    for process in layout.processes_for(role):
+        environment = ({REALTIME_PRIORITY_VARIABLE: str(process.realtime_priority)}
+                       if process.realtime_priority else {})
+        if process.composed:
+            package, executable, arguments = process.command(layout.parameter_files)
+            entries.append(LaunchEntry(package, executable, process.name, (), {}, environment,
+                                       layout.namespace, True, tuple(arguments)))
+            continue
+        spec = process.nodes[0]
         entries.append(LaunchEntry(spec.package, spec.executable, spec.name,
                                    tuple(str(path) for path in layout.parameter_files),
                                    dict(spec.extra_parameters), environment,

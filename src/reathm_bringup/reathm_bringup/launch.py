@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from reathm_bringup.graph import GraphLayout, NodeSpec, load_graph, node_environment
+from reathm_bringup.graph import GraphLayout, ProcessSpec, load_graph, node_environment
 from reathm_common.params import ParameterError
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 
@@ -85,9 +85,11 @@ class GraphProcesses:
         self.running.append(_Running(name, process, log))
         return process
 
-    def start_node(self, spec: NodeSpec, parameter_files: Sequence[Path]) -> subprocess.Popen:
-        command = [resolve_executable(spec.package, spec.executable)]
-        return self.start(spec.name, command + spec.ros_arguments(parameter_files),
+    def start_process(self, spec: ProcessSpec, parameter_files: Sequence[Path]
+                      ) -> subprocess.Popen:
+        """Start one process of the graph: a node, or a container of several."""
+        package, executable, arguments = spec.command(parameter_files)
+        return self.start(spec.name, [resolve_executable(package, executable)] + arguments,
                           spec.realtime_priority)
 
     def process(self, name: str) -> subprocess.Popen:
@@ -144,11 +146,13 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
                 command += ["--params-file", str(path)]
             processes.start("reathm_recorder", command, layout.recorder_priority)
             recorder_first = 1
-        for spec in nodes:
-            processes.start_node(spec, layout.parameter_files)
-        print(f"reathm-launch: started {len(nodes)} node(s) of graph '{layout.name}'"
-              f"{'' if role is None else f' role {role}'}", flush=True)
-        watched = layout.until_exit if layout.until_exit in {n.name for n in nodes} else None
+        started = layout.processes_for(role)
+        for spec in started:
+            processes.start_process(spec, layout.parameter_files)
+        print(f"reathm-launch: started {len(nodes)} node(s) in {len(started)} process(es) of "
+              f"graph '{layout.name}'{'' if role is None else f' role {role}'}", flush=True)
+        watched = (layout.process_of(layout.until_exit)
+                   if layout.until_exit in {n.name for n in nodes} else None)
         deadline = None if duration is None else time.monotonic() + duration
         while True:
             failed = processes.failed()
@@ -157,7 +161,7 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
                     print(f"reathm-launch: node {name} exited with code {code}", file=sys.stderr)
                 return 1
             if watched is not None and processes.process(watched).poll() == 0:
-                print(f"reathm-launch: {watched} finished the run", flush=True)
+                print(f"reathm-launch: {layout.until_exit} finished the run", flush=True)
                 return 0
             if deadline is not None and time.monotonic() > deadline:
                 return 0

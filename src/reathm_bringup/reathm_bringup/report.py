@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,7 @@ from reathm_bringup.tracking import (
     analyse_tracking, tracking_headline, tracking_plot, tracking_winches,
 )
 from reathm_common.output import OutputPathError, StagedOutputs, check_output_directory
-from reathm_common.params import ParameterError, get_float_array
+from reathm_common.params import ParameterError, get_float, get_float_array
 from reathm_common.rig import rig_from_params
 
 __all__ = ["LATENCY_STAGES", "BagReadError", "summarise_run", "write_report", "main"]
@@ -107,6 +107,23 @@ def _measured_forces(record: RunRecord, states: list[str], f_min: float) -> dict
     return {"min": float(measured.min()), "max": float(measured.max()), "bring_up": bring_up}
 
 
+def measured_loop_delays(latency: Mapping[str, Any], params: Mapping[str, Any]
+                         ) -> dict[str, float] | None:
+    """The in-process loop's two transport delays (reathm_sim.hybrid_loop) as a DDS run
+    measured them on its stamps, medians in s: ``pipeline_delay`` = age of f_c on reception
+    minus the simulator's mocap delay (pose delivery -> f_c at the winch controllers, the
+    recorder standing for the controllers), ``command_delay`` = age of theta_c at the drive
+    minus age of f_c (f_c received -> theta_c at the drive). None without a simulated mocap
+    delay or without the stages."""
+    target = latency.get("cable_target", {})
+    drive = latency.get("shaft_angle_command_at_drive", {})
+    if "sim.mocap.delay" not in params or not target.get("count") or not drive.get("count"):
+        return None
+    mocap_delay = get_float(params, "sim.mocap.delay")
+    return {"pipeline_delay": max(0.0, target["median_ms"] * 1e-3 - mocap_delay),
+            "command_delay": max(0.0, (drive["median_ms"] - target["median_ms"]) * 1e-3)}
+
+
 def summarise_run(record: RunRecord) -> dict[str, Any]:
     """Every figure of the report, as a JSON-ready dict."""
     params = record.parameters
@@ -130,8 +147,10 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
         ideal = _decay(record.series("/reathm/sim/ideal_pose"), released, stiffness)
         decay: dict[str, Any] = {"stiffness": stiffness, "hybrid": hybrid, "ideal": ideal}
         if "error" not in hybrid and "error" not in ideal:
-            decay["period_relative_difference"] = relative_difference(hybrid["period"], ideal["period"])
-            decay["damping_relative_difference"] = relative_difference(hybrid["damping"], ideal["damping"])
+            decay["period_relative_difference"] = relative_difference(hybrid["period"],
+                                                                      ideal["period"])
+            decay["damping_relative_difference"] = relative_difference(hybrid["damping"],
+                                                                       ideal["damping"])
         summary["decay"] = decay
 
     # Latency from the stamps: the age of each stage when recorded; theta_c is the end.
@@ -150,6 +169,9 @@ def summarise_run(record: RunRecord) -> dict[str, Any]:
             "p99_ms": float(at_drive[-1]["command_age_at_drive_p99_ms"]),
             "count": int(at_drive[-1]["command_age_samples"])}
     summary["latency"] = latency
+    measured = measured_loop_delays(latency, params)
+    if record.transport != "in-process" and measured is not None:
+        summary["measured_loop_delays"] = measured
 
     # Forces against the rig's bounds.
     forces: dict[str, Any] = {}
@@ -213,7 +235,8 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path,
             if "extremum_times" in result:
                 axis.plot(result["extremum_times"], result["extremum_values"], marker, ms=4,
                           label=f"{key} extrema, T = {result['period']:.3f} s")
-        axis.set(xlabel="time since release [s]", ylabel="surge x [m]", title="Surge decay (C-2 eqs. 7-8)")
+        axis.set(xlabel="time since release [s]", ylabel="surge x [m]",
+                 title="Surge decay (C-2 eqs. 7-8)")
         axis.grid(True)
         axis.legend()
         figure.tight_layout()
@@ -226,7 +249,8 @@ def _plots(record: RunRecord, summary: dict[str, Any], out: Path,
         names = summary["rig"]["cables"]
         # f_c may name only some cables (a force profile on the 1-DOF rig's actuator 1).
         for index, name in enumerate(target.values["cable_names"][0]):
-            axis.plot(target.stamp - released, target.values["forces"][:, index], label=f"f_c {name}")
+            axis.plot(target.stamp - released, target.values["forces"][:, index],
+                      label=f"f_c {name}")
         if "/reathm/sim/cable_forces" in record.topics:
             simulated = record.series("/reathm/sim/cable_forces")
             for index, name in enumerate(names):
@@ -296,7 +320,13 @@ def headline(summary: dict[str, Any]) -> list[str]:
                      + ", ".join(f"{key} {value * 1e3:.2f} ms" for key, value in delays.items())
                      + ")")
     else:
-        lines.append("transport: dds (the node graph, one process per node)")
+        line = "transport: dds (the node graph)"
+        measured = summary.get("measured_loop_delays")
+        if measured:
+            line += ("; loop delays measured on the stamps (medians, the in_process keys that "
+                     "reproduce them): " + ", ".join(f"{key} {value * 1e3:.2f} ms"
+                                                    for key, value in measured.items()))
+        lines.append(line)
     decay = summary.get("decay", {})
     if "period_relative_difference" in decay:
         difference = decay["period_relative_difference"]
@@ -318,7 +348,8 @@ def headline(summary: dict[str, Any]) -> list[str]:
                      f"p99 {end['p99_ms']:.2f} ms ({end['count']} commands)")
     drive = summary.get("latency", {}).get("shaft_angle_command_at_drive")
     if drive:
-        lines.append(f"latency pose -> theta_c (at the drive): median {drive['median_ms']:.2f} ms, "
+        lines.append(f"latency pose -> theta_c (at the drive): "
+                     f"median {drive['median_ms']:.2f} ms, "
                      f"p99 {drive['p99_ms']:.2f} ms")
     rig = summary["rig"]
     for kind, entry in summary.get("forces", {}).items():
@@ -339,10 +370,12 @@ def headline(summary: dict[str, Any]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="reathm-report", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="a bag written by reathm-record")
-    parser.add_argument("--out", type=Path, required=True, help="folder for summary.json and plots")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="folder for summary.json and plots")
     args = parser.parse_args(argv)
     if not (args.bag / "metadata.yaml").is_file():
-        print(f"reathm-report: {args.bag} is not a rosbag2 folder (no metadata.yaml)", file=sys.stderr)
+        print(f"reathm-report: {args.bag} is not a rosbag2 folder (no metadata.yaml)",
+              file=sys.stderr)
         return 2
     try:
         summary = write_report(args.bag, args.out)

@@ -9,7 +9,7 @@ import array
 import gc
 import os
 import sys
-from collections.abc import Callable, Collection, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,7 @@ __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
     "node_parameters", "recorded_parameters", "check_node_parameters",
     "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp",
-    "now_seconds", "Diagnostics", "run_node", "become_realtime", "REALTIME_PRIORITY_VARIABLE",
+    "now_seconds", "Diagnostics", "run_node", "run_nodes", "become_realtime", "REALTIME_PRIORITY_VARIABLE",
     "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
@@ -201,41 +201,58 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
 
     A configuration error ends the process at start-up with exit code 2 and one line naming
     the offending key."""
+    return run_nodes([make_node], args, realtime_threads)
+
+
+def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = None,
+              realtime_threads: str = "", names: Sequence[str] | None = None) -> int:
+    """:func:`run_node` for several nodes composed in one process: one rclpy context, one
+    executor, no process boundary between them (their messages still go through DDS, rclpy
+    has no intra-process transport). Built in order; the process ends when any node sets
+    ``finished`` (the run is over) or on shutdown, with the largest ``exit_code`` of its
+    nodes. ``names`` (one per maker) name the node a configuration error came from."""
     try:
         rclpy.init(args=args if args is not None else sys.argv)
     except RCLError as error:  # rcl could not parse a --params-file or a -p argument
-        print(f"configuration error: {str(error).split(', at /')[0]}", file=sys.stderr, flush=True)
+        print(f"configuration error: {str(error).split(', at /')[0]}", file=sys.stderr,
+              flush=True)
         return 2
-    node = None
+    nodes: list[Node] = []
     executor = EventsExecutor()
+    building = None
     try:
-        node = make_node()
-        executor.add_node(node)
-        # What start-up allocated lives as long as the node: keep it out of the collector's
+        for index, make_node in enumerate(makers):
+            building = names[index] if names is not None else None
+            nodes.append(make_node())
+            executor.add_node(nodes[-1])
+        building = None
+        # What start-up allocated lives as long as the nodes: keep it out of the collector's
         # sweeps, so that a garbage collection in the loop stays short.
         gc.collect()
         gc.freeze()
         priority = int(os.environ.get(REALTIME_PRIORITY_VARIABLE, "0") or 0)
         if priority > 0:
             become_realtime(priority, realtime_threads)
-        while rclpy.ok() and not getattr(node, "finished", False):
+        while rclpy.ok() and not any(getattr(node, "finished", False) for node in nodes):
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as error:
-        print(f"configuration error: {error}", file=sys.stderr, flush=True)
+        where = f" in node {building}" if building else ""
+        print(f"configuration error{where}: {error}", file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        print(f"{getattr(node, 'get_name', lambda: 'node')()}: shutting down", file=sys.stderr, flush=True)
+        names_down = ", ".join(node.get_name() for node in nodes) or "node"
+        print(f"{names_down}: shutting down", file=sys.stderr, flush=True)
     except RCLError:
-        if rclpy.ok(context=node.context if node is not None else None):
+        if rclpy.ok(context=nodes[0].context if nodes else None):
             raise
         # A callback was still running when SIGTERM/SIGINT shut the context down.
     finally:
         executor.shutdown()
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return int(getattr(node, "exit_code", 0))
+    return max((int(getattr(node, "exit_code", 0)) for node in nodes), default=0)
 
 
 # --- wire formats: pose and wrench vectors <-> geometry_msgs -----------------------------------

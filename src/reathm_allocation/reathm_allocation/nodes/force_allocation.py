@@ -30,8 +30,9 @@ def _stamp_key(stamp) -> int:
 
 
 class ForceAllocationNode(Node):
-    def __init__(self) -> None:
-        super().__init__("force_allocation", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("force_allocation", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         self._allocation = StampedAllocator(allocator_from_params(params, self._rig), self._rig)

@@ -18,8 +18,9 @@ from reathm_numerical.config import load_reference_from_params
 
 
 class LoadReferenceNode(Node):
-    def __init__(self) -> None:
-        super().__init__("load_reference", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("load_reference", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._predictor = load_reference_from_params(params)
         check_node_parameters(self, params, owned=("load_reference",))

@@ -21,9 +21,10 @@ from reathm_numerical.config import substructure_stepper_from_params
 
 
 class NumericalSubstructureNode(Node):
-    def __init__(self) -> None:
+    def __init__(self, **node_options) -> None:
         super().__init__("numerical_substructure",
-                         automatically_declare_parameters_from_overrides=True)
+                         automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._substructure = substructure_stepper_from_params(params)
         check_node_parameters(self, params, owned=("numerical",))

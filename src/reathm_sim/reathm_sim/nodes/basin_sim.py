@@ -32,8 +32,9 @@ from reathm_sim.nodes.sequence import follow_sequence
 
 
 class BasinSimNode(Node):
-    def __init__(self) -> None:
-        super().__init__("basin_sim", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("basin_sim", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         config = basin_config_from_params(params)

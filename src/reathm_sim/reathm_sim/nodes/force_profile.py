@@ -52,8 +52,9 @@ class _ControllerLink:
 
 
 class ForceProfileNode(Node):
-    def __init__(self) -> None:
-        super().__init__("force_profile", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("force_profile", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         scenario = scenario_from_params(params)

@@ -36,8 +36,9 @@ from reathm_sim.scenarios import scenario_from_params
 
 
 class OneDofSimNode(Node):
-    def __init__(self) -> None:
-        super().__init__("one_dof_sim", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("one_dof_sim", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._rig = rig_from_params(params)
         rig_parameters = one_dof_rig_parameters_from_params(params)

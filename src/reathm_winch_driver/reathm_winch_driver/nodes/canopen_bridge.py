@@ -52,8 +52,9 @@ _STATUS_PERIOD = 1.0    # s, bus and drive status values
 
 
 class CanopenBridgeNode(Node):
-    def __init__(self) -> None:
-        super().__init__("canopen_bridge", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("canopen_bridge", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         config = bridge_config_from_params(params)
         init_on_start = get_bool(params, "can.init_on_start", True)

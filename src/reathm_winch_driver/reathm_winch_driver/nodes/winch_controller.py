@@ -43,8 +43,9 @@ _MEASURED = re.compile(r"\s*\([^)]*\)")  # parenthesised figures in a reason
 
 
 class WinchControllerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("winch_controller", automatically_declare_parameters_from_overrides=True)
+    def __init__(self, **node_options) -> None:
+        super().__init__("winch_controller", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
         params = recorded_parameters(self)
         self._winch = get_str(params, "winch_name")
         config = controller_config_from_params(params, self._winch)

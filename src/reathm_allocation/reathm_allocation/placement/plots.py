@@ -57,6 +57,21 @@ def _walls(axis, problem: PlacementProblem) -> None:
         axis.plot(line[:, 0], line[:, 1], color="tab:orange", lw=1, ls=":")
 
 
+def _plan_axes(axis) -> None:
+    """The basin seen from above: x and y in metres."""
+    axis.set_xlabel("x (m)")
+    axis.set_ylabel("y (m)")
+
+
+def _save(figure, path: Path, title: str, dpi: int = 110) -> Path:
+    """Title, lay out, write and close ``figure``; returns ``path``."""
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=dpi)
+    plt.close(figure)
+    return path
+
+
 def plot_feasibility_maps(path: Path, problem: PlacementProblem,
                           maps: Sequence[tuple[str, np.ndarray, FeasibilityMap]]) -> Path:
     """J-2 Fig. 11 for each (title, exit points, map)."""
@@ -75,15 +90,10 @@ def plot_feasibility_maps(path: Path, problem: PlacementProblem,
         _workspace_outline(axis, problem, colour="w")
         axis.set_aspect("equal")
         axis.set_title(title, fontsize=9)
-        axis.set_xlabel("x (m)")
-        axis.set_ylabel("y (m)")
+        _plan_axes(axis)
     for axis in axes.ravel()[count:]:
         axis.axis("off")
-    figure.suptitle("Wrench-feasible workspace N (J-2 Fig. 11)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(figure, path, "Wrench-feasible workspace N (J-2 Fig. 11)")
 
 
 def plot_cost_maps(path: Path, problem: PlacementProblem,
@@ -103,13 +113,9 @@ def plot_cost_maps(path: Path, problem: PlacementProblem,
             axis.set_ylim(-1.3 * max(half[1], 1.0), 1.3 * max(half[1], 1.0))
             axis.set_aspect("equal")
             axis.set_title(f"{title}\n{TERM_LABELS[column]}", fontsize=8)
-    figure.suptitle(f"Cost terms of eq. (8) over N_req,xy at yaw = 0, "
-                    f"weights '{problem.prioritisations[0].name}' "
-                    "(J-2 Fig. 12)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-    return path
+    return _save(figure, path, f"Cost terms of eq. (8) over N_req,xy at yaw = 0, "
+                               f"weights '{problem.prioritisations[0].name}' (J-2 Fig. 12)",
+                 dpi=100)
 
 
 def plot_cost_curve(path: Path, problem: PlacementProblem, result: SearchResult) -> Path:
@@ -143,11 +149,7 @@ def plot_cost_curve(path: Path, problem: PlacementProblem, result: SearchResult)
         axis.set_title(prioritisation.weights.name, fontsize=9)
         axis.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("l_pa (m along the walls; grey: inadmissible, red: crossed beyond)")
-    figure.suptitle("Global performance measure over the placement (J-2 Fig. 13)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return _save(figure, path, "Global performance measure over the placement (J-2 Fig. 13)")
 
 
 def plot_geometry(path: Path, problem: PlacementProblem, result: SearchResult) -> Path:
@@ -167,10 +169,5 @@ def plot_geometry(path: Path, problem: PlacementProblem, result: SearchResult) -
         axis.set_aspect("equal")
         axis.set_title(prioritisation.weights.name, fontsize=9)
         axis.legend(fontsize=7, loc="lower right")
-        axis.set_xlabel("x (m)")
-        axis.set_ylabel("y (m)")
-    figure.suptitle("Optimal actuator placement (J-2 Fig. 14)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+        _plan_axes(axis)
+    return _save(figure, path, "Optimal actuator placement (J-2 Fig. 14)")

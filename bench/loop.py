@@ -60,7 +60,8 @@ if role == "echo":
 else:
     publisher = node.create_publisher(Float64, "bench_ping", 10)
     trips = []
-    node.create_subscription(Float64, "bench_pong", lambda m: trips.append(time.perf_counter() - m.data), 10)
+    node.create_subscription(Float64, "bench_pong",
+                             lambda m: trips.append(time.perf_counter() - m.data), 10)
     node.create_timer(0.005, lambda: publisher.publish(Float64(data=time.perf_counter())))
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -91,7 +92,8 @@ def cpu_seconds(pid: int) -> float:
 
 def run_graph(duration: float, workdir: Path, composed: bool = True) -> dict:
     short = workdir / "bench.yaml"
-    short.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
+    short.write_text(yaml.safe_dump(
+        {"/**": {"ros__parameters": {"experiment": {"duration": duration}}}}))
     layout = load_graph(ROOT / "config/graphs/barge_surge_decay.yaml", [short])
     if not composed:
         layout = layout.without_composition()
@@ -104,7 +106,8 @@ def run_graph(duration: float, workdir: Path, composed: bool = True) -> dict:
     for spec in layout.processes_for(None):
         processes.start_process(spec, layout.parameter_files)
     simulator = processes.process(layout.process_of("basin_sim"))
-    cpu: dict[str, list[tuple[float, float]]] = {entry.spec_name: [] for entry in processes.running}
+    cpu: dict[str, list[tuple[float, float]]] = {entry.spec_name: []
+                                                 for entry in processes.running}
     try:
         while simulator.poll() is None:
             now = time.monotonic()
@@ -123,7 +126,8 @@ def run_graph(duration: float, workdir: Path, composed: bool = True) -> dict:
     for name, samples in cpu.items():
         samples = [s for s in samples if s[0] >= samples[-1][0] - duration] if samples else []
         if len(samples) >= 2:
-            shares[name] = 100.0 * (samples[-1][1] - samples[0][1]) / (samples[-1][0] - samples[0][0])
+            shares[name] = (100.0 * (samples[-1][1] - samples[0][1])
+                            / (samples[-1][0] - samples[0][0]))
     summary = summarise_run(read_run(workdir / "bag"))
     return {"summary": summary, "cpu_percent_of_one_core": shares}
 
@@ -166,7 +170,8 @@ def main() -> int:
         print(f"pose -> theta_c at the drive, one process per node: median "
               f"{separate_drive['median_ms']:.2f} ms, p99 {separate_drive['p99_ms']:.2f} ms "
               f"(composed: {drive['median_ms']:.2f}, {drive['p99_ms']:.2f} ms)")
-    print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, p99 {drive['p99_ms']:.2f} ms "
+    print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, "
+          f"p99 {drive['p99_ms']:.2f} ms "
           f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms")
     result = {
         "benchmark": "loop", "duration_s": args.duration, "cpus": os.cpu_count(),

@@ -132,7 +132,8 @@ def write_parameter_file(path: Path, parameters: dict, section: str = "/**") -> 
 
     def represent_text(dumper, text):
         quoted = text.lower() in {"y", "n", "yes", "no", "on", "off", "true", "false"}
-        return dumper.represent_scalar("tag:yaml.org,2002:str", text, style='"' if quoted else None)
+        return dumper.represent_scalar("tag:yaml.org,2002:str", text,
+                                       style='"' if quoted else None)
 
     Dumper.add_representer(str, represent_text)
     path.write_text(yaml.dump({section: {"ros__parameters": parameters}}, Dumper=Dumper,

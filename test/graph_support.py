@@ -88,7 +88,8 @@ def run_graph(graph: Path, extra_parameter_files: list[Path], workdir: Path, dom
     for path in extra_parameter_files:
         command += ["--params-file", str(path)]
     completed = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
-    logs = "\n".join(f"--- {p.name}\n{log_tail(p)}" for p in sorted((workdir / "logs").glob("*.log")))
+    logs = "\n".join(f"--- {p.name}\n{log_tail(p)}"
+                     for p in sorted((workdir / "logs").glob("*.log")))
     assert completed.returncode == 0, completed.stdout + completed.stderr + logs
     return workdir / "bag"
 

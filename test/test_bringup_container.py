@@ -12,7 +12,8 @@ def test_each_node_keeps_its_own_ros_arguments():
     argv = ["--node", "reathm_winch_driver/winch_controller", "--ros-args", "-r",
             "__node:=winch_controller_winch_1", "-p", "winch_name:=winch_1",
             "--node", "reathm_numerical/load_reference",
-            "--node", "reathm_allocation/force_allocation", "--ros-args", "--params-file", "x.yaml"]
+            "--node", "reathm_allocation/force_allocation",
+            "--ros-args", "--params-file", "x.yaml"]
     nodes = parse_arguments(argv)
     assert nodes == [
         ComposedNode("reathm_winch_driver", "winch_controller",

@@ -23,11 +23,13 @@ def test_role_starts_only_its_nodes_and_they_run(repo, tmp_path):
     command = [resolve_executable("reathm_bringup", "reathm-launch"),
                str(repo / "config/graphs/barge_surge_decay.yaml"), "--role", "numerical",
                "--domain-id", str(DOMAIN_ID), "--log-dir", str(tmp_path)]
-    launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    launcher = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
     probe = DdsProbe(DOMAIN_ID)
     try:
         seen = []
-        probe.node.create_subscription(WrenchStamped, "/reathm/load/numerical", seen.append, LOOP_QOS)
+        probe.node.create_subscription(WrenchStamped, "/reathm/load/numerical", seen.append,
+                                       LOOP_QOS)
         poses = probe.node.create_publisher(PoseStamped, "/reathm/platform/pose", LOOP_QOS)
         stamps = iter(5.0 + 0.005 * index for index in range(10 ** 6))   # a new sample each
         probe.spin_until(lambda: bool(seen), 30, "w_I from the launched numerical node",

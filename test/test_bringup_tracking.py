@@ -131,11 +131,13 @@ def bridge_diagnostics() -> list[DiagnosticRecord]:
     drive = "canopen_bridge: winch winch_1 drive"
     return [
         DiagnosticRecord(EPOCH, bus, 0, "1 drives OPERATION ENABLED", {
-            "sync_cycles": "100", "sync_overruns": "0", "sync_period_ms": "5.000", "bus_error": ""}),
+            "sync_cycles": "100", "sync_overruns": "0", "sync_period_ms": "5.000",
+            "bus_error": ""}),
         DiagnosticRecord(EPOCH + 1, drive, 2, "EMCY 0x2310 (current) from winch_1 drive (node 1)",
                          {"cia402_state": "FAULT", "nmt_state": "OPERATIONAL"}),
         DiagnosticRecord(EPOCH + 60, bus, 0, "recovered", {
-            "sync_cycles": "12000", "sync_overruns": "3", "sync_period_ms": "5.000", "bus_error": ""}),
+            "sync_cycles": "12000", "sync_overruns": "3", "sync_period_ms": "5.000",
+            "bus_error": ""}),
         DiagnosticRecord(EPOCH + 60, drive, 0, "OPERATION ENABLED, following commands", {
             "cia402_state": "OPERATION ENABLED", "nmt_state": "OPERATIONAL",
             "state_age_median_ms": "4.6", "state_age_p99_ms": "4.9", "states_published": "11990"}),

@@ -45,7 +45,8 @@ def test_plain_y_is_a_boolean_like_rcl_reads_it(tmp_path):
 
 
 def test_mixed_int_float_array_is_rejected_as_rcl_does(tmp_path):
-    path = _file(tmp_path, "/**:\n  ros__parameters:\n    rig:\n      exit_point: [4.07, 3.05, 0]\n")
+    path = _file(tmp_path,
+                 "/**:\n  ros__parameters:\n    rig:\n      exit_point: [4.07, 3.05, 0]\n")
     with pytest.raises(ParameterError, match="rig.exit_point"):
         load_parameter_file(path)
 

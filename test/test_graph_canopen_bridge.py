@@ -1,8 +1,8 @@
 """The canopen_bridge node over DDS (loopback, own domain) with its drives emulated in-process on
-python-can's virtual bus (reathm_sim's emulated_canopen_bridge): bring-up, WinchState at the SYNC rate, commands
-reaching the drives, stale commands -> safe pretension on /diagnostics, ~/halt -> QUICK STOP
-ACTIVE, ~/recover -> OPERATION ENABLED, ~/init errors naming drive and step, bad parameters.
-(Drive faults, lost heartbeats and bus errors are covered against the core in
+python-can's virtual bus (reathm_sim's emulated_canopen_bridge): bring-up, WinchState at the SYNC
+rate, commands reaching the drives, stale commands -> safe pretension on /diagnostics, ~/halt ->
+QUICK STOP ACTIVE, ~/recover -> OPERATION ENABLED, ~/init errors naming drive and step, bad
+parameters. (Drive faults, lost heartbeats and bus errors are covered against the core in
 test_canopen_bridge.py.) Every wait is on messages, with a timeout."""
 from __future__ import annotations
 
@@ -67,9 +67,11 @@ class BridgeProbe(DdsProbe):
                                           lambda m, n=name: self.states[n].append(m), LOOP_QOS)
         self.node.create_subscription(
             DiagnosticArray, "/diagnostics",
-            lambda m: self.diagnostics.extend(s for s in m.status if s.name.startswith("canopen_bridge")),
+            lambda m: self.diagnostics.extend(s for s in m.status
+                                              if s.name.startswith("canopen_bridge")),
             100)
-        self.commands = {name: self.node.create_publisher(WinchCommand, f"/reathm/winch/{name}/command",
+        self.commands = {name: self.node.create_publisher(WinchCommand,
+                                                          f"/reathm/winch/{name}/command",
                                                           LOOP_QOS) for name in NAMES}
 
     def latest(self, name: str) -> WinchState | None:
@@ -140,7 +142,8 @@ def test_bridge_node_streams_states_follows_commands_halts_and_recovers(tmp_path
 
         # Commands stop: stale after can.command_timeout -> safe pretension, on /diagnostics.
         probe.spin_until(lambda: all(abs(probe.latest(n).force - SAFE_PRETENSION) < 0.01
-                                     for n in NAMES), 5.0, "safe pretension after the commands stop")
+                                     for n in NAMES), 5.0,
+                         "safe pretension after the commands stop")
         probe.spin_until(lambda: probe.said("stale command", "safe pretension"), 5.0,
                          "the stale-command diagnostic")
 

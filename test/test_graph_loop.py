@@ -44,7 +44,8 @@ def test_loop_closes_and_the_barge_returns_toward_equilibrium(short_run):
     # A quarter of the ~6.5 s surge period after release the barge passes the equilibrium.
     assert x.min() < 0.0
     # Fidelity to the twin is a claim about a loop that kept its timing: on an overloaded
-    # machine the run is reported as XFAIL with the figures that show it (docs/ARCHITECTURE.md, "Timing").
+    # machine the run is reported as XFAIL with the figures that show it
+    # (docs/ARCHITECTURE.md, "Timing").
     missed = missed_timing(summary)
     if missed:
         pytest.xfail(f"the graph missed its timing on this machine: {missed}")
@@ -63,7 +64,8 @@ def test_every_topic_flows_at_its_rate(short_run):
                    "/reathm/cables/target", "/reathm/allocation/status", "/reathm/sim/ideal_pose",
                    "/reathm/sim/cable_forces"]
     for name in ("winch_1", "winch_2", "winch_3", "winch_4"):
-        loop_topics += [f"/reathm/winch/{name}/{kind}" for kind in ("state", "command", "controller")]
+        loop_topics += [f"/reathm/winch/{name}/{kind}"
+                        for kind in ("state", "command", "controller")]
     slow = {}
     for topic in loop_topics:
         series = record.series(topic)
@@ -72,7 +74,8 @@ def test_every_topic_flows_at_its_rate(short_run):
         if rate <= 0.8 * 200.0:
             slow[topic] = round(rate)
     # A machine that stalled the whole graph (the simulator's samples are then lost in
-    # bursts on the way) says so in its own timing figures: XFAIL with both (docs/ARCHITECTURE.md, "Timing").
+    # bursts on the way) says so in its own timing figures: XFAIL with both
+    # (docs/ARCHITECTURE.md, "Timing").
     missed = missed_timing(summary)
     if slow and missed:
         pytest.xfail(f"topics below 160 Hz {slow} on a machine that missed its timing: {missed}")
@@ -104,7 +107,8 @@ def test_forces_stay_within_the_rig_bounds(short_run):
 
 def test_bag_is_rosbag2_mcap_with_its_parameters(short_run):
     tmp, record = short_run
-    metadata = yaml.safe_load((tmp / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    metadata = yaml.safe_load(
+        (tmp / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert metadata["version"] == 9 and metadata["storage_identifier"] == "mcap"
     counts = {entry["topic_metadata"]["name"]: entry["message_count"]
               for entry in metadata["topics_with_message_count"]}

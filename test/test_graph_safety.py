@@ -115,7 +115,8 @@ def test_winch_controller_holds_safe_pretension_on_bad_or_stale_input(tmp_path, 
         node = graph.node
         commands: list[WinchCommand] = []
         diagnostics: list[str] = []
-        node.create_subscription(WinchCommand, "/reathm/winch/winch_1/command", commands.append, LOOP_QOS)
+        node.create_subscription(WinchCommand, "/reathm/winch/winch_1/command", commands.append,
+                                 LOOP_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
             f"{s.name}|{s.level[0] if isinstance(s.level, bytes) else s.level}|{s.message}"
             for s in m.status), 10)
@@ -192,7 +193,8 @@ def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files, d
         errors: list[str] = []
         node.create_subscription(WrenchStamped, "/reathm/load/numerical", loads.append, LOOP_QOS)
         node.create_subscription(CableForces, "/reathm/cables/target", forces.append, LOOP_QOS)
-        node.create_subscription(AllocationStatus, "/reathm/allocation/status", statuses.append, LOOP_QOS)
+        node.create_subscription(AllocationStatus, "/reathm/allocation/status", statuses.append,
+                                 LOOP_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: errors.extend(
             f"{s.name}: {s.message}" for s in m.status
             if (s.level[0] if isinstance(s.level, bytes) else s.level) == 2), 10)
@@ -226,7 +228,8 @@ def test_non_finite_pose_and_wrench_are_rejected_and_reported(tmp_path, files, d
                          during=publish_pose_and_reference)
         before, statuses_before = len(forces), len(statuses)
         graph.spin_until(lambda: any(s.fallback for s in statuses[statuses_before:]), 10,
-                         "a fallback status for a NaN w_ref", during=lambda: publish_reference(math.inf))
+                         "a fallback status for a NaN w_ref",
+                         during=lambda: publish_reference(math.inf))
         graph.spin_until(lambda: any("force_allocation" in e for e in errors), 10,
                          "a diagnostic for a NaN w_ref")
         assert all(all(1.0 <= f <= 50.0 for f in message.forces) for message in forces[before:])

@@ -29,7 +29,8 @@ pytestmark = pytest.mark.ros
 # in-process loop still decays with ~10-15 % less damping than the DDS graph on the 2-core VMs
 # of 2026-12-18 (1.78 against 1.97 N s/m; 1.72 against over 1.89): the delays jitter (state age
 # median 2.4 ms, p90 4.3 ms, against f_c arriving 3.7 ms after the newest state's stamp), so
-# some cycles use a state 5 ms older, which a constant delay does not model (docs/ARCHITECTURE.md, "The same cores in one process").
+# some cycles use a state 5 ms older, which a constant delay does not model
+# (docs/ARCHITECTURE.md, "The same cores in one process").
 JITTER_NOT_MODELLED = ("the in-process loop models the graph's delays as constants; their "
                        "jitter adds ~10-15 % of damping over DDS (docs/ARCHITECTURE.md)")
 

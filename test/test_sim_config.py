@@ -21,7 +21,8 @@ def test_experiment_file_builds_the_simulator():
     params = load_parameter_file(EXPERIMENT)
     config = basin_config_from_params(params)
     assert config.platform.mass == 15.35
-    assert config.platform.yaw_inertia == pytest.approx(15.35 * (2.0 ** 2 + 0.45 ** 2) / 12, abs=0.01)
+    assert config.platform.yaw_inertia == pytest.approx(15.35 * (2.0 ** 2 + 0.45 ** 2) / 12,
+                                                        abs=0.01)
     assert config.initial_pose == (0.2, 0.0, 0.0)
     assert config.step == 0.001 and config.winch.servo_delay == 0.015
     assert (config.mocap.rate, config.mocap.delay) == (200.0, 0.01)

@@ -71,7 +71,8 @@ def test_player_gives_f_c_and_each_change_once_in_order():
 
 
 def test_player_refuses_a_profile_outside_the_cable_bounds_and_unknown_cables():
-    params = scenario_params("demo_can_harmonic_force.yaml", **{"cosim.target_force.amplitude": 8.5})
+    params = scenario_params("demo_can_harmonic_force.yaml",
+                             **{"cosim.target_force.amplitude": 8.5})
     scenario = scenario_from_params(params)
     plan = run_plan_from_params(params, scenario)
     rig = rig_from_params(params)

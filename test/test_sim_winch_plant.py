@@ -120,9 +120,10 @@ def test_spring_stiffness_and_offset_drift_linearly():
 
 
 def test_errors_map_the_nominal_rig_values_to_the_true_plant():
-    errors = WinchPlantErrors(servo_delay=0.02, spring_stiffness_scale=1.1, spring_offset_error=0.05,
-                              spring_stiffness_rate=0.01, drum_radius_scale=0.98,
-                              drum_radius_growth_error=1e-4, coulomb_damping=0.003)
+    errors = WinchPlantErrors(servo_delay=0.02, spring_stiffness_scale=1.1,
+                              spring_offset_error=0.05, spring_stiffness_rate=0.01,
+                              drum_radius_scale=0.98, drum_radius_growth_error=1e-4,
+                              coulomb_damping=0.003)
     true = errors.apply(drum_radius=0.06, drum_radius_growth=0.0, spring_stiffness=8.0,
                         spring_offset=0.2)
     assert true.drum_radius == pytest.approx(0.0588)

@@ -35,7 +35,8 @@ setup(
     zip_safe=True,
     maintainer="ReaTHM-CDPR developers",
     maintainer_email="reathm-cdpr@ntnu.no",
-    description="Launcher per computer role, rosbag2 recorder, and the bag analysis and report of a ReaTHM run.",
+    description=("Launcher per computer role, rosbag2 recorder, and the bag analysis and report "
+                 "of a ReaTHM run."),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

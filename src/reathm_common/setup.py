@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer="ReaTHM-CDPR developers",
     maintainer_email="reathm-cdpr@ntnu.no",
-    description="Shared ROS-free helpers of ReaTHM-CDPR: validated parameters, parameter files, the rig description, and the thin rclpy glue every node uses.",
+    description=("Shared ROS-free helpers of ReaTHM-CDPR: validated parameters, parameter "
+                 "files, the rig description, and the thin rclpy glue every node uses."),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer="ReaTHM-CDPR developers",
     maintainer_email="reathm-cdpr@ntnu.no",
-    description="Simulator of everything physical in a ReaTHM test: moored platform, cables, J-3 winch plants, load cells, motion capture, and the ideal unpartitioned twin.",
+    description=("Simulator of everything physical in a ReaTHM test: moored platform, cables, "
+                 "J-3 winch plants, load cells, motion capture, and the ideal unpartitioned "
+                 "twin."),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -30,7 +32,8 @@ setup(
             "basin_sim = reathm_sim.nodes.basin_sim:BasinSimNode",
             "one_dof_sim = reathm_sim.nodes.one_dof_sim:OneDofSimNode",
             "force_profile = reathm_sim.nodes.force_profile:ForceProfileNode",
-            "emulated_canopen_bridge = reathm_sim.nodes.emulated_canopen_bridge:EmulatedCanopenBridgeNode",
+            "emulated_canopen_bridge = "
+            "reathm_sim.nodes.emulated_canopen_bridge:EmulatedCanopenBridgeNode",
         ],
     },
 )

@@ -1,9 +1,9 @@
 """ros2 launch reathm_bringup reathm.launch.py graph:=<layout.yaml> [role:=<role>] [record:=<bag>]
 
 The graph layout of ``config/graphs/`` on a full ROS 2 Jazzy install: the same processes,
-nodes, names, parameter files and real-time priorities as ``reathm-launch``, read by the same ROS-free loader
-(reathm_bringup.graph.launch_entries); this file only maps them onto launch_ros actions.
-``role`` starts the nodes of one computer role (empty: all); ``record`` also starts the
+nodes, names, parameter files and real-time priorities as ``reathm-launch``, read by the same
+ROS-free loader (reathm_bringup.graph.launch_entries); this file only maps them onto launch_ros
+actions. ``role`` starts the nodes of one computer role (empty: all); ``record`` also starts the
 recorder into that new bag folder. DDS discovery stays on this machine unless the environment
 sets ROS_AUTOMATIC_DISCOVERY_RANGE (a multi-computer rig must).
 """

@@ -1,1 +1,2 @@
-"""Launcher per computer role, rosbag2 recorder, and the bag analysis and report of a ReaTHM run."""
+"""Launcher per computer role, rosbag2 recorder, and the bag analysis and report of a ReaTHM
+run."""

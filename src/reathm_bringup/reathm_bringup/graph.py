@@ -40,8 +40,8 @@ from reathm_common.params import (
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE
 from reathm_common.rig import rig_from_params
 
-__all__ = ["NodeSpec", "ProcessSpec", "GraphLayout", "LaunchEntry", "CONTAINER", "load_graph", "launch_entries",
-           "node_environment", "namespace_from_params", "DEFAULT_NAMESPACE",
+__all__ = ["NodeSpec", "ProcessSpec", "GraphLayout", "LaunchEntry", "CONTAINER", "load_graph",
+           "launch_entries", "node_environment", "namespace_from_params", "DEFAULT_NAMESPACE",
            "REALTIME_PRIORITY_VARIABLE"]
 
 #: The namespace of a graph's nodes and topics unless ``graph.namespace`` says otherwise.
@@ -140,7 +140,8 @@ class GraphLayout:
         if role is None:
             return self.nodes
         if role not in self.roles:
-            raise ParameterError("--role", f"unknown role {role!r}; the graph has {list(self.roles)}")
+            raise ParameterError("--role",
+                                 f"unknown role {role!r}; the graph has {list(self.roles)}")
         return tuple(node for node in self.nodes if node.role == role)
 
     def processes_for(self, role: str | None) -> tuple[ProcessSpec, ...]:
@@ -177,7 +178,8 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
     params = KeyRecorder(given)
     name = get_str(params, "graph.name")
     parameter_files = tuple((path.parent / file).resolve()
-                            for file in get_str_array(params, "graph.parameter_files", min_length=1))
+                            for file in get_str_array(params, "graph.parameter_files",
+                                                      min_length=1))
     parameter_files += tuple(Path(file).resolve() for file in extra_parameter_files)
     for file in parameter_files:
         if not file.is_file():

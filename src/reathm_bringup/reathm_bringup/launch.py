@@ -139,7 +139,8 @@ def run_graph(layout: GraphLayout, role: str | None, *, domain_id: int | None,
     previous_handler = signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         if record is not None:
-            command = [resolve_executable("reathm_bringup", "reathm-record"), "--output", str(record),
+            command = [resolve_executable("reathm_bringup", "reathm-record"),
+                       "--output", str(record),
                        "--ros-args", "-r", "__node:=reathm_recorder",
                        "-r", f"__ns:={layout.namespace}"]
             for path in layout.parameter_files:
@@ -184,7 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--all", action="store_true", help="start every node of the graph")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (0-101)")
     parser.add_argument("--record", type=Path, help="record every topic into this new bag folder")
-    parser.add_argument("--log-dir", type=Path, help="write each node's output to <dir>/<node>.log")
+    parser.add_argument("--log-dir", type=Path,
+                        help="write each node's output to <dir>/<node>.log")
     parser.add_argument("--duration", type=float, help="stop after this many seconds")
     parser.add_argument("--params-file", action="append", default=[], type=Path,
                         help="one more parameter file for every node, after the layout's own "

@@ -56,7 +56,8 @@ class RecorderNode(Node):
                             enable_rosout=False)
         self._typestore = reathm_typestore()
         self._writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.set_custom_data(PARAMETERS_KEY, json.dumps(node_parameters(self), sort_keys=True))
+        self._writer.set_custom_data(PARAMETERS_KEY,
+                                     json.dumps(node_parameters(self), sort_keys=True))
         self._writer.set_custom_data(TRANSPORT_KEY, "dds")
         # Every topic of the graph's namespace (the recorder's own, -r __ns:=) and /diagnostics.
         namespace = self.get_namespace()
@@ -119,7 +120,8 @@ class RecorderNode(Node):
                   flush=True)
         self._writer.close()
         # The context may be shut down already (SIGINT): print rather than log to /rosout.
-        print(f"reathm-record: recorded {self.message_count} messages", file=sys.stderr, flush=True)
+        print(f"reathm-record: recorded {self.message_count} messages", file=sys.stderr,
+              flush=True)
         self._reader.destroy_node()
         super().destroy_node()
 

@@ -197,7 +197,8 @@ def _check_ros_parameter_type(key: str, value: Any) -> None:
             raise ParameterError(key, f"arrays of {kind.__name__} are not ROS 2 parameters")
 
 
-def load_parameter_files(paths: Sequence[str | Path], node_name: str | None = None) -> dict[str, Any]:
+def load_parameter_files(paths: Sequence[str | Path],
+                         node_name: str | None = None) -> dict[str, Any]:
     """Load several parameter files; later files override earlier ones, as on the command line."""
     merged: dict[str, Any] = {}
     for path in paths:

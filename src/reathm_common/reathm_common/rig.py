@@ -102,7 +102,8 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
     dof_names = get_str_array(params, "rig.controlled_dofs", min_length=1)
     unknown = [dof for dof in dof_names if dof not in DOF_NAMES]
     if unknown:
-        raise ParameterError("rig.controlled_dofs", f"unknown DOF {unknown}; use {list(DOF_NAMES)}")
+        raise ParameterError("rig.controlled_dofs",
+                             f"unknown DOF {unknown}; use {list(DOF_NAMES)}")
     controlled = tuple(sorted(DOF_NAMES.index(dof) for dof in dof_names))
     if len(cable_names) <= len(controlled):
         raise ParameterError(
@@ -114,7 +115,8 @@ def rig_from_params(params: Mapping[str, Any]) -> Rig:
     if np.any(force_min <= 0.0):
         raise ParameterError("rig.force_min", "must be > 0 (a cable can only pull)")
     if np.any(force_min >= force_max):
-        raise ParameterError("rig.force_max", f"must exceed rig.force_min, got {force_max} vs {force_min}")
+        raise ParameterError("rig.force_max",
+                             f"must exceed rig.force_min, got {force_max} vs {force_min}")
     pretension = get_float(params, "rig.safe_pretension")
     if np.any(pretension <= force_min) or np.any(pretension >= force_max):
         raise ParameterError("rig.safe_pretension",

@@ -33,7 +33,8 @@ __all__ = [
     "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
     "node_parameters", "recorded_parameters", "check_node_parameters",
     "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp",
-    "now_seconds", "Diagnostics", "run_node", "run_nodes", "become_realtime", "REALTIME_PRIORITY_VARIABLE",
+    "now_seconds", "Diagnostics", "run_node", "run_nodes", "become_realtime",
+    "REALTIME_PRIORITY_VARIABLE",
     "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
 ]
@@ -43,7 +44,8 @@ __all__ = [
 #: bench/loop.py: the graph's CPU falls from ~80 % to ~70 % of this machine against RELIABLE
 #: at the same end-to-end latency.
 LOOP_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 #: The e-stop: the last value reaches late joiners (transient local, DESIGN.md).
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -261,7 +263,8 @@ def pose_from_message(message: PoseStamped) -> np.ndarray:
     """eta = (x, y, z, roll, pitch, yaw) of a PoseStamped (NaN passes through for the cores to
     reject)."""
     position, orientation = message.pose.position, message.pose.orientation
-    roll, pitch, yaw = euler_from_quaternion(orientation.x, orientation.y, orientation.z, orientation.w)
+    roll, pitch, yaw = euler_from_quaternion(orientation.x, orientation.y, orientation.z,
+                                             orientation.w)
     return np.array([position.x, position.y, position.z, roll, pitch, yaw])
 
 
@@ -269,7 +272,8 @@ def pose_message(pose: np.ndarray, stamp_seconds: float, frame_id: str = "basin"
     message = PoseStamped()
     message.header.stamp = seconds_to_stamp(stamp_seconds)
     message.header.frame_id = frame_id
-    message.pose.position.x, message.pose.position.y, message.pose.position.z = (float(v) for v in pose[:3])
+    (message.pose.position.x, message.pose.position.y,
+     message.pose.position.z) = (float(v) for v in pose[:3])
     q = quaternion_from_euler(float(pose[3]), float(pose[4]), float(pose[5]))
     (message.pose.orientation.x, message.pose.orientation.y,
      message.pose.orientation.z, message.pose.orientation.w) = q
@@ -286,5 +290,6 @@ def wrench_message(wrench: np.ndarray, header) -> WrenchStamped:
     """A WrenchStamped carrying ``header`` on (the stamp of the pose behind it)."""
     message = WrenchStamped(header=header)
     (message.wrench.force.x, message.wrench.force.y, message.wrench.force.z,
-     message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z) = (float(v) for v in wrench)
+     message.wrench.torque.x, message.wrench.torque.y,
+     message.wrench.torque.z) = (float(v) for v in wrench)
     return message

@@ -7,8 +7,10 @@ import math
 __all__ = ["quaternion_from_euler", "euler_from_quaternion"]
 
 
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of R = R_z(yaw) R_y(pitch) R_x(roll) (thesis eq. 2.1, REP-103 roll-pitch-yaw)."""
+def quaternion_from_euler(roll: float, pitch: float,
+                          yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of R = R_z(yaw) R_y(pitch) R_x(roll) (thesis eq. 2.1, REP-103
+    roll-pitch-yaw)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)

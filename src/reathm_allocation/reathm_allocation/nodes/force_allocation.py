@@ -41,7 +41,8 @@ class ForceAllocationNode(Node):
         self._counts = {"solves": 0, "rejected": 0, "not_converged": 0, "slacked": 0}
         self._diagnostics = Diagnostics(self, "force allocation")
         self._forces_publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
-        self._status_publisher = self.create_publisher(AllocationStatus, "allocation/status", LOOP_QOS)
+        self._status_publisher = self.create_publisher(AllocationStatus, "allocation/status",
+                                                       LOOP_QOS)
         self.create_subscription(PoseStamped, "platform/pose", self._on_pose, LOOP_QOS)
         self.create_subscription(WrenchStamped, "load/reference", self._on_reference, LOOP_QOS)
         self._diagnostics.report(OK, "waiting for pose and w_ref", self._counts)
@@ -86,7 +87,8 @@ class ForceAllocationNode(Node):
         if solution.slack_active:
             self._diagnostics.report(WARN, "w_ref infeasible: slack in use", self._counts)
         elif not solution.converged:
-            self._diagnostics.report(WARN, f"solver did not converge ({solution.status})", self._counts)
+            self._diagnostics.report(WARN, f"solver did not converge ({solution.status})",
+                                     self._counts)
         else:
             self._diagnostics.report(OK, "allocating", self._counts)
 
@@ -95,7 +97,8 @@ class ForceAllocationNode(Node):
         self._status_publisher.publish(AllocationStatus(
             header=header, feasible=False, converged=False, fallback=True,
             dof_names=self._dof_names, message=reason))
-        self._diagnostics.report(ERROR, f"input rejected, no forces published: {reason}", self._counts)
+        self._diagnostics.report(ERROR, f"input rejected, no forces published: {reason}",
+                                 self._counts)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -90,7 +90,8 @@ class ForceProfileNode(Node):
         stamp = stamp_to_seconds(message.header.stamp)
         if self._start is None:
             self._seen_states.add(cable)
-            if len(self._seen_states) < len(self._player.cables) or cable != self._player.cables[0]:
+            if (len(self._seen_states) < len(self._player.cables)
+                    or cable != self._player.cables[0]):
                 return
             self._start, self._started_at = stamp, now_seconds(self)
         elif cable != self._player.cables[0]:

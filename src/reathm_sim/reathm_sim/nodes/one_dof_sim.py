@@ -106,7 +106,8 @@ class OneDofSimNode(Node):
         self._state_publisher.publish(state)
         true_forces = {self._winch: sample.true_force, self._second: sample.actuator_2_force}
         forces = CableForces(cable_names=list(self._rig.cable_names),
-                             forces=[float(true_forces.get(name, 0.0)) for name in self._rig.cable_names])
+                             forces=[float(true_forces.get(name, 0.0))
+                                     for name in self._rig.cable_names])
         forces.header.stamp = stamp
         forces.header.frame_id = self._rig.name
         self._forces_publisher.publish(forces)

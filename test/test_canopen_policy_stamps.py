@@ -121,8 +121,10 @@ def test_answers_processed_three_intervals_late_in_one_bunch_are_each_taken():
 def test_a_sync_sent_late_credits_the_time_the_drive_had(signal):
     """SYNCs 1-3 on time, one step each; SYNC 4 sent 3 periods late (the cycle held up): the
     drive catching up its following error (or the drum turned by the cable) is 3.9 steps on,
-    plausible; 4.5 steps are more than max_speed allows in 4 periods: refused and latched. The
-    SYNCs of the cycle catching up, 0.1 periods apart, are credited one SYNC each (the count)."""
+    plausible; 4.5 steps are more than max_speed allows in 4 periods: refused and latched.
+    (The cycle skips the missed slots, so SYNC 4 is the only SYNC after the hold-up: its time
+    is the drive's credit.) SYNCs 0.1 periods apart (the cycle no longer catches up like this,
+    a bus may still bunch them) are credited one SYNC each (the count)."""
     rig, drive = make_rig()
     for number in (1, 2, 3):
         rig.send_sync()

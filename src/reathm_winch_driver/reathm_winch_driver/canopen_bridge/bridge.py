@@ -34,8 +34,10 @@ it holds a cable at safe pretension with the feedforward law of J-3 eq. (7) with
 pretension: theta_c = theta_w + f_safe / k_theta_r + theta_0
 (:func:`reathm_winch_driver.feedforward.shaft_angle_for_force`), from the latest drum reading of
 that winch (re-evaluated every cycle while the drum encoder is fresh, so the tension stays
-put if the platform moves), reached from the last sent target at ``can.safe_ramp_speed`` so
-that the shaft does not jump. It is held on every winch when
+put if the platform moves), reached from the last sent target with the spring deflection
+theta_s - theta_w ramping at ``can.safe_ramp_speed`` (the force does not jump) while the target
+follows the drum (so the force stays in the window however fast the drum turns: J-3 eq. (5)).
+It is held on every winch when
 
 * any winch has a latched fault: drive FAULT or an EMCY, lost heartbeat, NMT state change,
   stale TPDO feedback, a bus error. Commands are then refused until ``recover()`` (CiA 402
@@ -50,8 +52,9 @@ Bounded targets. Whatever arrives on the bus, every target the cycle sends is bo
 * force window: the static clockspring term of J-3 eq. (5), k_theta_r (theta_c - theta_w -
   theta_0), lies in [f_min, f_max] at the last plausible drum angle theta_w (a command outside
   is clamped and counted; safe pretension lies strictly inside);
-* rate: a target moves at most ``max_speed`` x ``sync_period`` (``safe_ramp_speed`` towards
-  safe pretension) from the last target sent, in every mode.
+* rate: a target moves at most ``max_speed`` x ``sync_period`` from the last target sent, in
+  every mode (towards safe pretension the deflection moves at most ``safe_ramp_speed`` x
+  ``sync_period`` on top of the drum's motion).
 
 A target that starts outside the window (a slack cable at bring-up, where the first target is
 the drive's own position so that enabling does not jump) only moves towards it. A drive that

@@ -13,8 +13,8 @@ Keys (all below ``can.``; defaults in brackets)::
     can.feedback_timeout [0.1]         s, a TPDO older than this is stale -> fault
     can.command_timeout [0.1]          s, a command older than this is stale -> safe pretension
     can.sdo_timeout [0.3]              s, per SDO request
-    can.safe_ramp_speed [5.0]          rad/s, shaft slew rate towards safe pretension
-                                       (at most the winch's max_speed)
+    can.safe_ramp_speed [5.0]          rad/s, spring deflection (theta_s - theta_w) rate
+                                       towards safe pretension (at most the winch's max_speed)
     can.max_speed [20.0]               rad/s, bus-wide default of can.<winch>.max_speed
     can.eds_dir ['']                   base directory of relative EDS paths
     can.winches                        list of winch names on this bus

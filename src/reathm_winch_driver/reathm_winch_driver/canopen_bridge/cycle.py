@@ -33,6 +33,16 @@ class Cycle:
         self._cycle_thread.start()
 
     def _run_cycles(self) -> None:
+        """A cycle every ``sync_period``, on the slots of the first one. A cycle that ends
+        past the next one's slot (held up: GIL, scheduler, GC) does not catch up: the next
+        cycle runs at once and the slots are re-anchored to it, the missed ones skipped, so
+        that no two cycles start closer than about a period apart. Each cycle moves every
+        target by up to a full rate-limited step: cycles run back to back would move the
+        shafts several times ``max_speed`` in real time. The SYNC sent late still credits the
+        drive the time it had (policy.SentSyncs: a late SYNC's credit is its elapsed time, not
+        the count); the cycle callbacks run once per cycle and the bridge's heartbeat every
+        so many cycles, both delayed by the skipped slots. A cycle starting more than a
+        period late (a whole slot missed) is counted in ``overruns``."""
         period = self.config.sync_period
         heartbeat_every = (max(1, int(round(self.config.master_heartbeat_period / period)))
                            if self.config.master_heartbeat_period > 0.0 else 0)
@@ -49,14 +59,14 @@ class Cycle:
                 except Exception as error:
                     self._internal_error(error)
             next_time += period
-            delay = next_time - time.monotonic()
-            if delay < -period:
-                with self._lock:
-                    self._overruns += 1
-                if delay < -5.0 * period:
-                    next_time = time.monotonic()
-            if delay > 0.0:
-                self._stop_cycle.wait(delay)
+            now = time.monotonic()
+            if now >= next_time:                # late: skip the missed slots, no catching up
+                if now - next_time > period:
+                    with self._lock:
+                        self._overruns += 1
+                next_time = now
+            else:
+                self._stop_cycle.wait(next_time - now)
 
     def _cycle_once(self, heartbeat_every: int) -> int:
         now = time.monotonic()

@@ -17,10 +17,12 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   older than ``can.command_timeout``; not latched: over once every winch has a fresh command
   newer than the bad one), and until every winch has a command after start or recovery;
 * every target moves from the last target sent by at most one rate-limited step
-  (``max_speed`` x ``sync_period``, ``safe_ramp_speed`` towards safe pretension) towards a
-  desired target clamped into the force window at the last plausible drum angle (the static
-  term of J-3 eq. (5) within [f_min, f_max]); a drive not in OPERATION ENABLED is sent its
-  plausible actual position (clamped into the window once the bridge had enabled it);
+  (``max_speed`` x ``sync_period``) towards a desired target clamped into the force window at
+  the last plausible drum angle (the static term of J-3 eq. (5) within [f_min, f_max]);
+  towards safe pretension the spring deflection ramps at ``safe_ramp_speed`` and the target
+  follows the drum (:meth:`SafePretensionPolicy._safe_pretension_target`); a drive not in
+  OPERATION ENABLED is sent its plausible actual position (clamped into the window once the
+  bridge had enabled it);
 * a shaft or drum sample further from the last plausible one than ``max_speed`` allows over
   the SYNC periods between (at least one, at most ``can.feedback_timeout``'s) is refused and
   latched; a second sample of a signal within one SYNC interval that moved is dropped, and
@@ -162,8 +164,9 @@ class WinchRecord(Protocol):
     """What the policy reads and writes of one winch (the bridge's :class:`.drive.WinchDrive`).
 
     The policy writes ``command_angle``, ``command_time``, ``holding_safe``,
-    ``target_counts``, the plausible references and ``implausible``; the bridge's bring-up
-    writes ``enabled`` and ``supervised``; ``cia402_state`` is the drive's last statusword."""
+    ``target_counts`` and ``target_drum_angle``, the plausible references and
+    ``implausible``; the bridge's bring-up writes ``enabled`` and ``supervised``;
+    ``cia402_state`` is the drive's last statusword."""
 
     name: str
     config: WinchConfig
@@ -173,6 +176,7 @@ class WinchRecord(Protocol):
     supervised: bool                # CiA 402 faults of this drive are watched
     holding_safe: bool
     target_counts: int | None       # last target sent (None: nothing may be sent yet)
+    target_drum_angle: float        # the drum reference it was computed at, rad
     shaft_reference: int | None     # last plausible shaft position, counts
     shaft_reference_time: float
     shaft_reference_sync: int       # SYNC interval it was received in
@@ -406,11 +410,44 @@ class SafePretensionPolicy:
                              f"[{config.force_min:g}, {config.force_max:g}] N at the drum angle")
             desired = clamped
         else:
-            desired = min(max(config.counts_from_shaft_angle(config.safe_shaft_angle(drum)),
-                              window[0]), window[1])
-            step = config.counts_step(self.config.safe_ramp_speed, period)
+            desired = self._safe_pretension_target(drive, window)
         desired = min(max(desired, INT32_MIN), INT32_MAX)   # 0x607A is an INTEGER32
         drive.target_counts = last + min(step, max(-step, desired - last))
+        drive.target_drum_angle = drum
+
+    def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int]) -> int:
+        """The desired target towards safe pretension: the spring deflection theta_s - theta_w
+        of the last target sent ramps at ``safe_ramp_speed`` towards the safe one, f_safe /
+        k_theta_r + theta_0 (J-3 eq. (7)), and the target follows the drum.
+
+        Why the drum: the spring force is k_theta_r (theta_s - theta_w - theta_0) (J-3 eq. (5),
+        static term), so the force window moves with the drum, at up to ``max_speed``; a
+        target ramping at ``safe_ramp_speed`` alone lags a drum turning faster and leaves the
+        window (a latched fault while the cable turns the drum). Carried along with the drum
+        (the last plausible drum angle against the one the last target was computed at), the
+        last target keeps its force, and only the force ramps. The caller caps the step from
+        the last target at one ``max_speed`` step, which a plausible drum motion of one SYNC
+        period never exceeds, so the window stays reachable. The accepted cost: a slow forged
+        drum walk within plausibility drags the shaft at up to ``max_speed`` instead of
+        ``safe_ramp_speed``; the spring force stays within [f_min, f_max] all the same. (A
+        drum turning at nearly ``max_speed`` the way the ramp goes leaves the ramp only the
+        rest of the step: the force ramps slower, within the window.)
+
+        Inside the ``window`` (counts at the drum reference) the ramped deflection stays
+        inside (safe pretension lies strictly inside): the clamp only undoes rounding. From
+        outside it (a slack cable after bring-up) the force ramps towards the window, never
+        pulled into it faster."""
+        config = drive.config
+        drum = drive.drum_reference
+        # The last target carried along with the drum (its deflection, its force kept), counts.
+        followed = drive.target_counts + ((drum - drive.target_drum_angle)
+                                          / config.position_scale)
+        safe = (config.safe_shaft_angle(drum) - config.position_offset) / config.position_scale
+        ramp = config.counts_step(self.config.safe_ramp_speed, self.config.sync_period)
+        desired = round(followed + min(ramp, max(-ramp, safe - followed)))
+        # The window, widened to the last target followed when that is outside it.
+        low, high = min(window[0], round(followed)), max(window[1], round(followed))
+        return min(max(desired, low), high)
 
     # ---------------------------------------------------------------- feedback
     def sync_sent(self, number: int) -> None:
@@ -429,7 +466,7 @@ class SafePretensionPolicy:
         drive.shaft_reference_sync = drive.drum_reference_sync = sync_index
         drive.shaft_reference_origin = drive.drum_reference_origin = sync_index
         drive.shaft_reference_floor = drive.drum_reference_floor = sync_index
-        drive.drum_reference = float(drum_angle)
+        drive.drum_reference = drive.target_drum_angle = float(drum_angle)
 
     def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
                        shaft_counts: int | None = None, drum_angle: float | None = None,

@@ -38,6 +38,37 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
      reference stays the true drum
   -> test_faults_canopen.py
      ::test_burst_of_plausible_drum_frames_cannot_walk_the_reference
+* answers processed 2-3 SYNC intervals late (bridge held up); a SYNC sent late
+  -> labelled by their frame timestamp against the SYNC send times: taken, no false fault;
+     a late SYNC credits the time the drive had, capped by the feedback timeout
+  -> test_canopen_policy_stamps.py
+     ::test_answers_processed_two_and_three_intervals_late_are_taken
+  -> test_canopen_policy_stamps.py
+     ::test_a_sync_sent_late_credits_the_time_the_drive_had
+* frames with no usable timestamp, or stamped on another clock
+  -> labelled by the interval they are processed in (as without stamps)
+  -> test_canopen_policy_stamps.py
+     ::test_a_frame_without_a_usable_stamp_is_labelled_by_its_processing_interval
+  -> test_canopen_bridge_stamps.py
+     ::test_stamps_in_another_clock_fall_back_to_the_processing_interval
+* forged frames timed to walk the drum reference
+  -> bounded as without stamps (at most 2 rate-limited steps per SYNC), a jump latched
+  -> test_canopen_policy_stamps.py
+     ::test_a_forged_walk_is_bounded_as_without_stamps
+  -> test_canopen_policy_stamps.py
+     ::test_a_genuine_jump_is_latched_though_processed_late
+* drum turning near max_speed while the bridge holds safe pretension
+  -> the target follows the last plausible drum; the force stays in [f_min, f_max]
+  -> test_faults_canopen_limits.py
+     ::test_safe_pretension_keeps_the_force_window_while_the_drum_turns_fast
+* cycle thread held up for several periods
+  -> missed cycles skipped (overrun counted), never sent back to back
+  -> test_faults_canopen_limits.py
+     ::test_the_cycle_does_not_send_missed_cycles_back_to_back
+* command of 1e306 rad (finite, infinite in counts)
+  -> refused as bad input: safe pretension on every winch, no exception
+  -> test_canopen_policy.py
+     ::test_a_bad_command_is_refused_and_sends_every_winch_to_safe_pretension
 * drum TPDO forged before the drive is started
   -> judged against the drum read by SDO at bring-up: refused, fault latched
   -> test_faults_canopen.py

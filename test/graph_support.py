@@ -108,6 +108,11 @@ def missed_timing(summary: dict) -> str | None:
     if drive is not None and drive["p99_ms"] > AT_DRIVE_P99_BUDGET_MS:
         problems.append(f"pose -> theta_c at the drive p99 {drive['p99_ms']:.1f} ms > "
                         f"{AT_DRIVE_P99_BUDGET_MS} ms (median {drive['median_ms']:.1f} ms)")
+    for winch, entry in summary.get("tracking", {}).get("winches", {}).items():
+        nominal = 1.0 / entry["sample_period"]   # the states' median spacing: the sim's grid
+        if entry["state_rate"] < 0.98 * nominal:  # samples lost: the sim fell behind real time
+            problems.append(f"{winch}: winch states at {entry['state_rate']:.1f} Hz of "
+                            f"{nominal:.0f} Hz")
     safe = {topic: count for topic, count in
             summary.get("safe_mode_commands_during_run", {}).items() if count}
     if safe:

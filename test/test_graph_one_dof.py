@@ -44,11 +44,23 @@ def run(tmp_path_factory):
     return record, summarise_run(record), analyse_tracking(record, recovery_time=RECOVERY)
 
 
+@pytest.fixture(scope="module")
+def cosim():
+    """reathm-cosim on the same shortened scenario: its parameters and its result (after the
+    graph has run, so that it takes no CPU from the real-time run)."""
+    params = load_scenario_parameters(
+        REPO / "config/scenarios/test_09_controller_comparison.yaml")
+    params.update({"cosim.trajectory.ramp_time": 2.0, "cosim.warmup": SETTLE,
+                   "cosim.settle_time": SETTLE,
+                   "cosim.main.phase_durations": [PHASE, PHASE, PHASE]})
+    return params, run_scenario(params)
+
+
 def phases_of(tracking):
     return [phase for phase in tracking["winches"]["winch_1"]["phases"] if phase["samples"]]
 
 
-def test_force_tracking_works_and_improves_at_each_switch(run):
+def test_force_tracking_works_and_improves_at_each_switch(run, cosim):
     record, summary, tracking = run
     phases = phases_of(tracking)
     assert [phase["controller"] for phase in phases] == ["feedforward", "predictive",
@@ -78,20 +90,31 @@ def test_force_tracking_works_and_improves_at_each_switch(run):
     assert switched["winch_controller.controller"] == "model_correcting"
     assert switched["winch_controller.prediction.adaptive"] == "True"
     assert switched["winch_controller.spring_estimator.mode"] == "offline"
+    # Eq. (20) adapts tau_pred towards the delay from drum sampling to the shaft acting on it.
+    # This graph's delay lies between the servo delay tau_cs plus the viscous lag c_w / k_theta
+    # (theta_c acting as soon as it is received) and reathm-cosim's effective delay (theta_c
+    # acting a whole control cycle later); the configured start lies below both.
+    params, result = cosim
+    delays = result["delays"]
+    earliest = delays["servo_delay"] + delays["viscous_equivalent_delay"]
+    latest = delays["effective_delay"]
     horizon = record.series("/reathm/winch/winch_1/controller").values["prediction_horizon"]
-    assert horizon[-1] != pytest.approx(horizon[0])               # eq. (20) adapted it
+    start, end = float(horizon[0]), float(horizon[-1])
+    assert start == pytest.approx(params["winch_controller.prediction.horizon"])
+    assert start < earliest
+    # Moved up into the band (a drift the wrong way, or none, stays below it); 1.5 ms above it
+    # at most, the tolerance of reathm-cosim's own check of the adapted horizon.
+    assert earliest <= end <= latest + 1.5e-3, (start, end, earliest, latest)
 
 
-def test_graph_matches_the_cosimulation_of_the_same_scenario(run):
+def test_graph_matches_the_cosimulation_of_the_same_scenario(run, cosim):
     _, summary, tracking = run
-    params = load_scenario_parameters(REPO / "config/scenarios/test_09_controller_comparison.yaml")
-    params.update({"cosim.trajectory.ramp_time": 2.0, "cosim.warmup": SETTLE,
-                   "cosim.settle_time": SETTLE, "cosim.main.phase_durations": [PHASE, PHASE, PHASE]})
-    cosim = {phase["controller"]: phase["mae_star"]
-             for phase in run_scenario(params)["runs"][0]["phases"]}
+    simulated = {phase["controller"]: phase["mae_star"]
+                 for phase in cosim[1]["runs"][0]["phases"]}
     graph = {phase["controller"]: phase["mae_star"] for phase in phases_of(tracking)}
-    ratios = {name: graph[name] / cosim[name] for name in cosim}
+    ratios = {name: graph[name] / simulated[name] for name in simulated}
     # Generous: the graph's delays (DDS transport instead of one whole cycle) and its clocks
     # differ from the co-simulation's; the figures must still be the same size.
-    assert all(0.5 < ratio < 2.0 for ratio in ratios.values()), (graph, cosim)
-    assert np.argsort(list(graph.values())).tolist() == np.argsort(list(cosim.values())).tolist()
+    assert all(0.5 < ratio < 2.0 for ratio in ratios.values()), (graph, simulated)
+    assert (np.argsort(list(graph.values())).tolist()
+            == np.argsort(list(simulated.values())).tolist())

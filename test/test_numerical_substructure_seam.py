@@ -99,8 +99,8 @@ class RecordingModel:
 
 def test_the_stepper_starts_at_the_first_pose_and_differences_the_velocity():
     model = RecordingModel()
-    stepper = SubstructureStepper(model)
     period = 0.005
+    stepper = SubstructureStepper(model, velocity_gap=5 * period)
     times = 10.0 + period * np.arange(200)
     yaw = np.pi - 0.05 + 0.5 * (times - 10.0)             # crosses pi: wrapped as mocap gives it
     poses = [pose(x=0.3 * math.sin(t), y=-0.1, yaw=(a + math.pi) % (2 * math.pi) - math.pi)
@@ -140,7 +140,7 @@ def test_a_gap_restarts_the_velocity_estimate_and_old_stamps_are_refused():
     stepper.push(0.105, pose(x=0.051))
     np.testing.assert_allclose(model.calls[-1][3][0], 0.2)
     with pytest.raises(TypeError, match="SubstructureModel"):
-        SubstructureStepper(lambda time, pose: ZERO)
+        SubstructureStepper(lambda time, pose: ZERO, velocity_gap=0.025)
 
 
 def test_the_stepper_gives_the_linear_model_the_c2_load():

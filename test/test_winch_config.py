@@ -1,5 +1,6 @@
 """controller_config_from_params: rig values, winch_controller keys, per-winch overrides, errors;
-the run-time parameter rule (four switches, everything else read-only)."""
+the run-time parameter rule (four switches, everything else read-only, the most specific key
+deciding as at start-up)."""
 from __future__ import annotations
 
 import pytest
@@ -11,6 +12,8 @@ from reathm_winch_driver.config import (
     apply_runtime_parameters,
     controller_config_from_params,
     runtime_parameter,
+    runtime_parameter_names,
+    winch_controller_key,
 )
 from reathm_winch_driver.controllers import WinchForceController
 
@@ -162,3 +165,65 @@ def test_a_refused_change_applies_none_of_the_set_and_names_each_refusal():
     assert "winch_controller.spring_estimator.mode': must be one of" in result.reason
     assert _state(controller) == ("feedforward", False, "adapt", "adapt")
     assert apply_runtime_parameters(controller, "winch_1", []).successful
+
+
+# ---------------------------------------------------------------- one precedence rule
+def test_the_most_specific_key_present_decides():
+    common, own = "winch_controller.controller", "winch_controller.winch_1.controller"
+    assert winch_controller_key("controller", "winch_1", {common}) == common
+    assert winch_controller_key("controller", "winch_1", {common, own}) == own
+    assert winch_controller_key("controller", "winch_1", {own}) == own
+    assert winch_controller_key("controller", "winch_2", {common, own}) == common
+    assert winch_controller_key("controller", "winch_1", ()) == common
+
+
+def test_a_common_change_at_run_time_leaves_a_per_winch_setting_as_at_start_up():
+    """Start-up: winch_controller.winch_1.controller = feedforward wins over the common
+    predictive. Run time: setting the common key again must not undo that (before, it
+    switched winch_1 to the common value)."""
+    params = _params(**{"winch_controller.controller": "predictive",
+                        "winch_controller.winch_1.controller": "feedforward",
+                        "winch_controller.winch_1.prediction.adaptive": False})
+    controller = WinchForceController(controller_config_from_params(params, "winch_1"))
+    assert controller.controller == "feedforward"
+    held = [name for name in runtime_parameter_names("winch_1") if name in params] + [
+        f"winch_controller.{key}" for key in RUNTIME_PARAMETERS]   # the node declares these
+    result = apply_runtime_parameters(controller, "winch_1", [
+        ("winch_controller.controller", "model_correcting"),
+        ("winch_controller.prediction.adaptive", True),
+        ("winch_controller.spring_estimator.mode", "freeze")], present=held)
+    assert result.successful and result.reason == ""
+    assert result.overridden == ("winch_controller.controller",
+                                 "winch_controller.prediction.adaptive")
+    # what start-up would build from the parameters as they now are
+    after = dict(params, **{"winch_controller.controller": "model_correcting",
+                            "winch_controller.prediction.adaptive": True,
+                            "winch_controller.spring_estimator.mode": "freeze"})
+    restarted = controller_config_from_params(after, "winch_1")
+    assert _state(controller) == (restarted.controller, restarted.prediction.adaptive,
+                                  restarted.spring_estimator.mode, restarted.model_estimator.mode)
+    assert _state(controller) == ("feedforward", False, "freeze", "adapt")
+    # the per-winch key itself changes the winch
+    result = apply_runtime_parameters(controller, "winch_1", [
+        ("winch_controller.winch_1.controller", "predictive")], present=held)
+    assert result.successful and result.overridden == ()
+    assert controller.controller == "predictive"
+
+
+def test_in_one_set_the_per_winch_change_wins_in_either_order():
+    for order in (1, -1):
+        controller = _controller()
+        changes = [("winch_controller.winch_1.controller", "predictive"),
+                   ("winch_controller.controller", "model_correcting")][::order]
+        result = apply_runtime_parameters(controller, "winch_1", changes)
+        assert result.successful and result.overridden == ("winch_controller.controller",)
+        assert controller.controller == "predictive"
+
+
+def test_an_overridden_common_change_is_still_checked():
+    controller = _controller()
+    result = apply_runtime_parameters(
+        controller, "winch_1", [("winch_controller.controller", "pid")],
+        present={"winch_controller.winch_1.controller"})
+    assert not result.successful and "must be one of" in result.reason
+    assert controller.controller == "feedforward"

@@ -1,5 +1,6 @@
 """The control-law seam: the registry, each J-3 law as a strategy, a new law plugged in by one
-registry entry, and the bounds the controller and its supervisor put on whatever a law returns.
+registry entry, the prediction clamp (once, in the law: J-3 eqs. (15)-(17)) and the bounds the
+controller and its supervisor put on whatever a law returns.
 """
 from __future__ import annotations
 
@@ -21,12 +22,17 @@ from reathm_winch_driver.config import (
 )
 from reathm_winch_driver.control_laws import (
     CONTROL_LAWS,
+    J3_CONTROL_LAW_NAMES,
     REASON_PREDICTION_CLAMPED,
     REASON_WARMING_UP,
     ControlLawInputs,
     predicted_drum_motion,
 )
-from reathm_winch_driver.controllers import REASON_LAW_NOT_FINITE, WinchForceController
+from reathm_winch_driver.controllers import (
+    REASON_LAW_NOT_FINITE,
+    REASON_LAW_OUT_OF_REACH,
+    WinchForceController,
+)
 from reathm_winch_driver.estimators import ModelEstimator, SpringEstimator
 
 PERIOD = 0.005
@@ -71,7 +77,7 @@ def _warm(controller: WinchForceController, count=40, force=8.0):
 # ---------------------------------------------------------------- the registry
 def test_the_registry_names_the_three_laws_of_j3_and_the_config_reads_it():
     assert tuple(CONTROL_LAWS) == ("feedforward", "predictive", "model_correcting")
-    assert CONTROLLER_NAMES == tuple(CONTROL_LAWS)
+    assert CONTROLLER_NAMES == J3_CONTROL_LAW_NAMES == tuple(CONTROL_LAWS)
     for name, build in CONTROL_LAWS.items():
         law = build(_config())
         assert isinstance(law.predicts, bool) and isinstance(law.compensates_model, bool)
@@ -213,14 +219,45 @@ def test_an_extreme_correction_is_limited_to_the_force_window(monkeypatch, corre
     assert "command limited to [f_min, f_max]" in output.reasons
 
 
-def test_a_far_position_feedforward_is_kept_within_max_drum_speed_of_the_drum(monkeypatch):
+def test_an_overshooting_fit_is_clamped_once_by_the_law_and_commanded_as_clamped():
+    """J-3 eqs. (15)-(17): a drum accelerating at 150 rad/s^2 (19.5 rad/s at the newest sample,
+    within max_drum_speed) has a fit that predicts beyond max_drum_speed * tau_pred. The law
+    clamps it once (one note); the controller commands theta_c on that theta_fp as it is."""
+    config = _config(controller="predictive")
+    horizon = 0.05
+    config = replace(config, prediction=replace(config.prediction, horizon=horizon))
+    controller = WinchForceController(config)
+    acceleration, force = 150.0, 8.0
+    for k in range(27):
+        time = k * PERIOD
+        drum = DRUM + 0.5 * acceleration * time ** 2
+        controller.observe(time, drum, drum + force / STIFFNESS + OFFSET, force)
+        output = controller.command(time, force)
+    reach = config.max_drum_speed * horizon
+    unclamped = drum + acceleration * time * horizon + 0.5 * acceleration * horizon ** 2
+    assert unclamped > drum + reach + 0.1                       # the fit does overshoot
+    assert not output.safe_mode and output.drum_angle == drum
+    assert output.reasons == (REASON_PREDICTION_CLAMPED,)       # noted once, by the law
+    assert output.position_feedforward == drum + reach          # clamped once, exactly
+    assert predicted_drum_motion(controller._inputs)[::2] == (drum + reach,
+                                                              REASON_PREDICTION_CLAMPED)
+    assert output.shaft_angle_command == pytest.approx(drum + reach + force / STIFFNESS + OFFSET,
+                                                       abs=1e-12)
+    assert output.commanded_force == pytest.approx(force)
+
+
+def test_a_law_beyond_max_drum_speed_of_the_drum_is_not_clamped_but_not_followed(monkeypatch):
+    """The controller does not clamp theta_fp a second time: a law that leaves the reach
+    max_drum_speed * tau_pred of theta_w breaks its contract and gets the safe pretension."""
     controller = _with_law(monkeypatch, position_offset=50.0)
     output = _warm(controller)
+    assert REASON_LAW_OUT_OF_REACH in output.reasons
+    assert REASON_PREDICTION_CLAMPED not in output.reasons
+    assert output.safe_mode and output.position_feedforward == DRUM
+    assert output.shaft_angle_command == pytest.approx(DRUM + F_SAFE / STIFFNESS + OFFSET)
     reach = controller.config.max_drum_speed * output.prediction_horizon
-    assert output.position_feedforward == pytest.approx(DRUM + reach)
-    assert REASON_PREDICTION_CLAMPED in output.reasons
-    deflection_force = STIFFNESS * (output.shaft_angle_command - DRUM - OFFSET)
-    assert deflection_force <= F_MAX + STIFFNESS * reach + 1e-9
+    inside = _warm(_with_law(monkeypatch, name="inside", position_offset=reach))
+    assert not inside.safe_mode and inside.position_feedforward == pytest.approx(DRUM + reach)
 
 
 @pytest.mark.parametrize("terms", [{"position_offset": math.nan}, {"correction": math.nan},

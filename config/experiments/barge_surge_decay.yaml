@@ -22,7 +22,8 @@
     load_reference:
       window: 23
       order: 3
-      sample_period: 0.005            # s, the 200 Hz pose rate
+      sample_period: 0.005            # s, the 200 Hz pose rate (also sets the pose velocity
+                                      # gap of numerical_substructure: 5 periods)
       # Loop delay estimate: mocap delay 0.010 + one 5 ms control cycle + servo tau_cs 0.015.
       horizon: 0.030
       gap_factor: 1.5

@@ -14,7 +14,7 @@ Keys (ROS 2 dotted parameter names, e.g. from ``config/experiments/*.yaml``)::
     load_reference:                    # J-3 III-4 applied to w_I
       window: 23                       # N (default 23)
       order: 3                         # p (default 3)
-      sample_period: 0.005             # T, s
+      sample_period: 0.005             # T, s: the pose period (one w_I per pose)
       horizon: 0.03                    # tau_pred, s
       gap_factor: 1.5                  # optional; reset on gaps above gap_factor * T
       weight_offset: 0.015             # optional, s
@@ -31,12 +31,19 @@ stateful model follows one motion): the ``numerical_substructure`` node and the 
 loop through :func:`substructure_stepper_from_params`, the simulator's ideal twin through
 :func:`substructure_from_params`.
 
+The pose stepper differences consecutive poses into the velocity (thesis 2.2.3) over
+intervals up to ``VELOCITY_GAP_SAMPLES`` (5) pose periods, the pose period being
+``load_reference.sample_period`` T (:func:`velocity_gap_from_params`; default 0.005 s, the
+200 Hz of the barge tests, when the key is absent): a slower motion capture keeps its velocity
+estimate without a key of its own. The node and the in-process loop read it alike; the ideal
+twin needs none (it has its own exact velocity).
+
 Limits, for values that would make the prediction meaningless or the node unable to run:
 
 * ``load_reference.order`` p in [0, ``MAX_ORDER``] = [0, 8], ``window`` N in [p + 1,
   ``MAX_WINDOW``] = [p + 1, 10,000] samples;
 * ``load_reference.sample_period`` T in [``MIN_SAMPLE_PERIOD``, ``MAX_SAMPLE_PERIOD``] =
-  [0.1 ms, 0.1 s] (the loop runs at 5 ms);
+  [0.1 ms, 0.1 s] (the loop runs at 5 ms), for the load reference and the velocity gap;
 * ``load_reference.horizon`` tau_pred in [0, N T]: the polynomial of J-3 eq. (16) is not
   extrapolated further ahead than the span of history it was fitted to;
 * ``load_reference.gap_factor`` in (1, N]: a gap longer than the window leaves no history;
@@ -68,19 +75,24 @@ from reathm_numerical.linear_model import LinearMooringModel
 from reathm_numerical.mooring import LinearMooring
 from reathm_numerical.prediction import J3_WEIGHT_OFFSET, J3_WEIGHT_SCALE
 from reathm_numerical.substructure import (
+    VELOCITY_GAP_SAMPLES,
     SubstructureFactory,
     SubstructureModel,
     SubstructureStepper,
 )
 
 __all__ = ["substructure_factory_from_params", "substructure_from_params",
-           "substructure_stepper_from_params", "load_reference_from_params", "MOORING_MODELS",
-           "MooringModelBuilder", "MAX_ORDER", "MAX_WINDOW", "MIN_SAMPLE_PERIOD",
-           "MAX_SAMPLE_PERIOD", "MAX_EXCITATION_FREQUENCY"]
+           "substructure_stepper_from_params", "velocity_gap_from_params",
+           "load_reference_from_params", "MOORING_MODELS", "MooringModelBuilder", "MAX_ORDER",
+           "MAX_WINDOW", "MIN_SAMPLE_PERIOD", "MAX_SAMPLE_PERIOD", "DEFAULT_POSE_PERIOD",
+           "MAX_EXCITATION_FREQUENCY"]
 
 MAX_ORDER = 8
 MAX_WINDOW = 10_000
 MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD = 1e-4, 0.1
+#: s, the pose period T the velocity gap assumes when ``load_reference.sample_period`` is
+#: absent: the 200 Hz motion capture of the barge tests.
+DEFAULT_POSE_PERIOD = 0.005
 MAX_EXCITATION_FREQUENCY = 10.0
 
 #: Reads and checks one model's keys, returns a factory of fresh instances of that model.
@@ -131,8 +143,19 @@ def substructure_from_params(params: Mapping[str, Any]) -> SubstructureModel:
 
 def substructure_stepper_from_params(params: Mapping[str, Any]) -> SubstructureStepper:
     """The model of the ``numerical.*`` keys driven by the pose stream (velocity by finite
-    difference): what the ``numerical_substructure`` node and the in-process loop run."""
-    return SubstructureStepper(substructure_from_params(params))
+    difference, gap of :func:`velocity_gap_from_params`): what the ``numerical_substructure``
+    node runs (the in-process loop builds the same from its model factory)."""
+    return SubstructureStepper(substructure_from_params(params), velocity_gap_from_params(params))
+
+
+def velocity_gap_from_params(params: Mapping[str, Any]) -> float:
+    """s, the longest pose interval the stepper differences into a velocity (thesis 2.2.3):
+    ``VELOCITY_GAP_SAMPLES`` x the pose period ``load_reference.sample_period`` (default
+    :data:`DEFAULT_POSE_PERIOD`, in [``MIN_SAMPLE_PERIOD``, ``MAX_SAMPLE_PERIOD``]; a value
+    outside raises ParameterError naming the key): 25 ms at 200 Hz, 50 ms at 100 Hz."""
+    period = get_float(params, "load_reference.sample_period", DEFAULT_POSE_PERIOD,
+                       minimum=MIN_SAMPLE_PERIOD, maximum=MAX_SAMPLE_PERIOD)
+    return VELOCITY_GAP_SAMPLES * period
 
 
 def _frequency(params: Mapping[str, Any], key: str) -> float:

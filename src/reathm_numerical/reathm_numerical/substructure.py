@@ -43,7 +43,9 @@ own instance from the same factory
 
 :class:`SubstructureStepper` is the core of the ``numerical_substructure`` node and of the
 in-process loop: it starts the model at the first pose and estimates the velocity that the
-pose topic does not carry by finite difference of consecutive poses.
+pose topic does not carry by finite difference of consecutive poses, over intervals up to a
+velocity gap that follows the configured pose period
+(:func:`reathm_numerical.config.velocity_gap_from_params`).
 """
 from __future__ import annotations
 
@@ -56,11 +58,13 @@ import numpy as np
 from reathm_numerical.mooring import validate_pose, validate_six, wrap_angle
 
 __all__ = ["SubstructureModel", "SubstructureFactory", "SubstructureStepper",
-           "validate_velocity", "validate_time", "check_wrench", "VELOCITY_GAP"]
+           "validate_velocity", "validate_time", "check_wrench", "VELOCITY_GAP_SAMPLES"]
 
-#: The longest interval between consecutive poses still differenced into a velocity, s: five
-#: samples at 200 Hz, so one or two lost samples do not reset the estimate.
-VELOCITY_GAP = 0.025
+#: The longest interval between consecutive poses still differenced into a velocity, in pose
+#: periods: one or two lost samples do not reset the estimate (25 ms at the 200 Hz of the
+#: barge tests). The period is configuration (:func:`reathm_numerical.config.
+#: velocity_gap_from_params`), so is the gap.
+VELOCITY_GAP_SAMPLES = 5
 
 
 @runtime_checkable
@@ -126,10 +130,12 @@ class SubstructureStepper:
 
     Args:
         model: a fresh model (not started); the stepper owns it from now on.
-        velocity_gap: s, > 0 (default :data:`VELOCITY_GAP`).
+        velocity_gap: s, > 0: :data:`VELOCITY_GAP_SAMPLES` pose periods of the configured
+            pose rate (:func:`reathm_numerical.config.velocity_gap_from_params`), no fixed
+            default: a gap shorter than one pose period would zero every velocity.
     """
 
-    def __init__(self, model: SubstructureModel, velocity_gap: float = VELOCITY_GAP):
+    def __init__(self, model: SubstructureModel, velocity_gap: float):
         if not isinstance(model, SubstructureModel):
             raise TypeError(f"model must implement SubstructureModel, got {type(model).__name__}")
         velocity_gap = float(velocity_gap)

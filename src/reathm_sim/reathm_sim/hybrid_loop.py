@@ -37,7 +37,11 @@ from reathm_allocation.stamped import StampedAllocator
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import KeyRecorder, get_float
 from reathm_common.rig import rig_from_params
-from reathm_numerical.config import load_reference_from_params, substructure_factory_from_params
+from reathm_numerical.config import (
+    load_reference_from_params,
+    substructure_factory_from_params,
+    velocity_gap_from_params,
+)
 from reathm_numerical.substructure import SubstructureStepper
 from reathm_sim.basin import BasinSimulation, WinchReading
 from reathm_sim.config import basin_config_from_params
@@ -123,7 +127,7 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     # One model instance per motion: the loop's (the numerical_substructure node's core, the
     # velocity by finite difference of the poses) and the ideal twin's own.
     new_model = substructure_factory_from_params(params)
-    substructure = SubstructureStepper(new_model())
+    substructure = SubstructureStepper(new_model(), velocity_gap_from_params(params))
     reference = load_reference_from_params(params)
     allocation = StampedAllocator(allocator_from_params(params, rig), rig)
     controllers = [WinchForceController(controller_config_from_params(params, name))

@@ -78,7 +78,8 @@ from reathm_common.params import (
     get_str_array,
 )
 from reathm_common.rig import Rig, check_force_in_bounds
-from reathm_winch_driver.config import CONTROLLER_NAMES, ESTIMATOR_MODES
+from reathm_winch_driver.config import ESTIMATOR_MODES
+from reathm_winch_driver.control_laws import control_law_names
 
 __all__ = ["PeriodicSweep", "Trajectory", "TargetForce", "RunPlan", "Scenario",
            "scenario_from_params", "check_target_force", "check_metric_windows",
@@ -335,10 +336,11 @@ def scenario_from_params(params: Mapping[str, Any]) -> Scenario:
         if len(controllers) > MAX_PHASES:
             raise ParameterError(f"{prefix}.phase_controllers",
                                  f"at most {MAX_PHASES} phases, got {len(controllers)}")
+        known_laws = control_law_names()   # the registry now: laws registered since import too
         for index, controller in enumerate(controllers):
-            if controller not in CONTROLLER_NAMES:
+            if controller not in known_laws:
                 raise ParameterError(f"{prefix}.phase_controllers[{index}]",
-                                     f"must be one of {list(CONTROLLER_NAMES)}, "
+                                     f"must be one of {list(known_laws)}, "
                                      f"got {controller!r}")
         durations_key = f"{prefix}.phase_durations"
         if durations_key not in params and len(controllers) > 1:

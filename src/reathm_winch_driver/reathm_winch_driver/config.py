@@ -6,12 +6,14 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
   k_theta_r and offset theta_0 of the winch (the offline values of J-3 IV-D c, mode 3), the
   drum radius r_0, the force bounds [f_min, f_max] and the safe pretension;
 * ``winch_controller.*``: the controller and estimator settings below. Every key may be given
-  per winch as ``winch_controller.<winch>.<key>``, which wins over ``winch_controller.<key>``::
+  per winch as ``winch_controller.<winch>.<key>``, which wins over ``winch_controller.<key>``
+  (the most specific key wins, at start-up and at run time alike: :func:`winch_controller_key`)::
 
     winch_controller:
-      controller: model_correcting        # a registered control law (control_laws.CONTROL_LAWS):
+      controller: model_correcting        # a registered control law (control_laws.CONTROL_LAWS,
+                                          # control_laws.register_control_law):
                                           # feedforward (7) | predictive (17) |
-                                          # model_correcting (21)
+                                          # model_correcting (21) | any law registered since
       control_period: 0.005               # s, T_d, in [1e-4, 0.1] (J-3: 5 ms)
       velocity_saturation: 0.1            # rad/s, mu of sat(theta_w_dot / mu) in x_m (21)
       max_drum_speed: 20.0                # rad/s, bounds the predicted drum displacement; a
@@ -66,13 +68,15 @@ Two sources, both flat dotted dicts as produced by :mod:`reathm_common.params`:
 Four of these take effect at run time (``ros2 param set`` on the winch_controller node, the
 common or the per-winch key): ``controller``, ``prediction.adaptive``,
 ``spring_estimator.mode`` and ``model_estimator.mode`` (:data:`RUNTIME_PARAMETERS`,
-:func:`apply_runtime_parameters`). Every other parameter is read at start-up only, and a change
-at run time is refused as read-only.
+:func:`apply_runtime_parameters`). The start-up rule decides there too: while the node holds
+``winch_controller.<winch>.<key>``, a change of ``winch_controller.<key>`` is checked and
+stored but does not change that winch's setting (reported as overridden). Every other
+parameter is read at start-up only, and a change at run time is refused as read-only.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -88,7 +92,11 @@ from reathm_common.params import (
 )
 from reathm_common.rig import Rig, rig_from_params
 
-from reathm_winch_driver.control_laws import CONTROL_LAWS, control_law_names
+from reathm_winch_driver.control_laws import (
+    CONTROL_LAWS,
+    J3_CONTROL_LAW_NAMES,
+    control_law_names,
+)
 
 if TYPE_CHECKING:  # the controller imports this module
     from reathm_winch_driver.controllers import WinchForceController
@@ -107,6 +115,7 @@ __all__ = [
     "SafetyConfig",
     "WinchControllerConfig",
     "controller_config_from_params",
+    "winch_controller_key",
     "READ_ONLY_REASON",
     "RuntimeParameter",
     "RUNTIME_PARAMETERS",
@@ -117,9 +126,12 @@ __all__ = [
     "apply_runtime_parameters",
 ]
 
-#: The control laws registered in :data:`reathm_winch_driver.control_laws.CONTROL_LAWS`, in
-#: registry order: J-3 eq. (7), eq. (17), eq. (21). Validation reads the registry itself.
-CONTROLLER_NAMES = control_law_names()
+#: The three control laws of J-3 in the thesis' order, eq. (7), eq. (17), eq. (21)
+#: (:data:`reathm_winch_driver.control_laws.J3_CONTROL_LAW_NAMES`): for comparing them. Not
+#: the names accepted: every check asks the registry when it checks
+#: (:func:`reathm_winch_driver.control_laws.control_law_names`), so that a law registered after
+#: import (:func:`reathm_winch_driver.control_laws.register_control_law`) is accepted.
+CONTROLLER_NAMES = J3_CONTROL_LAW_NAMES
 #: The three modes of J-3 IV-D c: 1) adapt, 2) freeze while monitoring, 3) offline values.
 ESTIMATOR_MODES = ("adapt", "freeze", "offline")
 #: s, the accepted control period T_d (J-3 runs the loop at 5 ms): from 10 kHz to 10 Hz.
@@ -329,6 +341,17 @@ class WinchControllerConfig:
                f"must contain the nominal offset {self.spring_offset}, got {(lower, upper)}")
 
 
+def winch_controller_key(name: str, winch_name: str, present: Collection[str]) -> str:
+    """The parameter that decides the ``winch_controller`` setting ``name`` (e.g.
+    ``"controller"``) of ``winch_name``'s controller, given the parameter names ``present``:
+    the most specific one, ``winch_controller.<winch_name>.<name>`` if present, else
+    ``winch_controller.<name>``. The one rule of the start-up loader
+    (:func:`controller_config_from_params`) and of run-time changes
+    (:func:`apply_runtime_parameters`)."""
+    specific = f"winch_controller.{winch_name}.{name}"
+    return specific if specific in present else f"winch_controller.{name}"
+
+
 class _WinchKeys:
     """Looks a ``winch_controller`` key up per winch first, then for all winches."""
 
@@ -337,8 +360,7 @@ class _WinchKeys:
         self.winch_name = winch_name
 
     def key(self, name: str) -> str:
-        specific = f"winch_controller.{self.winch_name}.{name}"
-        return specific if specific in self.params else f"winch_controller.{name}"
+        return winch_controller_key(name, self.winch_name, self.params)
 
     def has(self, name: str) -> bool:
         return self.key(name) in self.params
@@ -526,10 +548,13 @@ RUNTIME_PARAMETERS: Mapping[str, RuntimeParameter] = MappingProxyType({
 
 @dataclass(frozen=True)
 class ParameterChangeResult:
-    """The answer to a set of parameter changes (rcl_interfaces SetParametersResult)."""
+    """The answer to a set of parameter changes (rcl_interfaces SetParametersResult), and the
+    accepted changes that did not change the controller because a more specific key decides
+    (:func:`winch_controller_key`)."""
 
     successful: bool
     reason: str = ""
+    overridden: tuple[str, ...] = ()
 
 
 def other_winch_keys(params: Mapping[str, Any], rig: Rig, winch_name: str) -> set[str]:
@@ -548,9 +573,9 @@ def runtime_parameter_names(winch_name: str) -> tuple[str, ...]:
                  for name in (f"winch_controller.{key}", f"winch_controller.{winch_name}.{key}"))
 
 
-def runtime_parameter(key: str, winch_name: str) -> RuntimeParameter | None:
-    """The run-time setting ``key`` changes on ``winch_name``'s controller; None if ``key`` is
-    read-only (every other parameter, including another winch's keys)."""
+def _runtime_name(key: str, winch_name: str) -> str | None:
+    """The :data:`RUNTIME_PARAMETERS` name ``key`` sets on ``winch_name``'s controller (from
+    ``winch_controller.<name>`` or ``winch_controller.<winch_name>.<name>``), or None."""
     prefix = "winch_controller."
     if not key.startswith(prefix):
         return None
@@ -558,28 +583,52 @@ def runtime_parameter(key: str, winch_name: str) -> RuntimeParameter | None:
     own = f"{winch_name}."
     if name.startswith(own):
         name = name[len(own):]
-    return RUNTIME_PARAMETERS.get(name)
+    return name if name in RUNTIME_PARAMETERS else None
+
+
+def runtime_parameter(key: str, winch_name: str) -> RuntimeParameter | None:
+    """The run-time setting ``key`` changes on ``winch_name``'s controller; None if ``key`` is
+    read-only (every other parameter, including another winch's keys)."""
+    name = _runtime_name(key, winch_name)
+    return None if name is None else RUNTIME_PARAMETERS[name]
 
 
 def apply_runtime_parameters(controller: WinchForceController, winch_name: str,
-                             changes: Iterable[tuple[str, Any]]) -> ParameterChangeResult:
+                             changes: Iterable[tuple[str, Any]],
+                             present: Collection[str] = ()) -> ParameterChangeResult:
     """Apply the run-time ``changes`` ((key, value) pairs) to ``winch_name``'s controller.
+
+    ``present``: the parameter names the caller holds (a node: its declared parameters), the
+    changed ones counting as present too. The start-up rule decides which change takes effect
+    (:func:`winch_controller_key`, the most specific key wins): a change of
+    ``winch_controller.<key>`` while ``winch_controller.<winch_name>.<key>`` is present is
+    checked and accepted but leaves the controller as it is, and is listed in
+    ``overridden``; a change of the per-winch key always applies.
 
     All or nothing: every change is checked first; if any is read-only
     (:data:`READ_ONLY_REASON`) or has a bad value, none is applied and the reason names each
-    refused key. Otherwise they are applied in order.
+    refused key. Otherwise the deciding ones are applied in order.
     """
+    changes = list(changes)
+    held = set(present).union(key for key, _ in changes)
     checked: list[tuple[RuntimeParameter, Any]] = []
+    overridden: list[str] = []
     refused: list[str] = []
     for key, value in changes:
-        setting = runtime_parameter(key, winch_name)
-        if setting is None:
+        name = _runtime_name(key, winch_name)
+        if name is None:
             refused.append(str(ParameterError(key, READ_ONLY_REASON)))
             continue
+        setting = RUNTIME_PARAMETERS[name]
         try:
-            checked.append((setting, setting.check({key: value}, key)))
+            value = setting.check({key: value}, key)
         except ParameterError as error:
             refused.append(str(error))
+            continue
+        if winch_controller_key(name, winch_name, held) == key:
+            checked.append((setting, value))
+        else:
+            overridden.append(key)
     if refused:
         return ParameterChangeResult(False, "; ".join(refused))
     for setting, value in checked:
@@ -587,4 +636,4 @@ def apply_runtime_parameters(controller: WinchForceController, winch_name: str,
             setting.apply(controller, value)
         except ValueError as error:   # a check looser than the switch: report, do not raise
             return ParameterChangeResult(False, str(error))
-    return ParameterChangeResult(True)
+    return ParameterChangeResult(True, overridden=tuple(overridden))

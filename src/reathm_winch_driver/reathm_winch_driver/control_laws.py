@@ -7,12 +7,15 @@ the two terms of the commanded shaft angle that differ between the laws of J-3,
 
 the position feedforward theta_fp (rad: the drum angle, or the drum angle predicted tau_pred
 ahead) and the force correction f_corr (N: a force the spring must add on top of f_c, with its
-sign reversed, e.g. x_m beta_m of eq. (21)). A law need not bound anything:
-:class:`~reathm_winch_driver.controllers.WinchForceController` composes theta_c, keeps theta_fp
-within ``max_drum_speed * tau_pred`` of the measured drum angle, and its
+sign reversed, e.g. x_m beta_m of eq. (21)). A law keeps theta_fp within
+``max_drum_speed * tau_pred`` of the latest drum angle: the drum angle itself does, and a
+prediction made by :func:`predicted_drum_motion` (J-3 eqs. (15)-(17)) is clamped there, once,
+and noted ``REASON_PREDICTION_CLAMPED``.
+:class:`~reathm_winch_driver.controllers.WinchForceController` composes theta_c without
+clamping theta_fp again: a theta_fp beyond that reach (a law breaking the rule) or a
+non-finite term ends in the safe pretension, and its
 :class:`~reathm_winch_driver.supervisor.SafetySupervisor` limits theta_c to [f_min, f_max]
-(J-3 eq. (5), static term) or replaces it by the safe pretension, whatever a law returns; a
-non-finite term from a law also ends in the safe pretension.
+(J-3 eq. (5), static term), whatever a law returns.
 
 The laws (:data:`CONTROL_LAWS`, selected by ``winch_controller.controller``):
 
@@ -25,10 +28,15 @@ The laws (:data:`CONTROL_LAWS`, selected by ``winch_controller.controller``):
   theta_fp as (17), f_corr = x_m beta_m, x_m = [1, sin theta_w, cos theta_w, sat(theta_w_dot / mu)]
   evaluated at the predicted drum angle and speed (the correction acts tau_pred later).
 
-A new law is a class with the members of :class:`ControlLaw` and one entry in
-:data:`CONTROL_LAWS`; its settings, if any, go in :mod:`reathm_winch_driver.config`. One
-instance per winch is built at start-up for every registered law and keeps its own state when
-another law is selected.
+A new law is a class with the members of :class:`ControlLaw`, registered by
+:func:`register_control_law` (at import of the module that defines it, or at any time before
+the configuration or scenario that names it is read); its settings, if any, go in
+:mod:`reathm_winch_driver.config`. Every check of a law name (the controller configuration,
+the run-time ``controller`` parameter, the scenario loader) asks the registry when it checks,
+through :func:`control_law_names`: a law registered after import is accepted like the three of
+J-3. One instance per winch is built at start-up for every law registered then (a law
+registered later is built when first selected) and keeps its own state when another law is
+selected.
 """
 from __future__ import annotations
 
@@ -48,11 +56,14 @@ __all__ = [
     "ControlLawInputs",
     "ControlLawOutput",
     "ControlLaw",
+    "ControlLawFactory",
     "Feedforward",
     "Predictive",
     "ModelCorrecting",
     "CONTROL_LAWS",
+    "J3_CONTROL_LAW_NAMES",
     "control_law_names",
+    "register_control_law",
     "predicted_drum_motion",
 ]
 
@@ -99,7 +110,9 @@ class ControlLaw(Protocol):
     compensates_model: bool
 
     def command(self, inputs: ControlLawInputs) -> ControlLawOutput:
-        """(theta_fp, f_corr, note) for this cycle; finite terms for finite inputs."""
+        """(theta_fp, f_corr, note) for this cycle; finite terms for finite inputs, theta_fp
+        within ``inputs.max_drum_speed * inputs.horizon`` of ``inputs.drum_angle`` (the
+        controller holds the safe pretension otherwise: it does not clamp theta_fp)."""
         ...
 
 
@@ -115,10 +128,11 @@ def _polynomial(beta: np.ndarray, horizon: float) -> tuple[float, float]:
 
 
 def predicted_drum_motion(inputs: ControlLawInputs) -> tuple[float, float, str]:
-    """theta_w_hat(t + tau_pred), its rate, and a note (J-3 eqs. (15)-(16)).
+    """theta_w_hat(t + tau_pred), its rate, and a note (J-3 eqs. (15)-(16), for eq. (17)).
 
     The predicted angle is kept within ``max_drum_speed * tau_pred`` of the latest drum angle
-    (noted ``REASON_PREDICTION_CLAMPED``); while the fit window fills it is the latest drum
+    (noted ``REASON_PREDICTION_CLAMPED``): the one place a prediction is clamped, the
+    controller takes theta_fp as given. While the fit window fills it is the latest drum
     angle and speed (noted ``REASON_WARMING_UP``).
     """
     drum_angle = inputs.drum_angle
@@ -170,17 +184,44 @@ class ModelCorrecting(Predictive):
         return angle, inputs.model.model_force(angle, velocity), note
 
 
+#: A law's factory: builds the law of one winch from that winch's configuration.
+ControlLawFactory = Callable[["WinchControllerConfig"], ControlLaw]
+
 #: The registry: ``winch_controller.controller`` name -> factory of the law from the winch's
-#: configuration. The configuration is validated against it at start-up and
-#: :meth:`~reathm_winch_driver.controllers.WinchForceController.select` at run time.
-CONTROL_LAWS: dict[str, Callable[[WinchControllerConfig], ControlLaw]] = {
+#: configuration, in registration order (the three laws of J-3 first). Add to it through
+#: :func:`register_control_law`; every name check reads it at the time of the check
+#: (:func:`control_law_names`), so never copy its names into a constant.
+CONTROL_LAWS: dict[str, ControlLawFactory] = {
     "feedforward": Feedforward,
     "predictive": Predictive,
     "model_correcting": ModelCorrecting,
 }
 
+#: The laws of J-3 in the order the thesis compares them (Test 9: eq. (7) -> (17) -> (21)):
+#: the fixed names the co-simulation's J-3 checks look for, not the names accepted (those are
+#: :func:`control_law_names`).
+J3_CONTROL_LAW_NAMES = ("feedforward", "predictive", "model_correcting")
+
 
 def control_law_names() -> tuple[str, ...]:
-    """The registered law names, in registry order."""
+    """The law names registered now, in registry order: what a ``controller`` name is
+    checked against (ask at the time of the check, do not keep the answer)."""
     return tuple(CONTROL_LAWS)
 
+
+def register_control_law(name: str, factory: ControlLawFactory) -> None:
+    """Register the control law ``name`` (a value of ``winch_controller.controller`` and of a
+    scenario's ``phase_controllers``), built per winch by ``factory(config)``.
+
+    Raises ValueError for an empty name, one with whitespace or one registered already (a
+    registered law is never replaced: controllers built earlier hold its instances), and
+    TypeError if ``factory`` is not callable.
+    """
+    if not isinstance(name, str) or not name or any(character.isspace() for character in name):
+        raise ValueError(f"control law name must be a non-empty word, got {name!r}")
+    if name in CONTROL_LAWS:
+        raise ValueError(f"control law {name!r} is registered already "
+                         f"(registered: {list(CONTROL_LAWS)})")
+    if not callable(factory):
+        raise TypeError(f"control law {name!r}: factory must be callable, got {factory!r}")
+    CONTROL_LAWS[name] = factory

@@ -14,10 +14,13 @@ of eqs. (15)-(16), :class:`reathm_numerical.prediction.PolynomialPredictor`, H p
 
 k_theta_r and theta_0 come from the spring estimator (IV-C1), beta_m from the model estimator
 (IV-C2), tau_pred is fixed or adapted by eq. (20) (IV-A2); all are rate limited and saturated.
-Whatever the law returns, theta_fp is kept within ``max_drum_speed * tau_pred`` of the measured
-drum angle and the :class:`~reathm_winch_driver.supervisor.SafetySupervisor` bounds theta_c to
-[f_min, f_max] (J-3 eq. (5), static term), or replaces it by the safe pretension on stale,
-non-finite or e-stopped input (and on a non-finite term from the law).
+theta_fp comes from the law within ``max_drum_speed * tau_pred`` of the measured drum angle (a
+prediction is clamped there once, by
+:func:`~reathm_winch_driver.control_laws.predicted_drum_motion`, J-3 eqs. (15)-(17); it is not
+clamped again here). The :class:`~reathm_winch_driver.supervisor.SafetySupervisor` bounds
+theta_c to [f_min, f_max] (J-3 eq. (5), static term), or replaces it by the safe pretension on
+stale, non-finite or e-stopped input, and so does the controller on a non-finite term from the
+law or a theta_fp beyond that reach (a law breaking its contract).
 
 Usage, one object per winch::
 
@@ -45,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from reathm_numerical.prediction import PolynomialPredictor
 
-from reathm_winch_driver.config import CONTROLLER_NAMES, WinchControllerConfig
+from reathm_winch_driver.config import WinchControllerConfig
 from reathm_winch_driver.control_laws import (
     CONTROL_LAWS,
     REASON_PREDICTION_CLAMPED,
@@ -63,11 +66,11 @@ from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
 from reathm_winch_driver.supervisor import SafetySupervisor
 
 __all__ = [
-    "CONTROLLER_NAMES",
     "REASON_WARMING_UP",
     "REASON_PREDICTION_CLAMPED",
     "REASON_COMMAND_LIMITED",
     "REASON_LAW_NOT_FINITE",
+    "REASON_LAW_OUT_OF_REACH",
     "WinchControllerOutput",
     "ControllerEstimates",
     "WinchForceController",
@@ -75,6 +78,11 @@ __all__ = [
 
 REASON_COMMAND_LIMITED = "command limited to [f_min, f_max]"
 REASON_LAW_NOT_FINITE = "control law gave a non-finite term: safe pretension"
+REASON_LAW_OUT_OF_REACH = ("control law's position feedforward beyond max_drum_speed * "
+                           "tau_pred of the drum angle: safe pretension")
+#: Rounding allowed on a law's reach, relative to (1 rad + |theta_w|): the clamp of
+#: predicted_drum_motion lands on theta_w +- reach up to the last bit of the sum.
+_REACH_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,11 +258,15 @@ class WinchForceController:
         return self._controller
 
     def select(self, controller: str) -> None:
-        """Switch the control law at run time to a registered one (``CONTROL_LAWS``)."""
+        """Switch the control law at run time to one registered now (``CONTROL_LAWS``: a law
+        registered after this controller was built is built on its first selection)."""
         law = self._laws.get(controller) if isinstance(controller, str) else None
         if law is None:
-            raise ValueError(f"controller must be one of {list(self._laws)}, "
-                             f"got {controller!r}")
+            build = CONTROL_LAWS.get(controller) if isinstance(controller, str) else None
+            if build is None:
+                raise ValueError(f"controller must be one of {list(CONTROL_LAWS)}, "
+                                 f"got {controller!r}")
+            law = self._laws[controller] = build(self.config)
         self._controller = controller
         self._law = law
 
@@ -372,15 +384,18 @@ class WinchForceController:
             position_feedforward, correction, note = self._law.command(inputs)
             if note:
                 notes.append(note)
-            if math.isfinite(position_feedforward) and math.isfinite(correction):
-                # Whatever the law: theta_fp within max_drum_speed * tau_pred of theta_w.
-                reach = self.config.max_drum_speed * horizon
-                if abs(position_feedforward - drum_angle) > reach:
-                    bounded = min(max(position_feedforward, drum_angle - reach),
-                                  drum_angle + reach)
-                    if bounded != position_feedforward:
-                        position_feedforward = bounded
-                        notes.append(REASON_PREDICTION_CLAMPED)
+            # The law's theta_fp as given: a prediction was clamped to max_drum_speed *
+            # tau_pred once, in predicted_drum_motion (J-3 eqs. (15)-(17)); a law that leaves
+            # that reach has broken its contract and is not followed.
+            reach = inputs.max_drum_speed * horizon
+            if not (math.isfinite(position_feedforward) and math.isfinite(correction)):
+                fault = REASON_LAW_NOT_FINITE
+            elif (abs(position_feedforward - drum_angle)
+                  > reach + _REACH_TOLERANCE * (1.0 + abs(drum_angle))):
+                fault = REASON_LAW_OUT_OF_REACH
+            else:
+                fault = ""
+            if not fault:
                 command = shaft_angle_for_force(target - correction, position_feedforward,
                                                 stiffness, offset)   # J-3 eq. (7)/(17)/(21)
                 limited = supervisor.limit_command(command, position_feedforward, offset,
@@ -389,7 +404,7 @@ class WinchForceController:
                     notes.append(REASON_COMMAND_LIMITED)
                 command = limited
             else:
-                notes.append(REASON_LAW_NOT_FINITE)
+                notes.append(fault)
                 position_feedforward = drum_angle
                 command = supervisor.safe_command(drum_angle, offset, stiffness)
                 law_fault = True

@@ -3,8 +3,10 @@ numerical.mooring.model selects; linear: C-2 eq. 1, optional eq. 13).
 
 Subscribes /reathm/platform/pose, publishes /reathm/load/numerical stamped with the pose's
 stamp. The model is stepped at each pose (reathm_numerical.substructure.SubstructureStepper:
-started at the first, velocity by finite difference). A non-finite pose, or one not stamped
-later than the previous, is rejected and reported; no load is published for it.
+started at the first, velocity by finite difference over pose intervals up to five pose
+periods of ``load_reference.sample_period``, reathm_numerical.config.velocity_gap_from_params).
+A non-finite pose, or one not stamped later than the previous, is rejected and reported; no
+load is published for it.
 """
 from __future__ import annotations
 

@@ -10,9 +10,12 @@ sample (the drive's clock), and a watchdog runs it when the state stops too, so 
 still ends in a reported safe pretension. The controller, the horizon adaptation of eq. (20)
 and the estimator modes switch at run time through the parameters
 ``winch_controller.controller``, ``winch_controller.prediction.adaptive``,
-``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode``; a
-change of any other parameter is refused as read-only
-(reathm_winch_driver.config.apply_runtime_parameters).
+``winch_controller.spring_estimator.mode`` and ``winch_controller.model_estimator.mode`` (or
+their ``winch_controller.<winch_name>.`` forms); a change of any other parameter is refused as
+read-only (reathm_winch_driver.config.apply_runtime_parameters). The most specific key wins at
+run time as at start-up (reathm_winch_driver.config.winch_controller_key): while the node holds
+the per-winch key, a change of the common key is accepted but leaves this winch as the
+per-winch key says (logged).
 """
 from __future__ import annotations
 
@@ -142,9 +145,16 @@ class WinchControllerNode(Node):
             self._diagnostics.report(OK, f"force control ({output.controller})")
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        held = [name for name in runtime_parameter_names(self._winch)
+                if self.has_parameter(name)]
         result = apply_runtime_parameters(self._controller, self._winch,
                                           [(parameter.name, parameter.value)
-                                           for parameter in parameters])
+                                           for parameter in parameters], present=held)
+        for key in result.overridden:
+            self.get_logger().info(
+                f"'{key}' changed, but this winch keeps its own "
+                f"'winch_controller.{self._winch}.{key[len('winch_controller.'):]}' "
+                "(the most specific key wins)")
         return SetParametersResult(successful=result.successful, reason=result.reason)
 
 

@@ -34,7 +34,8 @@ def drive_state(stamp: float, drum: float = 0.0, state: str = "OPERATION ENABLED
 # ---------------------------------------------------------------- stamps and drum speed
 def test_wall_clock_stamps_keep_their_time_on_the_node_clock():
     mapper = StampMapper()
-    assert mapper.to_clock(WALL - 0.004, clock_now=WALL, wall_now=WALL) == pytest.approx(WALL - 0.004)
+    assert (mapper.to_clock(WALL - 0.004, clock_now=WALL, wall_now=WALL)
+            == pytest.approx(WALL - 0.004))
     # A node clock 2 s ahead of the wall clock (e.g. a PTP-disciplined ROS time source).
     assert mapper.to_clock(WALL - 0.004, clock_now=WALL + 2.0, wall_now=WALL) == \
         pytest.approx(WALL + 2.0 - 0.004)
@@ -83,16 +84,21 @@ def test_monitor_publishes_each_tpdo_once_and_state_changes_without_one():
     assert faulted.drum_velocity == second.drum_velocity
     assert monitor.published == 3
     ages = monitor.ages.summary_ms()
-    assert ages["median_ms"] == pytest.approx(8.5, abs=1e-3)       # 10 ms and 7 ms old when published
+    # 10 ms and 7 ms old when published.
+    assert ages["median_ms"] == pytest.approx(8.5, abs=1e-3)
 
 
 # ---------------------------------------------------------------- emulated drives
+DRIVE_EDS = "package://reathm_winch_driver/eds/winch_drive.eds"
+
+
 def can_params(channel: str, **overrides) -> dict:
     params = {
         "can.interface": "virtual", "can.channel": channel, "can.winches": ["winch_1"],
-        "can.winch_1.node_id": 1, "can.winch_1.eds": "package://reathm_winch_driver/eds/winch_drive.eds",
+        "can.winch_1.node_id": 1, "can.winch_1.eds": DRIVE_EDS,
         "can.winch_1.position_scale": 2 * math.pi / 2 ** 20,
-        "can.winch_1.drum_angle.index": 0x2100, "can.winch_1.drum_angle.scale": 2 * math.pi / 2 ** 14,
+        "can.winch_1.drum_angle.index": 0x2100,
+        "can.winch_1.drum_angle.scale": 2 * math.pi / 2 ** 14,
         "can.winch_1.force.index": 0x2110, "can.winch_1.force.scale": 0.001,
         **rig_params(safe_pretension=4.0, force_min=1.0, force_max=30.0, spring_stiffness=8.0,
                      spring_offset=0.0),
@@ -160,7 +166,7 @@ def test_bad_emulation_settings_name_their_key(overrides, key):
 
 def test_a_load_cell_on_another_node_cannot_be_emulated():
     params = can_params("unused", **{"can.winch_1.force.node_id": 9,
-                                     "can.winch_1.force.eds": "package://reathm_winch_driver/eds/winch_drive.eds"})
+                                     "can.winch_1.force.eds": DRIVE_EDS})
     with pytest.raises(ParameterError) as error:
         emulated_winches_from_params(params, bridge_config_from_params(params))
     assert error.value.key == "can.winch_1.force.node_id"

@@ -428,7 +428,8 @@ def test_a_non_finite_feedback_sample_is_refused_and_never_the_reference(signal,
     assert rig.faults and rig.faults[0][:2] == ("winch_1", f"implausible {signal}")
     assert rig.policy.latched_reason.startswith(f"winch_1: feedback fault: implausible {signal}")
     # with a plausible other signal in the same sample: neither is taken
-    other = {"drum_angle": drum + 0.01} if signal == "shaft angle" else {"shaft_counts": shaft + 10}
+    other = ({"drum_angle": drum + 0.01} if signal == "shaft angle"
+             else {"shaft_counts": shaft + 10})
     assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample, **other)
     assert (drive.shaft_reference, drive.drum_reference) == (shaft, drum)
     # the old reference still judges: a sample near it is plausible, the target stays bounded

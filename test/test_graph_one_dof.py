@@ -66,7 +66,8 @@ def test_force_tracking_works_and_improves_at_each_switch(run, cosim):
     assert [phase["controller"] for phase in phases] == ["feedforward", "predictive",
                                                          "model_correcting"]
     for phase, start in zip(phases, (0.0, PHASE, 2 * PHASE)):
-        assert phase["start"] == pytest.approx(start, abs=0.5)   # switched on the profile's clock (a 200 Hz cycle or a start-up hiccup off)
+        # Switched on the profile's clock (a 200 Hz cycle or a start-up hiccup off).
+        assert phase["start"] == pytest.approx(start, abs=0.5)
         assert phase["samples"] >= 0.3 * (PHASE - SETTLE) / 0.005
     feedforward, predictive, model_correcting = (phase["mae_star"] for phase in phases)
     assert feedforward > predictive > model_correcting

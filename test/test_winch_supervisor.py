@@ -33,7 +33,8 @@ def test_starts_safe_and_leaves_only_after_recovery_time():
     assert all(not mode for mode in modes[modes.index(False):])
 
 
-@pytest.mark.parametrize("state", [(math.nan, 2.0, 8.0), (1.0, math.inf, 8.0), (1.0, 2.0, math.nan)])
+@pytest.mark.parametrize("state", [(math.nan, 2.0, 8.0), (1.0, math.inf, 8.0),
+                                   (1.0, 2.0, math.nan)])
 def test_non_finite_state_forces_safe_mode_until_fresh_and_finite(state):
     supervisor = SafetySupervisor(CONFIG)
     for k in range(20):
@@ -58,7 +59,8 @@ def test_stale_state_and_stale_target_are_reported():
     supervisor.evaluate(0.06)
     supervisor.note_target(0.2, 8.0)
     status = supervisor.evaluate(0.2)
-    assert status.safe_mode and any(reason.startswith("winch state stale") for reason in status.reasons)
+    assert status.safe_mode and any(reason.startswith("winch state stale")
+                                    for reason in status.reasons)
     supervisor = _fed(0.0)
     for k in range(1, 200):
         supervisor.note_state(0.005 * k, 1.0, 2.0, 8.0)

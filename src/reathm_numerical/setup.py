@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer="ReaTHM-CDPR developers",
     maintainer_email="reathm-cdpr@ntnu.no",
-    description="Numerical substructure (mooring models, excitation) and delay compensation by polynomial prediction for ReaTHM testing.",
+    description=("Numerical substructure (mooring models, excitation) and delay compensation "
+                 "by polynomial prediction for ReaTHM testing."),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
@@ -24,7 +25,8 @@ setup(
         # The node classes by executable name, for reathm-container (several nodes in one
         # process; reathm_bringup.container).
         "reathm_nodes": [
-            "numerical_substructure = reathm_numerical.nodes.numerical_substructure:NumericalSubstructureNode",
+            "numerical_substructure = "
+            "reathm_numerical.nodes.numerical_substructure:NumericalSubstructureNode",
             "load_reference = reathm_numerical.nodes.load_reference:LoadReferenceNode",
         ],
     },

@@ -18,7 +18,9 @@ setup(
     zip_safe=True,
     maintainer="ReaTHM-CDPR developers",
     maintainer_email="reathm-cdpr@ntnu.no",
-    description="Winch force controllers of J-3 (feedforward, predictive, model-correcting), their estimators, the safety supervisor and the CANopen CiA 402 drive bridge.",
+    description=("Winch force controllers of J-3 (feedforward, predictive, model-correcting), "
+                 "their estimators, the safety supervisor and the CANopen CiA 402 drive "
+                 "bridge."),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

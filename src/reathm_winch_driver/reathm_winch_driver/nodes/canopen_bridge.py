@@ -89,7 +89,8 @@ class CanopenBridgeNode(Node):
             self._state_publishers[name] = self.create_publisher(
                 WinchState, f"winch/{name}/state", LOOP_QOS)
             self.create_subscription(WinchCommand, f"winch/{name}/command",
-                                     lambda message, n=name: self._on_command(n, message), LOOP_QOS)
+                                     lambda message, n=name: self._on_command(n, message),
+                                     LOOP_QOS)
         self.create_service(Trigger, "~/init", self._on_init)
         self.create_service(Trigger, "~/halt", self._on_halt)
         self.create_service(Trigger, "~/recover", self._on_recover)
@@ -186,8 +187,10 @@ class CanopenBridgeNode(Node):
         drives_known = status.phase in (BridgePhase.RUNNING, BridgePhase.HALTED)
         for name, state in self._bridge.states().items():
             monitor = self._monitors[name]
-            values = {"cia402_state": state.cia402_state, "statusword": f"0x{state.statusword & 0xFFFF:04X}"
-                      if state.statusword >= 0 else "none", "nmt_state": state.nmt_state,
+            statusword = (f"0x{state.statusword & 0xFFFF:04X}" if state.statusword >= 0
+                          else "none")
+            values = {"cia402_state": state.cia402_state, "statusword": statusword,
+                      "nmt_state": state.nmt_state,
                       "fault": state.fault, "safe_pretension": state.safe_pretension,
                       "target_shaft_angle": f"{state.target_shaft_angle:.6f}",
                       "states_published": monitor.published,
@@ -220,7 +223,8 @@ class CanopenBridgeNode(Node):
 
     def _on_init(self, _request, response: Trigger.Response) -> Trigger.Response:
         return self._service(response, self._bring_up,
-                             "every drive OPERATION ENABLED; safe pretension until commands arrive")
+                             "every drive OPERATION ENABLED; safe pretension until commands "
+                             "arrive")
 
     def _on_halt(self, _request, response: Trigger.Response) -> Trigger.Response:
         return self._service(response, self._bridge.halt,

@@ -64,8 +64,10 @@ class WinchControllerNode(Node):
         self._last_cycle = -math.inf
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
         prefix = f"winch/{self._winch}"
-        self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command", LOOP_QOS)
-        self._state_publisher = self.create_publisher(WinchControllerState, f"{prefix}/controller", LOOP_QOS)
+        self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command",
+                                                        LOOP_QOS)
+        self._state_publisher = self.create_publisher(WinchControllerState,
+                                                      f"{prefix}/controller", LOOP_QOS)
         self.create_subscription(WinchState, f"{prefix}/state", self._on_state, LOOP_QOS)
         self.create_subscription(CableForces, "cables/target", self._on_target, LOOP_QOS)
         self.create_subscription(Bool, "estop", self._on_estop, LATCHED_QOS)

@@ -10,6 +10,13 @@ which documented bound gives way); the tests keep them closed.
 * After an overrun of less than five periods the cycle thread ran the missed cycles back to
   back, each moving every target a full max_speed step: several steps in a fraction of a
   period. Decided: a late cycle skips the missed SYNC slots (cycle.py, Cycle._run_cycles).
+* After a drum reference credited several SYNC periods at once, a safe-pretension target cut
+  short by the step cap took its lag as a new spring deflection and came back only at the
+  safe ramp. Decided: the lag is kept (``target_drum_angle``), the target chases the drum at
+  one max_speed step a cycle.
+
+Open (strict xfail below): a credited drum jump larger than the window's margin in max_speed
+steps cannot be followed inside the window by a rate-limited target.
 """
 from __future__ import annotations
 
@@ -114,8 +121,9 @@ def test_safe_pretension_at_a_drum_at_rest_ramps_as_before():
 def test_a_drum_jump_of_several_periods_moves_the_target_one_max_speed_step_a_cycle():
     """A drum sample after 4 SYNC periods without one is credited the 4 periods and taken:
     the window jumped 3.96 max_speed steps. The target follows at one step per cycle (the
-    rate limit stays the last bound), so the force drops by what the target lagged (within
-    the window), then ramps back to safe pretension at the safe ramp."""
+    rate limit stays the last bound) and keeps chasing the drum at that rate until it has
+    caught up (the lag is not taken as a new spring deflection): the force dips within the
+    window for those cycles only, and is back at safe pretension after them."""
     rig = Harness()
     drive = rig.drives["winch_1"]
     rig.policy.latch("a fault")
@@ -132,9 +140,10 @@ def test_a_drum_jump_of_several_periods_moves_the_target_one_max_speed_step_a_cy
         last = drive.target_counts
         assert F_MIN <= rig.force("winch_1") <= F_MAX
     assert moved[0] == MAX_STEP                          # 2.96 steps behind the drum
+    assert max(moved) <= MAX_STEP                        # never more than one step a cycle
+    assert sum(moved[:4]) == pytest.approx(3.96 * MAX_STEP, abs=2)   # caught up in 4 cycles
+    assert moved[4:] == [0] * 16                         # and holds there
     assert rig.force("winch_1") == pytest.approx(SAFE, abs=COUNT_FORCE)
-    assert sum(moved[1:]) == pytest.approx(2.96 * MAX_STEP, abs=2)
-    assert max(moved[1:]) <= SAFE_RAMP * PERIOD / SCALE + 1      # the force ramps back
 
 
 class _FakeClock:
@@ -192,3 +201,28 @@ def test_the_cycle_does_not_send_missed_cycles_back_to_back(monkeypatch, held_up
     assert min(gaps) >= 0.5 * PERIOD, [round(gap / PERIOD, 2) for gap in gaps]
     assert gaps[9] == pytest.approx(held_up * PERIOD)   # the next cycle right after it
     assert bridge._overruns == overruns
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open: a drum reference credited more SYNC periods at once than the force window's margin "
+    "spans in max_speed steps cannot be followed inside the window by a rate-limited target; "
+    "which bound gives way (the credit, or a latched fault) is not decided yet"))
+def test_a_drum_jump_beyond_the_window_margin_keeps_the_force_window():
+    """A drum sample credited 20 SYNC periods at once (no sample in between): the window
+    moves 19.8 max_speed steps, more than the 11.25 steps between safe pretension (10 N) and
+    f_min (1 N) at 8 N/rad. The target chases at one step per cycle (kept lag), so the force
+    at the drum reference leaves [f_min, f_max] for the cycles it needs to catch up."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    rig.policy.latch("a fault")
+    for _ in range(200):
+        rig.cycle()
+    for _ in range(19):
+        rig.cycle()                          # no drum sample in these
+    drum = drive.drum_reference + 20 * 0.99 * MAX_SPEED * PERIOD
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, drum_angle=drum)
+    forces = []
+    for _ in range(40):
+        rig.cycle()
+        forces.append(rig.force("winch_1"))
+    assert F_MIN <= min(forces) and max(forces) <= F_MAX, (min(forces), max(forces))

@@ -302,15 +302,22 @@ def _as_float(key: str, value: Any) -> float:
     return result
 
 
+def _check_range(key: str, value: float, minimum: float | None,
+                 maximum: float | None) -> None:
+    """Raise :class:`ParameterError` for ``key`` unless ``minimum <= value <= maximum`` (a
+    bound of ``None`` is open)."""
+    if minimum is not None and value < minimum:
+        raise ParameterError(key, f"must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ParameterError(key, f"must be <= {maximum}, got {value}")
+
+
 def get_float(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
               minimum: float | None = None, maximum: float | None = None) -> float:
     """A finite number, optionally within [minimum, maximum]."""
     _note(params, key, "double", default, minimum=minimum, maximum=maximum)
     value = _as_float(key, _lookup(params, key, default))
-    if minimum is not None and value < minimum:
-        raise ParameterError(key, f"must be >= {minimum}, got {value}")
-    if maximum is not None and value > maximum:
-        raise ParameterError(key, f"must be <= {maximum}, got {value}")
+    _check_range(key, value, minimum, maximum)
     return value
 
 
@@ -330,10 +337,7 @@ def get_int(params: Mapping[str, Any], key: str, default: Any = _MISSING, *,
     value = _lookup(params, key, default)
     if isinstance(value, bool) or not isinstance(value, int):
         raise ParameterError(key, f"expected an integer, got {type(value).__name__} {value!r}")
-    if minimum is not None and value < minimum:
-        raise ParameterError(key, f"must be >= {minimum}, got {value}")
-    if maximum is not None and value > maximum:
-        raise ParameterError(key, f"must be <= {maximum}, got {value}")
+    _check_range(key, value, minimum, maximum)
     return value
 
 

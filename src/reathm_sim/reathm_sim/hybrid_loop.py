@@ -48,6 +48,7 @@ from reathm_sim.config import basin_config_from_params
 from reathm_sim.experiment import experiment_plan_from_params
 from reathm_winch_driver.config import controller_config_from_params
 from reathm_winch_driver.controllers import WinchControllerOutput, WinchForceController
+from reathm_winch_driver.cycle_clock import ControlCycleClock
 
 __all__ = ["HybridLoopRecord", "LoopObserver", "loop_delays", "run_hybrid_loop"]
 
@@ -149,7 +150,7 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
     target = np.full(rig.cable_count, rig.safe_pretension)
     target_stamp = -np.inf
     latest_pose = sim.pose
-    last_cycle = -np.inf
+    cycle_clock = ControlCycleClock(period)   # the winch_controller node's cycle policy
     safe = False
     record = HybridLoopRecord(release_time=hold)
 
@@ -157,8 +158,8 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
         """Every winch controller commands theta_c for the f_c it has; True if any is in
         safe mode. Cycle policy of the winch_controller node: on each f_c, else on the
         drive's clock while no f_c arrives (1.5 control periods)."""
-        nonlocal sequence, last_cycle
-        last_cycle = now
+        nonlocal sequence
+        cycle_clock.started(now)
         any_safe = False
         for index, controller in enumerate(controllers):
             output = controller.command(now, float(target[index]), target_stamp)
@@ -208,7 +209,7 @@ def run_hybrid_loop(params: Mapping[str, Any], *, hold: float = 1.0,
         for controller, reading in zip(controllers, readings):
             controller.observe(time, reading.drum_angle, reading.shaft_angle,
                                reading.measured_force)
-        if time - last_cycle > 1.5 * period:
+        if cycle_clock.due_on_state(time):
             safe = control_cycle(time)
         record.times.append(time)
         record.pose.append(latest_pose.copy())

@@ -150,6 +150,28 @@ def _check(condition: bool, key: str, problem: str) -> None:
         raise ParameterError(key, problem)
 
 
+def _check_window(config: Any, key: str, buffer_min: int, samples_min: int,
+                  positive: Iterable[str], *, has_mode: bool = True) -> None:
+    """Check the settings every windowed estimator config shares.
+
+    ``key`` is the config's parameter prefix (``"winch_controller.<estimator>."``). In this
+    order: ``mode`` is one of :data:`ESTIMATOR_MODES` (only when ``has_mode``),
+    ``buffer_size >= buffer_min``, ``min_samples`` lies in ``[samples_min, buffer_size]`` and
+    each attribute named in ``positive`` is > 0. Raises :class:`ParameterError` on the first
+    setting that fails.
+    """
+    if has_mode:
+        _check(config.mode in ESTIMATOR_MODES, key + "mode",
+               f"must be one of {list(ESTIMATOR_MODES)}")
+    _check(config.buffer_size >= buffer_min, key + "buffer_size", f"must be >= {buffer_min}")
+    _check(samples_min <= config.min_samples <= config.buffer_size, key + "min_samples",
+           f"must lie in [{samples_min}, buffer_size={config.buffer_size}], "
+           f"got {config.min_samples}")
+    for name in positive:
+        _check(getattr(config, name) > 0.0, key + name,
+               f"must be > 0, got {getattr(config, name)}")
+
+
 @dataclass(frozen=True)
 class PredictionConfig:
     """Polynomial drum-angle prediction (J-3 eqs. (15)-(16)) and its horizon (eq. (20))."""
@@ -200,15 +222,8 @@ class SpringEstimatorConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.spring_estimator."
-        _check(self.mode in ESTIMATOR_MODES, key + "mode",
-               f"must be one of {list(ESTIMATOR_MODES)}")
-        _check(self.buffer_size >= 3, key + "buffer_size", "must be >= 3")
-        _check(2 <= self.min_samples <= self.buffer_size, key + "min_samples",
-               f"must lie in [2, buffer_size={self.buffer_size}], got {self.min_samples}")
-        for name in ("sample_interval", "update_interval", "stiffness_rate_limit",
-                     "offset_rate_limit"):
-            _check(getattr(self, name) > 0.0, key + name,
-                   f"must be > 0, got {getattr(self, name)}")
+        _check_window(self, key, 3, 2, ("sample_interval", "update_interval",
+                                        "stiffness_rate_limit", "offset_rate_limit"))
         _check(self.min_deflection_spread >= 0.0, key + "min_deflection_spread", "must be >= 0")
         _check(0.0 <= self.stiffness_bounds[0] < self.stiffness_bounds[1],
                key + "stiffness_bounds",
@@ -233,15 +248,8 @@ class ModelEstimatorConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.model_estimator."
-        _check(self.mode in ESTIMATOR_MODES, key + "mode",
-               f"must be one of {list(ESTIMATOR_MODES)}")
-        _check(self.buffer_size >= 6, key + "buffer_size", "must be >= 6")
-        _check(6 <= self.min_samples <= self.buffer_size, key + "min_samples",
-               f"must lie in [6, buffer_size={self.buffer_size}], got {self.min_samples}")
-        for name in ("sample_interval", "update_interval", "coefficient_bound",
-                     "coefficient_rate_limit"):
-            _check(getattr(self, name) > 0.0, key + name,
-                   f"must be > 0, got {getattr(self, name)}")
+        _check_window(self, key, 6, 6, ("sample_interval", "update_interval",
+                                        "coefficient_bound", "coefficient_rate_limit"))
         _check(0.0 <= self.min_moving_fraction <= 1.0, key + "min_moving_fraction",
                "must lie in [0, 1]")
         _check(len(self.offline_coefficients) == 4, key + "offline_coefficients",
@@ -263,12 +271,8 @@ class DelayEstimatorConfig:
 
     def __post_init__(self) -> None:
         key = "winch_controller.delay_estimator."
-        _check(self.buffer_size >= 4, key + "buffer_size", "must be >= 4")
-        _check(4 <= self.min_samples <= self.buffer_size, key + "min_samples",
-               f"must lie in [4, buffer_size={self.buffer_size}], got {self.min_samples}")
-        for name in ("sample_interval", "update_interval", "min_speed"):
-            _check(getattr(self, name) > 0.0, key + name,
-                   f"must be > 0, got {getattr(self, name)}")
+        _check_window(self, key, 4, 4, ("sample_interval", "update_interval", "min_speed"),
+                      has_mode=False)
 
 
 @dataclass(frozen=True)
@@ -410,6 +414,28 @@ def controller_config_from_params(params: Mapping[str, Any],
         raise
 
 
+def _window_settings(keys: _WinchKeys, estimator: str, buffer_min: int, samples_min: int,
+                     sample_interval: float, update_interval: float, *,
+                     has_mode: bool = True) -> dict[str, Any]:
+    """Read the settings every windowed estimator shares, as keyword arguments of its config.
+
+    ``estimator`` is the key section (``"spring_estimator"``); ``buffer_min`` and
+    ``samples_min`` bound ``buffer_size`` and ``min_samples`` from below, the two intervals
+    are the defaults (s). Read in this order: ``mode`` (only when ``has_mode``, default
+    ``"adapt"``), ``buffer_size`` (default 1000, at most :data:`MAX_BUFFER_SIZE`),
+    ``sample_interval``, ``update_interval``, ``min_samples`` (default 200).
+    """
+    settings: dict[str, Any] = {}
+    if has_mode:
+        settings["mode"] = keys.choice(f"{estimator}.mode", ESTIMATOR_MODES, "adapt")
+    settings["buffer_size"] = keys.int(f"{estimator}.buffer_size", 1000, minimum=buffer_min,
+                                       maximum=MAX_BUFFER_SIZE)
+    settings["sample_interval"] = keys.positive(f"{estimator}.sample_interval", sample_interval)
+    settings["update_interval"] = keys.positive(f"{estimator}.update_interval", update_interval)
+    settings["min_samples"] = keys.int(f"{estimator}.min_samples", 200, minimum=samples_min)
+    return settings
+
+
 def _controller_config_from_params(params: Mapping[str, Any],
                                    winch_name: str) -> WinchControllerConfig:
     rig = rig_from_params(params)
@@ -448,12 +474,7 @@ def _controller_config_from_params(params: Mapping[str, Any],
     stiffness = winch.spring_stiffness
     offset = winch.spring_offset
     spring = SpringEstimatorConfig(
-        mode=keys.choice("spring_estimator.mode", ESTIMATOR_MODES, "adapt"),
-        buffer_size=keys.int("spring_estimator.buffer_size", 1000, minimum=3,
-                             maximum=MAX_BUFFER_SIZE),
-        sample_interval=keys.positive("spring_estimator.sample_interval", 0.04),
-        update_interval=keys.positive("spring_estimator.update_interval", 0.2),
-        min_samples=keys.int("spring_estimator.min_samples", 200, minimum=2),
+        **_window_settings(keys, "spring_estimator", 3, 2, 0.04, 0.2),
         min_deflection_spread=keys.float("spring_estimator.min_deflection_spread", 0.05,
                                          minimum=0.0),
         stiffness_bounds=keys.pair("spring_estimator.stiffness_bounds",
@@ -467,12 +488,7 @@ def _controller_config_from_params(params: Mapping[str, Any],
                                      length=4))
                if keys.has("model_estimator.offline_coefficients") else (0.0, 0.0, 0.0, 0.0))
     model = ModelEstimatorConfig(
-        mode=keys.choice("model_estimator.mode", ESTIMATOR_MODES, "adapt"),
-        buffer_size=keys.int("model_estimator.buffer_size", 1000, minimum=6,
-                             maximum=MAX_BUFFER_SIZE),
-        sample_interval=keys.positive("model_estimator.sample_interval", 0.02),
-        update_interval=keys.positive("model_estimator.update_interval", 0.2),
-        min_samples=keys.int("model_estimator.min_samples", 200, minimum=6),
+        **_window_settings(keys, "model_estimator", 6, 6, 0.02, 0.2),
         min_moving_fraction=keys.float("model_estimator.min_moving_fraction", 0.3, minimum=0.0,
                                        maximum=1.0),
         coefficient_bound=bound,
@@ -480,11 +496,7 @@ def _controller_config_from_params(params: Mapping[str, Any],
         offline_coefficients=offline,  # type: ignore[arg-type]
     )
     delay = DelayEstimatorConfig(
-        buffer_size=keys.int("delay_estimator.buffer_size", 1000, minimum=4,
-                             maximum=MAX_BUFFER_SIZE),
-        sample_interval=keys.positive("delay_estimator.sample_interval", 0.01),
-        update_interval=keys.positive("delay_estimator.update_interval", 0.5),
-        min_samples=keys.int("delay_estimator.min_samples", 200, minimum=4),
+        **_window_settings(keys, "delay_estimator", 4, 4, 0.01, 0.5, has_mode=False),
         min_speed=keys.positive("delay_estimator.min_speed", 0.2),
     )
     return WinchControllerConfig(

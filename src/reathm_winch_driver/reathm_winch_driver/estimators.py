@@ -199,30 +199,19 @@ class _Sampler:
         return True
 
 
-class SpringEstimator:
-    """Online clockspring stiffness and offset, J-3 IV-C1.
+class _ModedEstimator:
+    """What the spring and model estimators share: a window solved on the ``_Sampler``'s
+    schedule, the mode of J-3 IV-D c and the rate-limited parameters in use (``_limited``,
+    set by the subclass, which also defines ``_estimate`` and ``_retarget``)."""
 
-    Every t_0 = ``sample_interval`` the triple (theta_w, theta_s, f) is buffered (K =
-    ``buffer_size`` samples) and eq. (14) is solved with X_k = [1, theta_s - theta_w], y = f:
-    k_theta_r = beta_k,theta and theta_0 = -beta_0 / beta_k,theta. An estimate is only formed
-    when the deflection in the window varies enough (std >= ``min_deflection_spread``): the
-    procedure cannot identify the spring from a constant deflection.
-    """
+    _limited: LimitedParameters
 
-    def __init__(self, config: SpringEstimatorConfig, nominal_stiffness: float,
-                 nominal_offset: float):
+    def __init__(self, config: SpringEstimatorConfig | ModelEstimatorConfig,
+                 regressor_count: int):
         self.config = config
-        self.offline = (float(nominal_stiffness), float(nominal_offset))
         self._mode = _check_mode(config.mode)
-        self._window = WindowedLeastSquares(1, config.buffer_size)
+        self._window = WindowedLeastSquares(regressor_count, config.buffer_size)
         self._sampler = _Sampler(config.sample_interval, config.update_interval)
-        self._limited = LimitedParameters(
-            self.offline,
-            (config.stiffness_bounds[0], config.offset_bounds[0]),
-            (config.stiffness_bounds[1], config.offset_bounds[1]),
-            (config.stiffness_rate_limit, config.offset_rate_limit))
-        self.estimated_stiffness = math.nan
-        self.estimated_offset = math.nan
         self.status = "collecting"
         self._last_time = math.nan
 
@@ -234,6 +223,53 @@ class SpringEstimator:
         """Switch between ``adapt``, ``freeze`` and ``offline`` (J-3 IV-D c)."""
         self._mode = _check_mode(mode)
         self._retarget()
+
+    def _estimate(self) -> None:
+        raise NotImplementedError
+
+    def _retarget(self) -> None:
+        raise NotImplementedError
+
+    def _advance(self, time: float) -> None:
+        """Solve when an update is due, then move the values in use (held in ``freeze``)."""
+        if self._sampler.update_due(time):
+            self._estimate()
+        if self._mode != "freeze" and math.isfinite(self._last_time):
+            self._limited.step(time - self._last_time)
+        self._last_time = time
+
+    def _collecting(self) -> bool:
+        """Whether the window still holds fewer than ``min_samples`` (the status says so)."""
+        count, needed = self._window.count, self.config.min_samples
+        if count < needed:
+            self.status = f"collecting ({count}/{needed})"
+            return True
+        return False
+
+
+class SpringEstimator(_ModedEstimator):
+    """Online clockspring stiffness and offset, J-3 IV-C1.
+
+    Every t_0 = ``sample_interval`` the triple (theta_w, theta_s, f) is buffered (K =
+    ``buffer_size`` samples) and eq. (14) is solved with X_k = [1, theta_s - theta_w], y = f:
+    k_theta_r = beta_k,theta and theta_0 = -beta_0 / beta_k,theta. An estimate is only formed
+    when the deflection in the window varies enough (std >= ``min_deflection_spread``): the
+    procedure cannot identify the spring from a constant deflection.
+    """
+
+    config: SpringEstimatorConfig
+
+    def __init__(self, config: SpringEstimatorConfig, nominal_stiffness: float,
+                 nominal_offset: float):
+        super().__init__(config, 1)
+        self.offline = (float(nominal_stiffness), float(nominal_offset))
+        self._limited = LimitedParameters(
+            self.offline,
+            (config.stiffness_bounds[0], config.offset_bounds[0]),
+            (config.stiffness_bounds[1], config.offset_bounds[1]),
+            (config.stiffness_rate_limit, config.offset_rate_limit))
+        self.estimated_stiffness = math.nan
+        self.estimated_offset = math.nan
 
     @property
     def stiffness(self) -> float:
@@ -257,17 +293,12 @@ class SpringEstimator:
         """Feed one winch state sample (finite values only)."""
         if self._sampler.sample_due(time):
             self._window.append((shaft_angle - drum_angle,), force)
-        if self._sampler.update_due(time):
-            self._estimate()
-        if self._mode != "freeze" and math.isfinite(self._last_time):
-            self._limited.step(time - self._last_time)
-        self._last_time = time
+        self._advance(time)
 
     def _estimate(self) -> None:
-        window = self._window
-        if window.count < self.config.min_samples:
-            self.status = f"collecting ({window.count}/{self.config.min_samples})"
+        if self._collecting():
             return
+        window = self._window
         spread = float(np.std(window.regressors[:, 0]))
         if spread < self.config.min_deflection_spread:
             self.status = f"deflection spread {spread:.3g} rad too small"
@@ -282,7 +313,7 @@ class SpringEstimator:
         self._retarget()
 
 
-class ModelEstimator:
+class ModelEstimator(_ModedEstimator):
     """Online beta_m of the model-correcting controller (J-3 IV-C2 and IV-D c).
 
     Buffers, every ``sample_interval``, the force the clockspring model does not explain,
@@ -294,12 +325,11 @@ class ModelEstimator:
     eq. (21), so that f ~ f_c - x_m beta_m + (f_2 - c_s,r sgn) and c_s,r = -beta_sgn.
     """
 
+    config: ModelEstimatorConfig
+
     def __init__(self, config: ModelEstimatorConfig, velocity_saturation: float):
-        self.config = config
+        super().__init__(config, 4)
         self.velocity_saturation = float(velocity_saturation)
-        self._mode = _check_mode(config.mode)
-        self._window = WindowedLeastSquares(4, config.buffer_size)
-        self._sampler = _Sampler(config.sample_interval, config.update_interval)
         bound = config.coefficient_bound
         self._limited = LimitedParameters(config.offline_coefficients if self._mode == "offline"
                                           else (0.0, 0.0, 0.0, 0.0),
@@ -307,17 +337,6 @@ class ModelEstimator:
                                           (config.coefficient_rate_limit,) * 4)
         self.estimated_coefficients: tuple[float, ...] = (math.nan,) * 4
         self.estimated_viscous_damping = math.nan     # c_w,r = -beta_theta_dot, N s/rad
-        self.status = "collecting"
-        self._last_time = math.nan
-        self._retarget()
-
-    @property
-    def mode(self) -> str:
-        return self._mode
-
-    def set_mode(self, mode: str) -> None:
-        """Switch between ``adapt``, ``freeze`` and ``offline`` (J-3 IV-D c)."""
-        self._mode = _check_mode(mode)
         self._retarget()
 
     @property
@@ -350,17 +369,12 @@ class ModelEstimator:
             self._window.append((math.sin(drum_angle), math.cos(drum_angle),
                                  saturate_unit(drum_velocity / self.velocity_saturation),
                                  drum_velocity), residual)
-        if self._sampler.update_due(time):
-            self._estimate()
-        if self._mode != "freeze" and math.isfinite(self._last_time):
-            self._limited.step(time - self._last_time)
-        self._last_time = time
+        self._advance(time)
 
     def _estimate(self) -> None:
-        window = self._window
-        if window.count < self.config.min_samples:
-            self.status = f"collecting ({window.count}/{self.config.min_samples})"
+        if self._collecting():
             return
+        window = self._window
         moving = float(np.mean(np.abs(window.regressors[:, 2]) >= 1.0))
         if moving < self.config.min_moving_fraction:
             self.status = f"moving fraction {moving:.2f} too small"

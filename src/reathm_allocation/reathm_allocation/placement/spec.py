@@ -752,25 +752,27 @@ def _read_search(params) -> SearchSettings:
                           tolerance)
 
 
+def _placement_count(key: str, span: float, step: float, what: str) -> int:
+    """The placements of a grid of ``step`` over ``span`` m (both ends counted); more than
+    :data:`MAX_PLACEMENTS` raise :class:`PlacementSpecError` on ``key``, ``what`` naming them."""
+    count = math.floor(span / step) + 1
+    if count > MAX_PLACEMENTS:
+        raise PlacementSpecError(
+            _key(key), f"{step:g} m gives {count:.3g} {what}, more than {MAX_PLACEMENTS:,}")
+    return count
+
+
 def _check_sizes(problem: PlacementProblem) -> None:
     """The size limits of the module docstring (search and plots)."""
     search, plots = problem.search, problem.plots
     total = problem.placement.total_length
-    coarse = math.floor(total / search.parameter_step) + 1
-    if coarse > MAX_PLACEMENTS:
-        raise PlacementSpecError(
-            _key("search.parameter_step"),
-            f"{search.parameter_step:g} m gives {coarse:.3g} placements over the {total:g} m "
-            f"of walls, more than {MAX_PLACEMENTS:,}")
+    coarse = _placement_count("search.parameter_step", total, search.parameter_step,
+                              f"placements over the {total:g} m of walls")
     fine = 0
     if search.refine_step < search.parameter_step:
         span = (2 * search.refine_window + 1) * search.parameter_step
-        fine = math.floor(span / search.refine_step) + 1
-        if fine > MAX_PLACEMENTS:
-            raise PlacementSpecError(
-                _key("search.refine_step"),
-                f"{search.refine_step:g} m gives {fine:.3g} fine placements around each "
-                f"optimum, more than {MAX_PLACEMENTS:,}")
+        fine = _placement_count("search.refine_step", span, search.refine_step,
+                                "fine placements around each optimum")
     poses = problem.workspace.check_poses().shape[0]
     evaluations = poses * (coarse + 2 * len(problem.prioritisations) * fine)
     if evaluations > MAX_POSE_EVALUATIONS:

@@ -5,6 +5,12 @@ __all__ = ["BridgeError", "BringUpError", "BringUpCancelled", "BridgeStateError"
            "CommandError"]
 
 
+def _node_label(winch: str | None, node_id: int | None) -> str:
+    """How a message names a node: ``"<winch> (node <id>)"`` for a winch's drive, else
+    ``"node <id>"``."""
+    return f"{winch} (node {node_id})" if winch else f"node {node_id}"
+
+
 class BridgeError(RuntimeError):
     """Something went wrong on the bus or with a drive."""
 
@@ -17,8 +23,8 @@ class BringUpError(BridgeError):
     """
 
     def __init__(self, winch: str | None, node_id: int, step: str, detail: str):
-        who = f"{winch} (node {node_id})" if winch else f"node {node_id}"
-        super().__init__(f"{who}: bring-up step '{step}' failed: {detail}")
+        super().__init__(f"{_node_label(winch, node_id)}: bring-up step '{step}' failed: "
+                         f"{detail}")
         self.winch = winch
         self.node_id = node_id
         self.step = step
@@ -35,8 +41,7 @@ class BringUpCancelled(BridgeError):
                  step: str | None = None):
         where = ""
         if step is not None:
-            who = f"{winch} (node {node_id})" if winch else f"node {node_id}"
-            where = f" before step '{step}' of {who}"
+            where = f" before step '{step}' of {_node_label(winch, node_id)}"
         super().__init__(f"bring-up stopped{where}: {reason}")
         self.reason = reason
         self.winch = winch

@@ -413,7 +413,13 @@ class SafePretensionPolicy:
             desired = self._safe_pretension_target(drive, window)
         desired = min(max(desired, INT32_MIN), INT32_MAX)   # 0x607A is an INTEGER32
         drive.target_counts = last + min(step, max(-step, desired - last))
-        drive.target_drum_angle = drum
+        # The drum angle the target stands for. In safe pretension a step the cap cut short
+        # keeps its lag: the target stands for the drum angle it would have followed had it
+        # not been capped, so the next cycles go on chasing the drum at the full step rate
+        # instead of taking the lag as a new spring deflection (a drum reference credited
+        # several SYNC periods at once moves further than one step).
+        lag = 0 if following or not drive.supervised else desired - drive.target_counts
+        drive.target_drum_angle = drum - lag * drive.config.position_scale
 
     def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int]) -> int:
         """The desired target towards safe pretension: the spring deflection theta_s - theta_w

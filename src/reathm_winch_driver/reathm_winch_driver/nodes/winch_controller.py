@@ -40,6 +40,7 @@ from reathm_winch_driver.config import (
     runtime_parameter_names,
 )
 from reathm_winch_driver.controllers import WinchForceController
+from reathm_winch_driver.cycle_clock import ControlCycleClock
 
 _WATCHDOG_PERIOD = 0.02  # s
 _MEASURED = re.compile(r"\s*\([^)]*\)")  # parenthesised figures in a reason
@@ -57,11 +58,10 @@ class WinchControllerNode(Node):
                               known=other_winch_keys(params, rig_from_params(params),
                                                      self._winch))
         self._controller = WinchForceController(config)
-        self._control_period = config.control_period
         self._cable_index: int | None = None
         self._target_force = math.nan
         self._target_stamp = Time()
-        self._last_cycle = -math.inf
+        self._cycle_clock = ControlCycleClock(config.control_period)
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
         prefix = f"winch/{self._winch}"
         self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command",
@@ -97,7 +97,7 @@ class WinchControllerNode(Node):
     def _on_state(self, message: WinchState) -> None:
         self._controller.observe(stamp_to_seconds(message.header.stamp), message.drum_angle,
                                  message.shaft_angle, message.force, now_seconds(self))
-        if now_seconds(self) - self._last_cycle > 1.5 * self._control_period:
+        if self._cycle_clock.due_on_state(now_seconds(self)):
             self._cycle()  # no f_c is driving the cycle: keep commanding on the drive's clock
 
     def _on_estop(self, message: Bool) -> None:
@@ -108,12 +108,12 @@ class WinchControllerNode(Node):
         self._cycle()
 
     def _on_watchdog(self) -> None:
-        if now_seconds(self) - self._last_cycle > 3.0 * self._control_period:
+        if self._cycle_clock.due_on_watchdog(now_seconds(self)):
             self._cycle()
 
     def _cycle(self) -> None:
         now = now_seconds(self)
-        self._last_cycle = now
+        self._cycle_clock.started(now)
         output = self._controller.command(now, self._target_force,
                                           stamp_to_seconds(self._target_stamp))
         reason = output.reason

@@ -18,7 +18,8 @@ from reathm_winch_driver.canopen_bridge import (
     WinchConfig,
     bridge_config_from_params,
 )
-from reathm_winch_driver.canopen_bridge.policy import INT32_MAX, SafePretensionPolicy
+from reathm_winch_driver.canopen_bridge.policy import (INT32_MAX, SafePretensionPolicy,
+                                                       is_feedback_fault)
 from reathm_winch_driver.config import SafetyConfig
 from reathm_winch_driver.feedforward import shaft_angle_for_force, spring_force
 from reathm_winch_driver.supervisor import SafetySupervisor
@@ -110,7 +111,7 @@ class Harness:
 
     def fault(self, winch: str, kind: str, message: str) -> None:
         self.faults.append((winch, kind, message))
-        self.policy.latch(f"{winch}: {message}")
+        self.policy.latch(f"{winch}: {message}", feedback=is_feedback_fault(kind))
 
     def cycle(self, running: bool = True) -> bool:
         """One SYNC period: the decision and every target, then the clock moves on."""

@@ -12,14 +12,18 @@ import random
 
 import pytest
 
-from reathm_winch_driver.canopen_bridge.policy import SentSyncs
+from reathm_winch_driver.canopen_bridge import DiagnosticLevel
+from reathm_winch_driver.canopen_bridge.policy import UNSTAMPED_WARN_AFTER, SentSyncs
 
-from test_canopen_policy import FEEDBACK_TIMEOUT, MAX_SPEED, PERIOD, SCALE, Harness
+from test_canopen_policy import DRUM_SCALE, FEEDBACK_TIMEOUT, MAX_SPEED, PERIOD, SCALE, Harness
 
 WALL = 1.7e9                 # s, the frame clock (time.time()) minus the monotonic clock
 ANSWER_DELAY = 3e-4          # s, from a SYNC's send time to its answer's reception stamp
 STEP = int(MAX_SPEED * PERIOD / SCALE)   # counts the shaft moves in one SYNC period
 DRUM_STEP = MAX_SPEED * PERIOD           # rad the drum turns in one SYNC period
+#: signal -> (its WinchRecord reference, the check_feedback keyword, one step, resolution)
+SIGNALS = {"shaft angle": ("shaft_reference", "shaft_counts", STEP, 2),
+           "drum angle": ("drum_reference", "drum_angle", DRUM_STEP, 2 * DRUM_SCALE)}
 
 
 class StampedRig(Harness):
@@ -225,6 +229,33 @@ def test_after_a_clock_step_the_stamps_of_later_frames_are_used_again():
     assert rig.policy.stamped_samples == 2 and rig.policy.dropped_samples == 0
 
 
+def test_every_sample_falling_back_to_its_processing_interval_is_reported_once():
+    """No frame with a usable stamp (an interface stamping in another clock): after
+    UNSTAMPED_WARN_AFTER samples a WARN, once; none while the stamps work, and none after one
+    stamped sample (only some frames fell back: a clock step, the first answers)."""
+    def warnings(rig):
+        return [event for event in rig.events if event[0] is DiagnosticLevel.WARN
+                and "no usable reception timestamp" in event[2]]
+
+    for first_stamped in (False, True):
+        for usable in (False, True):
+            rig, drive = make_rig()
+            for k in range(3 * UNSTAMPED_WARN_AFTER):
+                number = rig.send_sync()
+                stamp = rig.answer_stamp(number) if usable or (first_stamped and k == 0) \
+                    else rig.clock.now - 1.0          # the monotonic clock's time base
+                assert rig.process(drive, stamp=stamp, **sample_of(drive, "shaft angle", k))
+            if usable or first_stamped:
+                assert not warnings(rig)
+            else:
+                assert len(warnings(rig)) == 1, warnings(rig)
+                assert rig.policy.unstamped_samples == 3 * UNSTAMPED_WARN_AFTER
+            assert not rig.faults
+    # a new session reports it again
+    rig.policy.reset()
+    assert not rig.policy.unstamped_reported and rig.policy.unstamped_samples == 0
+
+
 def test_a_stamp_out_of_order_counts_as_the_references_interval():
     """A frame stamped before the reference's interval (the frame clock stepped, or the
     reference was labelled by its processing interval) buys no credit: judged as a second
@@ -240,15 +271,24 @@ def test_a_stamp_out_of_order_counts_as_the_references_interval():
 
 
 # ====================================================================== forged frames
-def forged_walk(stamped: bool, syncs: int = 60, seed: int | None = None) -> tuple[int, int]:
+def forged_walk(stamped: bool, syncs: int = 60, seed: int | None = None, *,
+                signal: str = "shaft angle", creep: int = 0) -> tuple[float, float]:
     """An attacker that sends frames at any time (so with any stamp it likes, earlier SYNCs'
     and a future one included, and none), many per SYNC interval, trying to walk the shaft
-    reference away while the true shaft stands still. Greedy: in every interval the largest
-    jump that is taken, then moved repeats to age the reference; or (``seed``) random ones.
-    Returns (counts walked, the most allowed at two steps per SYNC plus one)."""
+    (or drum) reference away while the true shaft (drum) stands still. Greedy: in every
+    interval the largest jump that is taken, then ``creep`` frames each just within the
+    resolution further, then moved repeats to age the reference; or (``seed``) random ones.
+    Returns (walked, the most allowed: two steps per SYNC plus one, and twice the resolution
+    per SYNC), in counts (rad for the drum)."""
     rig, drive = make_rig()
     rng = random.Random(seed)
-    start = drive.shaft_reference
+    field, keyword, step, resolution = SIGNALS[signal]
+    start = getattr(drive, field)
+
+    def forge(stamp, value) -> bool:
+        if signal == "shaft angle":
+            value = int(round(value))
+        return rig.process(drive, stamp=stamp, latching=False, **{keyword: value})
 
     def stamp_choices(number: int) -> list[float | None]:
         if not stamped:
@@ -261,33 +301,67 @@ def forged_walk(stamped: bool, syncs: int = 60, seed: int | None = None) -> tupl
         choices = stamp_choices(number)
         if seed is None:
             for eighths in range(40, 0, -1):             # the largest jump that is taken
-                counts = drive.shaft_reference + eighths * STEP // 8
-                if rig.process(drive, stamp=choices[0], latching=False, shaft_counts=counts):
+                if forge(choices[0], getattr(drive, field) + eighths * step / 8):
                     break
+            for k in range(creep):                       # just within the resolution
+                forge(choices[k % len(choices)], getattr(drive, field) + 0.999 * resolution)
             for stamp in choices * 3:                    # moved repeats: age the reference
-                rig.process(drive, stamp=stamp, latching=False,
-                            shaft_counts=drive.shaft_reference + STEP)
+                forge(stamp, getattr(drive, field) + step)
         else:
             for _ in range(rng.randrange(1, 12)):
-                counts = drive.shaft_reference + rng.randrange(-STEP, 4 * STEP)
-                rig.process(drive, stamp=rng.choice(choices), latching=False,
-                            shaft_counts=counts)
-    return drive.shaft_reference - start, (2 * syncs + 1) * STEP + 4 * syncs
+                moved = rng.uniform(-step, 4 * step) if rng.random() < 0.7 else \
+                    rng.uniform(-resolution, resolution)
+                forge(rng.choice(choices), getattr(drive, field) + moved)
+    return getattr(drive, field) - start, (2 * syncs + 1) * step + 2 * resolution * syncs
 
 
-def test_a_forged_walk_is_bounded_as_without_stamps():
-    """Known limit (c): two steps per SYNC at most, stamps or not; the stamps add nothing."""
-    walked_stamped, most = forged_walk(stamped=True)
-    walked_unstamped, _ = forged_walk(stamped=False)
-    assert walked_stamped <= most and walked_unstamped <= most
-    assert walked_stamped <= walked_unstamped + 2
-    assert walked_unstamped > 1.5 * 60 * STEP        # the attack does reach the bound
+@pytest.mark.parametrize("signal, creep", [("shaft angle", 0), ("drum angle", 0),
+                                           ("shaft angle", 40), ("drum angle", 40)])
+def test_a_forged_walk_is_bounded_as_without_stamps(signal, creep):
+    """Known limit (c): two steps per SYNC at most, stamps or not; the stamps add nothing;
+    for the drum reference as for the shaft's, and with frames creeping just within the
+    resolution in between (forty an interval: they walked it 0.8 steps a SYNC further)."""
+    walked_stamped, most = forged_walk(stamped=True, signal=signal, creep=creep)
+    walked_unstamped, _ = forged_walk(stamped=False, signal=signal, creep=creep)
+    step, resolution = SIGNALS[signal][2:]
+    assert walked_stamped <= most and walked_unstamped <= most, (walked_stamped,
+                                                                 walked_unstamped, most)
+    assert walked_stamped <= walked_unstamped + resolution
+    assert walked_unstamped > 1.5 * 60 * step        # the attack does reach the bound
 
 
+@pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])
 @pytest.mark.parametrize("seed", range(5))
-def test_a_random_forged_walk_is_bounded(seed):
-    walked, most = forged_walk(stamped=True, seed=seed)
+def test_a_random_forged_walk_is_bounded(seed, signal):
+    walked, most = forged_walk(stamped=True, seed=seed, signal=signal)
     assert abs(walked) <= most
+
+
+@pytest.mark.parametrize("stamped", [True, False])
+@pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])
+def test_within_one_sync_interval_the_reference_moves_at_most_its_resolution(signal, stamped):
+    """Every SYNC interval a frame one full step on (plausible), then 40 frames each just
+    within the resolution of the reference: they are taken (the reading is fresh) but the
+    reference stays the interval's first value, so the walk is one step a SYNC, no more
+    (each creeping frame used to become the reference: 1.8 times max_speed, no fault)."""
+    rig, drive = make_rig()
+    field, keyword, step, resolution = SIGNALS[signal]
+    start = getattr(drive, field)
+    for _ in range(50):
+        number = rig.send_sync()
+        stamp = rig.answer_stamp(number) if stamped else None
+        first = getattr(drive, field) + step
+        assert rig.process(drive, stamp=stamp, latching=False, **{keyword: first})
+        for k in range(40):
+            creeping = first + (k + 1) * 0.999 * resolution     # each within the last
+            if signal == "shaft angle":
+                creeping = int(round(creeping))
+            took = rig.process(drive, stamp=stamp, latching=False, **{keyword: creeping})
+            assert getattr(drive, field) == first
+            assert took is (abs(creeping - first) <= resolution)
+    walked = getattr(drive, field) - start
+    assert walked == pytest.approx(50 * step, abs=resolution), walked / (50 * step)
+    assert not rig.faults
 
 
 # ====================================================================== the SYNC record

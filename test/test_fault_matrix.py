@@ -46,25 +46,50 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> test_canopen_policy_stamps.py
      ::test_a_sync_sent_late_credits_the_time_the_drive_had
 * frames with no usable timestamp, or stamped on another clock
-  -> labelled by the interval they are processed in (as without stamps)
+  -> labelled by the interval they are processed in (as without stamps); both counts in
+     status(); WARN once when no frame's stamp is usable
   -> test_canopen_policy_stamps.py
      ::test_a_frame_without_a_usable_stamp_is_labelled_by_its_processing_interval
   -> test_canopen_bridge_stamps.py
      ::test_stamps_in_another_clock_fall_back_to_the_processing_interval
+  -> test_canopen_policy_stamps.py
+     ::test_every_sample_falling_back_to_its_processing_interval_is_reported_once
+  -> test_canopen_bridge_stamps.py
+     ::test_stamps_in_another_clock_are_reported_once_and_counted_in_the_status
 * forged frames timed to walk the drum reference
   -> bounded as without stamps (at most 2 rate-limited steps per SYNC), a jump latched
   -> test_canopen_policy_stamps.py
      ::test_a_forged_walk_is_bounded_as_without_stamps
   -> test_canopen_policy_stamps.py
      ::test_a_genuine_jump_is_latched_though_processed_late
+* forged frames creeping a shaft / drum reference by just under its resolution, many per SYNC
+  -> taken, but the reference stays the interval's first value (at most the resolution per
+     interval in total); forged walks of either reference bounded as before
+  -> test_canopen_policy_stamps.py
+     ::test_within_one_sync_interval_the_reference_moves_at_most_its_resolution
+  -> test_canopen_policy_stamps.py
+     ::test_a_forged_walk_is_bounded_as_without_stamps
 * drum turning near max_speed while the bridge holds safe pretension
   -> the target follows the last plausible drum; the force stays in [f_min, f_max]
   -> test_faults_canopen_limits.py
      ::test_safe_pretension_keeps_the_force_window_while_the_drum_turns_fast
+  -> test_faults_canopen_limits.py
+     ::test_safe_pretension_without_a_feedback_fault_follows_the_drum_at_max_speed
+* plausible-looking drum frames while a feedback fault is latched (readings in doubt)
+  -> the target ramps at safe_ramp_speed, not dragged at max_speed; followed again after
+     recovery
+  -> test_faults_canopen_limits.py
+     ::test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_than_the_ramp
+  -> test_faults_canopen_limits.py
+     ::test_the_bridge_latches_refused_and_stale_readings_as_feedback_faults
 * cycle thread held up for several periods
   -> missed cycles skipped (overrun counted), never sent back to back
   -> test_faults_canopen_limits.py
      ::test_the_cycle_does_not_send_missed_cycles_back_to_back
+* cycle held up between its targets and its SYNC (lock, GIL)
+  -> the next SYNC one period after the late one's send time, never two back to back
+  -> test_faults_canopen_limits.py
+     ::test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later
 * command of 1e306 rad (finite, infinite in counts)
   -> refused as bad input: safe pretension on every winch, no exception
   -> test_canopen_policy.py

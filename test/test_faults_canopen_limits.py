@@ -14,6 +14,14 @@ which documented bound gives way); the tests keep them closed.
   short by the step cap took its lag as a new spring deflection and came back only at the
   safe ramp. Decided: the lag is kept (``target_drum_angle``), the target chases the drum at
   one max_speed step a cycle.
+* With the target following the drum at max_speed, forged "plausible" drum frames dragged
+  the shaft four times as fast as before while a feedback fault was latched (the readings in
+  doubt). Decided: while a feedback fault is latched the target ramps at the safe ramp (the
+  old behaviour); in every other safe-pretension case it follows the drum at max_speed
+  (policy.py, SafePretensionPolicy._safe_pretension_target, is_feedback_fault).
+* A cycle held up between computing its targets and sending its SYNC sent that SYNC late and
+  the next one at once: two full target steps 0 ms apart. Decided: the next slot is one
+  period after the late SYNC's send time (cycle.py, Cycle._run_cycles, _sync_sent_time).
 
 Open (strict xfail below): a credited drum jump larger than the window's margin in max_speed
 steps cannot be followed inside the window by a rate-limited target.
@@ -25,14 +33,122 @@ from types import SimpleNamespace
 
 import pytest
 
-from reathm_winch_driver.canopen_bridge import cycle as cycle_module
+import can
 
+from reathm_winch_driver.canopen_bridge import CanopenBridge
+from reathm_winch_driver.canopen_bridge import cycle as cycle_module
+from reathm_winch_driver.canopen_bridge.policy import is_feedback_fault
+
+from test_canopen_bridge import NAMES as BRIDGE_NAMES
+from test_canopen_bridge import bridge_params
 from test_canopen_policy import (F_MAX, F_MIN, MAX_SPEED, PERIOD, SAFE, SAFE_RAMP, SCALE,
                                  STIFFNESS, Harness, safe_angle)
 
 COUNT_FORCE = STIFFNESS * SCALE          # N, the spring force of one count of the shaft
 MAX_STEP = round(MAX_SPEED * PERIOD / SCALE)     # counts, one max_speed step
 RAMP_FORCE = STIFFNESS * SAFE_RAMP * PERIOD      # N, the safe ramp's force step per cycle
+RAMP_STEP = round(SAFE_RAMP * PERIOD / SCALE)    # counts, one safe-ramp step
+
+
+def _latch_a_feedback_fault(rig: Harness, drive) -> None:
+    """A drum sample 100 rad off: refused, latched as a feedback fault (the Harness latches
+    what the policy raises, as the bridge does)."""
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drive.drum_reference + 100.0)
+    assert rig.faults and rig.faults[0][1] == "implausible drum angle"
+    assert rig.policy.latched_reason and rig.policy.feedback_fault_latched
+
+
+def test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_than_the_ramp():
+    """A feedback fault latched (an implausible drum sample), the target settled at safe
+    pretension; then drum frames forged one max_speed step a SYNC further each (plausible),
+    the true drum at rest, for 0.5 s. The target moves at most one safe-ramp step a cycle:
+    2.5 rad in the 0.5 s, not the 10 rad of following the forged drum at max_speed (with the
+    true drum at rest: 30 N at most instead of 90 N > f_max = 50 N, J-3 eq. (5)). After
+    recover() (the latch cleared) the drum is followed at max_speed again."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    _latch_a_feedback_fault(rig, drive)
+    for _ in range(200):                     # settled at safe pretension
+        rig.cycle()
+    start = last = drive.target_counts
+    for _ in range(100):
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drive.drum_reference + MAX_SPEED * PERIOD)
+        rig.cycle()
+        assert abs(drive.target_counts - last) <= RAMP_STEP
+        last = drive.target_counts
+    dragged = (drive.target_counts - start) * SCALE
+    assert dragged == pytest.approx(100 * SAFE_RAMP * PERIOD, abs=2 * SCALE), dragged
+    assert STIFFNESS * dragged + SAFE <= F_MAX
+    # recovered: the readings trusted again, the drum followed at max_speed
+    rig.policy.clear_latch()
+    assert not rig.policy.feedback_fault_latched
+    for _ in range(500):                     # back to safe pretension at the drum reference
+        rig.cycle()
+    for _ in range(50):
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drive.drum_reference
+                                         + 0.99 * MAX_SPEED * PERIOD)
+        rig.cycle()
+        assert abs(rig.force("winch_1") - SAFE) <= COUNT_FORCE
+
+
+def _stale_commands(rig: Harness) -> None:
+    _follow(rig, {"winch_1": SAFE, "winch_2": SAFE})
+    for _ in range(int(0.1 / PERIOD) + 2):   # no command for longer than the timeout
+        rig.cycle()
+    assert rig.policy.input_fault_reason.startswith("stale command")
+
+
+@pytest.mark.parametrize("case", ["drive fault", "stale commands", "halt", "a stale force"])
+def test_safe_pretension_without_a_feedback_fault_follows_the_drum_at_max_speed(case):
+    """In the safe-pretension cases that leave the drum readings trusted (a drive fault or
+    EMCY, stale commands, halt, a stale force TPDO alone), the target follows a drum turning
+    at 99 % of max_speed and keeps safe pretension at it (J-3 eq. (7)), as it did."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    running = True
+    if case == "drive fault":
+        rig.policy.latch("winch_1: drive in FAULT", feedback=is_feedback_fault("cia402"))
+    elif case == "stale commands":
+        _stale_commands(rig)
+    elif case == "halt":
+        rig.policy.refuse()
+        running = False
+    else:
+        rig.policy.latch("winch_1: stale force", feedback=is_feedback_fault("stale force F1"))
+    assert not rig.policy.feedback_fault_latched
+    for _ in range(200):
+        rig.cycle(running)
+    for _ in range(100):
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drive.drum_reference
+                                         + 0.99 * MAX_SPEED * PERIOD)
+        assert not rig.cycle(running)
+        assert abs(rig.force("winch_1") - SAFE) <= COUNT_FORCE
+
+
+@pytest.mark.parametrize("kind, feedback", [
+    ("implausible drum angle", True), ("implausible shaft angle", True),
+    ("stale statusword/position of node 1", True), ("stale drum angle drum 1", True),
+    ("stale force force 1", False), ("cia402", False), ("heartbeat 1", False),
+    ("emcy 0x8611 1", False), ("nmt 1", False)])
+def test_the_bridge_latches_refused_and_stale_readings_as_feedback_faults(kind, feedback):
+    """The bridge's fault kinds: a refused shaft / drum sample and a stale position or drum
+    TPDO are feedback faults (the drum no longer followed faster than the safe ramp), the
+    others are not; the recovery clears it with the latch."""
+    bus = can.Bus(interface="virtual", channel=f"limits-{kind}")
+    try:
+        bridge = CanopenBridge(bus, bridge_params(names=BRIDGE_NAMES[:1]))
+        with bridge._lock:                   # as the callbacks and the cycle call it
+            bridge._fault("winch_1", kind, f"a fault of kind {kind}")
+        policy = bridge._policy
+        assert policy.latched_reason and policy.feedback_fault_latched is feedback
+        policy.clear_latch()
+        assert not policy.feedback_fault_latched
+    finally:
+        bus.shutdown()
 
 
 @pytest.mark.parametrize("direction", [-1.0, 1.0])
@@ -200,6 +316,47 @@ def test_the_cycle_does_not_send_missed_cycles_back_to_back(monkeypatch, held_up
     gaps = [later - earlier for earlier, later in zip(calls, calls[1:])]
     assert min(gaps) >= 0.5 * PERIOD, [round(gap / PERIOD, 2) for gap in gaps]
     assert gaps[9] == pytest.approx(held_up * PERIOD)   # the next cycle right after it
+    assert bridge._overruns == overruns
+
+
+@pytest.mark.parametrize("held_up, overruns", [(4.0, 1), (1.9, 1), (0.5, 0), (8.0, 1)])
+def test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later(monkeypatch,
+                                                                          held_up, overruns):
+    """A cycle held up between computing its targets and sending its SYNC (waiting for the
+    lock the CAN callbacks hold, or the GIL), for 4 periods (1.9, 0.5, 8): its SYNC goes out
+    late, and the next one goes out one period after it, not at once. Judged on the SYNC send
+    times (each SYNC carries targets a full max_speed step on): no two closer than 0.9 of a
+    period (they went out 0 periods apart), the one after the late SYNC exactly a period
+    after it; a SYNC more than a period after its slot is an overrun, counted once."""
+    clock = _FakeClock()
+    monkeypatch.setattr(cycle_module, "time", SimpleNamespace(monotonic=clock))
+    syncs: list[float] = []
+
+    def cycle_once(_heartbeat_every: int) -> int:
+        clock.now += 0.02 * PERIOD           # the targets
+        if len(syncs) == 9:
+            clock.now += held_up * PERIOD    # held up before the SYNC
+        syncs.append(clock.now)              # the SYNC transmitted
+        bridge._sync_sent_time = clock.now
+        clock.now += 0.01 * PERIOD           # the heartbeat, the rest of the cycle
+        if len(syncs) >= 30:
+            bridge._stop_cycle.set()
+        return len(syncs)
+
+    def internal_error(error: Exception) -> None:
+        raise error
+
+    bridge = SimpleNamespace(
+        config=SimpleNamespace(sync_period=PERIOD, master_heartbeat_period=0.0),
+        _stop_cycle=_FakeEvent(clock), _cycle_callbacks=[], _lock=threading.RLock(),
+        _overruns=0, _cycle_count=0, _cycle_once=cycle_once, _internal_error=internal_error,
+        _sync_sent_time=None)
+    cycle_module.Cycle._run_cycles(bridge)
+    gaps = [(later - earlier) / PERIOD for earlier, later in zip(syncs, syncs[1:])]
+    assert min(gaps) >= 0.9, [round(gap, 2) for gap in gaps]
+    assert gaps[8] == pytest.approx(1.0 + held_up)      # the late SYNC
+    assert gaps[9] == pytest.approx(1.0, abs=0.05)      # the next a period after it
+    assert gaps[10:] == pytest.approx([1.0] * len(gaps[10:]), abs=0.05)
     assert bridge._overruns == overruns
 
 

@@ -117,7 +117,7 @@ from .cycle import Cycle
 from .diagnostics import DiagnosticEvent, DiagnosticLevel
 from .drive import NodeLink, WinchDrive, WinchDriveState
 from .errors import BridgeError, BridgeStateError, BringUpCancelled, BringUpError
-from .policy import SafePretensionPolicy
+from .policy import SafePretensionPolicy, is_feedback_fault
 from .reporting import DiagnosticsLog
 from .status import BridgePhase, BridgeStatus
 
@@ -187,6 +187,7 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
         self._stop_cycle = threading.Event()
         self._cycle_count = 0
         self._syncs_sent = 0            # SYNCs sent since construction (never reset)
+        self._sync_sent_time: float | None = None   # monotonic, this cycle's SYNC (cycle.py)
         self._overruns = 0
         self._supervising = False
         self._bus_error = ""
@@ -287,6 +288,8 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
                                                  + self._policy.dropped_samples),
                                 implausible_samples=self._policy.implausible_samples,
                                 limited_commands=self._policy.limited_commands,
+                                stamped_samples=self._policy.stamped_samples,
+                                unstamped_samples=self._policy.unstamped_samples,
                                 latched_faults=tuple(event.message
                                                      for event in self._log.latched))
 
@@ -411,7 +414,8 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
 
     # ================================================================ faults
     def _fault(self, winch: str, kind: str, message: str, code: int | None = None) -> None:
-        """A latched fault of one winch: reported once per kind, every winch to safe pretension."""
+        """A latched fault of one winch: reported once per kind, every winch to safe pretension
+        (a feedback fault, policy.is_feedback_fault: with the safe ramp as the drum's pace)."""
         drive = self._drives[winch]
         if kind in drive.fault_kinds:
             return
@@ -420,10 +424,10 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
             drive.fault = message
         self._log.keep_latched(self._log.report(DiagnosticLevel.ERROR, winch, message, code,
                                                 repeatable=False))
-        self._latch(f"{winch}: {message}")
+        self._latch(f"{winch}: {message}", feedback=is_feedback_fault(kind))
 
-    def _latch(self, reason: str) -> None:
+    def _latch(self, reason: str, *, feedback: bool = False) -> None:
         """Safe pretension on every winch, commands refused until recover() (the policy's
-        latch), and every waiter woken."""
-        self._policy.latch(reason)
+        latch; ``feedback``: a feedback fault), and every waiter woken."""
+        self._policy.latch(reason, feedback=feedback)
         self._changed.notify_all()

@@ -36,18 +36,27 @@ class Cycle:
         """A cycle every ``sync_period``, on the slots of the first one. A cycle that ends
         past the next one's slot (held up: GIL, scheduler, GC) does not catch up: the next
         cycle runs at once and the slots are re-anchored to it, the missed ones skipped, so
-        that no two cycles start closer than about a period apart. Each cycle moves every
-        target by up to a full rate-limited step: cycles run back to back would move the
-        shafts several times ``max_speed`` in real time. The SYNC sent late still credits the
-        drive the time it had (policy.SentSyncs: a late SYNC's credit is its elapsed time, not
-        the count); the cycle callbacks run once per cycle and the bridge's heartbeat every
-        so many cycles, both delayed by the skipped slots. A cycle starting more than a
-        period late (a whole slot missed) is counted in ``overruns``."""
+        that no two cycles start closer than about a period apart. A cycle held up between
+        computing its targets and sending its SYNC (waiting for the lock or the GIL) sends
+        its SYNC late: the next slot is re-anchored one period after that SYNC's send time
+        (``_sync_sent_time``, taken where it is sent), so that no two SYNCs go out closer
+        than about a period apart either (within a tenth of a period: the time a cycle
+        takes to its SYNC, which is not re-anchored, so the slots do not drift). Each SYNC
+        carries targets moved by up to a full rate-limited step: SYNCs sent back to back
+        would move the shafts several times ``max_speed`` in real time. The SYNC sent late
+        still credits the drive the time it had (policy.SentSyncs: a late SYNC's credit is
+        its elapsed time, not the count); the cycle callbacks run once per cycle and the
+        bridge's heartbeat every so many cycles, both delayed by the skipped slots. A cycle
+        starting, or sending its SYNC, more than a period after its slot (a whole slot
+        missed) is counted in ``overruns``."""
         period = self.config.sync_period
         heartbeat_every = (max(1, int(round(self.config.master_heartbeat_period / period)))
                            if self.config.master_heartbeat_period > 0.0 else 0)
+        sync_slack = 0.1 * period        # s, a SYNC this late after its slot is on time
         next_time = time.monotonic()
         while not self._stop_cycle.is_set():
+            slot = next_time
+            self._sync_sent_time = None  # set by _cycle_once once its SYNC is transmitted
             try:
                 index = self._cycle_once(heartbeat_every)
             except Exception as error:   # never let the cycle die: report and go on
@@ -58,12 +67,16 @@ class Cycle:
                     callback(index)
                 except Exception as error:
                     self._internal_error(error)
-            next_time += period
+            next_time = slot + period
+            sync_sent = self._sync_sent_time
+            sync_late = sync_sent is not None and sync_sent - slot > sync_slack
+            if sync_late:                       # the next SYNC one period after this one
+                next_time = sync_sent + period
             now = time.monotonic()
+            if (sync_late and sync_sent - slot > period) or now - next_time > period:
+                with self._lock:
+                    self._overruns += 1
             if now >= next_time:                # late: skip the missed slots, no catching up
-                if now - next_time > period:
-                    with self._lock:
-                        self._overruns += 1
                 next_time = now
             else:
                 self._stop_cycle.wait(next_time - now)
@@ -98,6 +111,8 @@ class Cycle:
                 # (or a later one), one received before answers an earlier SYNC.
                 self._policy.sync_sent(sync_number)
             self._network.sync.transmit()
+            # When it went out (handed to the bus): the next SYNC a period later (_run_cycles).
+            self._sync_sent_time = time.monotonic()
             if heartbeat_due:
                 self._network.send_message(0x700 + self.config.master_node_id, [NMT_OPERATIONAL])
         except (can.CanError, RuntimeError) as error:

@@ -20,7 +20,8 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   (``max_speed`` x ``sync_period``) towards a desired target clamped into the force window at
   the last plausible drum angle (the static term of J-3 eq. (5) within [f_min, f_max]);
   towards safe pretension the spring deflection ramps at ``safe_ramp_speed`` and the target
-  follows the drum (:meth:`SafePretensionPolicy._safe_pretension_target`); a drive not in
+  follows the drum, except while a feedback fault is latched: then the target itself ramps
+  at ``safe_ramp_speed`` (:meth:`SafePretensionPolicy._safe_pretension_target`); a drive not in
   OPERATION ENABLED is sent its plausible actual position (clamped into the window once the
   bridge had enabled it);
 * a shaft or drum sample further from the last plausible one than ``max_speed`` allows over
@@ -28,11 +29,13 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   latched; a second sample of a signal within one SYNC interval that moved is dropped, and
   the reference's credit counts from one SYNC earlier (one of the two answered the SYNC
   before and came late, so the next sample may be a step further), never from before the
-  reference it replaced (see :meth:`SafePretensionPolicy.check_feedback`);
+  reference it replaced; one within the resolution is taken but leaves the reference where
+  the interval's first sample put it (see :meth:`SafePretensionPolicy.check_feedback`);
 * a sample's SYNC interval is the one its CAN frame was received in, told by the frame's
   reception stamp against the send times of the SYNCs (:class:`SentSyncs`), so that answers
   the bridge processes late keep the intervals they arrived in; without a usable stamp, the
-  interval the bridge processed it in. A SYNC sent late credits the time it was late.
+  interval the bridge processed it in (reported once when no frame has a usable stamp). A
+  SYNC sent late credits the time it was late.
 """
 from __future__ import annotations
 
@@ -47,7 +50,8 @@ from .config import BridgeConfig, WinchConfig
 from .diagnostics import DiagnosticLevel
 from .errors import CommandError
 
-__all__ = ["SafePretensionPolicy", "SentSyncs", "WinchRecord", "INT32_MIN", "INT32_MAX"]
+__all__ = ["SafePretensionPolicy", "SentSyncs", "WinchRecord", "INT32_MIN", "INT32_MAX",
+           "is_feedback_fault"]
 
 #: Range of the target position 0x607A (an INTEGER32).
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
@@ -55,6 +59,19 @@ INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 SHAFT, DRUM = "shaft angle", "drum angle"
 #: The WinchRecord fields of each signal's reference: <prefix>, <prefix>_time, _sync, ...
 _FIELD_PREFIX = {SHAFT: "shaft_reference", DRUM: "drum_reference"}
+#: Samples labelled by their processing interval, none by its stamp, before that is reported
+#: (an interface stamping frames in another clock; the first answers may come before the
+#: first SYNC was recorded).
+UNSTAMPED_WARN_AFTER = 32
+
+
+def is_feedback_fault(kind: str) -> bool:
+    """Whether a latched fault of this ``kind`` (the bridge's fault kinds) means the shaft or
+    drum readings are not trusted: a refused sample (``implausible ...``, raised by
+    :meth:`SafePretensionPolicy.check_feedback`) or a stale position or drum TPDO
+    (``stale ...``, the bridge's supervision). A stale force alone is not."""
+    return kind.startswith("implausible ") or (
+        kind.startswith("stale ") and ("position" in kind or "drum angle" in kind))
 
 
 def _credit_one_sync_back(drive: "WinchRecord", signal: str) -> None:
@@ -202,8 +219,10 @@ class SafePretensionPolicy:
 
     ``drives``: the winch records by name (the policy keeps the mapping, not a copy).
     State, read by the bridge: ``accepting`` (False while a latched fault waits for
-    recovery), ``latched_reason``, ``input_fault_reason``, ``following``, and the counters
-    ``limited_commands``, ``implausible_samples``, ``dropped_samples``.
+    recovery), ``latched_reason``, ``feedback_fault_latched`` (one of the latched faults is
+    a feedback fault), ``input_fault_reason``, ``following``, and the counters
+    ``limited_commands``, ``implausible_samples``, ``dropped_samples``, ``stamped_samples``,
+    ``unstamped_samples``.
     """
 
     def __init__(self, config: BridgeConfig, drives: Mapping[str, WinchRecord], *,
@@ -225,6 +244,7 @@ class SafePretensionPolicy:
         """A new session (start()): nothing accepted, nothing latched, nothing counted."""
         self.accepting = False
         self.latched_reason = ""
+        self.feedback_fault_latched = False  # the shaft / drum readings are not trusted
         self.input_fault_reason = ""
         self.input_fault_time = -math.inf   # commands must be newer than this
         self.following = False
@@ -233,6 +253,7 @@ class SafePretensionPolicy:
         self.dropped_samples = 0            # second samples of a signal in one SYNC interval
         self.stamped_samples = 0            # samples labelled by their frame's reception stamp
         self.unstamped_samples = 0          # by the interval they were processed in instead
+        self.unstamped_reported = False     # the fall-back of every sample was reported
         # The SYNCs of an earlier session: the pause since the last of them is no time the
         # drive had between two samples (the references are read again, start_from).
         self.sent_syncs.clear()
@@ -250,6 +271,7 @@ class SafePretensionPolicy:
         """A recovery starts: the latched fault is cleared, commands stay refused."""
         self.accepting = False
         self.latched_reason = ""
+        self.feedback_fault_latched = False
 
     def resume(self) -> None:
         """Recovered: commands accepted again, followed once every winch has one newer than
@@ -349,10 +371,14 @@ class SafePretensionPolicy:
         for drive in self._drives.values():
             drive.holding_safe = True
 
-    def latch(self, reason: str) -> None:
+    def latch(self, reason: str, *, feedback: bool = False) -> None:
         """A fault: safe pretension on every winch, commands refused until recovery; the
-        first reason is kept and reported with the safe angle of every winch."""
+        first reason is kept and reported with the safe angle of every winch. ``feedback``:
+        a feedback fault (:func:`is_feedback_fault`), whichever reason came first: until the
+        recovery the safe-pretension target no longer follows the drum faster than the safe
+        ramp (:meth:`_safe_pretension_target`)."""
         self.accepting = False
+        self.feedback_fault_latched = self.feedback_fault_latched or feedback
         self.stop_following()
         if self.latched_reason:
             return
@@ -424,7 +450,9 @@ class SafePretensionPolicy:
     def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int]) -> int:
         """The desired target towards safe pretension: the spring deflection theta_s - theta_w
         of the last target sent ramps at ``safe_ramp_speed`` towards the safe one, f_safe /
-        k_theta_r + theta_0 (J-3 eq. (7)), and the target follows the drum.
+        k_theta_r + theta_0 (J-3 eq. (7)), and the target follows the drum; while a feedback
+        fault is latched, the target itself ramps at ``safe_ramp_speed`` towards the safe
+        angle at the drum reference instead (it follows the drum no faster).
 
         Why the drum: the spring force is k_theta_r (theta_s - theta_w - theta_0) (J-3 eq. (5),
         static term), so the force window moves with the drum, at up to ``max_speed``; a
@@ -433,11 +461,26 @@ class SafePretensionPolicy:
         (the last plausible drum angle against the one the last target was computed at), the
         last target keeps its force, and only the force ramps. The caller caps the step from
         the last target at one ``max_speed`` step, which a plausible drum motion of one SYNC
-        period never exceeds, so the window stays reachable. The accepted cost: a slow forged
-        drum walk within plausibility drags the shaft at up to ``max_speed`` instead of
-        ``safe_ramp_speed``; the spring force stays within [f_min, f_max] all the same. (A
-        drum turning at nearly ``max_speed`` the way the ramp goes leaves the ramp only the
-        rest of the step: the force ramps slower, within the window.)
+        period never exceeds, so the window stays reachable. The accepted cost: with no
+        feedback fault latched, a slow forged drum walk within plausibility drags the shaft at
+        up to ``max_speed`` instead of ``safe_ramp_speed``; the spring force at the drum
+        reference stays within [f_min, f_max] all the same. (A drum turning at nearly
+        ``max_speed`` the way the ramp goes leaves the ramp only the rest of the step: the
+        force ramps slower, within the window.)
+
+        Why not while a feedback fault is latched (a refused shaft or drum sample, a drum
+        reading that stays off, a stale position or drum TPDO: :func:`is_feedback_fault`):
+        then the readings themselves are in doubt, and the next "plausible" drum frames are
+        as likely forged or broken as true. Following them at ``max_speed`` would let them
+        drag the shaft at ``max_speed`` instead of ``safe_ramp_speed`` (on the test rig four
+        times as fast: 10 rad instead of 2.5 rad in 0.5 s), and with the true drum at rest
+        the true spring force (J-3 eq. (5), static term) leaves [f_min, f_max] as soon as the
+        drag passes the window's margin. Ramping the target at ``safe_ramp_speed`` bounds
+        that drag; the cost, a drum reference turning faster than the ramp leaving the target
+        outside the window at it, is accepted there, because the bridge can no longer tell a
+        true drum from a false one. In every other safe-pretension case
+        (stale or bad commands, a drive fault or EMCY, a lost heartbeat, halt, waiting for
+        commands) the drum readings are trusted and the target follows them at ``max_speed``.
 
         Inside the ``window`` (counts at the drum reference) the ramped deflection stays
         inside (safe pretension lies strictly inside): the clamp only undoes rounding. From
@@ -445,9 +488,12 @@ class SafePretensionPolicy:
         pulled into it faster."""
         config = drive.config
         drum = drive.drum_reference
-        # The last target carried along with the drum (its deflection, its force kept), counts.
-        followed = drive.target_counts + ((drum - drive.target_drum_angle)
-                                          / config.position_scale)
+        if self.feedback_fault_latched:
+            followed = float(drive.target_counts)   # the drum not followed: the target ramps
+        else:
+            # The last target carried along with the drum (its deflection, its force kept).
+            followed = drive.target_counts + ((drum - drive.target_drum_angle)
+                                              / config.position_scale)
         safe = (config.safe_shaft_angle(drum) - config.position_offset) / config.position_scale
         ramp = config.counts_step(self.config.safe_ramp_speed, self.config.sync_period)
         desired = round(followed + min(ramp, max(-ramp, safe - followed)))
@@ -514,7 +560,16 @@ class SafePretensionPolicy:
         earlier SYNC and arrived late. The reference then counts from one SYNC earlier, once
         per dropped sample, but never from before the reference it replaced (the earliest SYNC
         it can have answered): a burst of repeats buys no more credit than the SYNCs that
-        passed."""
+        passed. A second sample that moved by no more than the resolution is taken (True, the
+        reading is fresh) but the reference stays the interval's first value: the later ones
+        are judged against it, so that within one SYNC interval the reference moves by at
+        most the resolution in total (frames that each crept by just under the resolution,
+        forty an interval, walked it 1.8 times as fast as ``max_speed``).
+
+        Counted in ``stamped_samples`` / ``unstamped_samples`` by how the sample was
+        labelled; the first :data:`UNSTAMPED_WARN_AFTER` samples all labelled by their
+        processing interval (no frame's stamp usable: an interface stamping in another
+        clock) are reported once (WARN)."""
         if drive.shaft_reference is None:
             return False
         config = drive.config
@@ -523,6 +578,15 @@ class SafePretensionPolicy:
         if label is None:
             label = sync_index
             self.unstamped_samples += 1
+            if (not self.stamped_samples and not self.unstamped_reported
+                    and self.unstamped_samples >= UNSTAMPED_WARN_AFTER):
+                self.unstamped_reported = True
+                self._report(DiagnosticLevel.WARN, None,
+                             f"no usable reception timestamp in the first "
+                             f"{self.unstamped_samples} TPDO samples (an interface stamping "
+                             "frames in another clock?): every sample is labelled by the SYNC "
+                             "interval it is processed in, answers processed late may be "
+                             "refused or dropped")
         else:
             self.stamped_samples += 1
         # (signal, value, reference, resolution, rad per unit, unit -> rad, reference SYNC,
@@ -569,14 +633,15 @@ class SafePretensionPolicy:
                 prefix = _FIELD_PREFIX[signal]
                 answered = answered_in[signal]
                 if getattr(drive, f"{prefix}_sync") == answered:
-                    # In the reference's own interval (it did not move): it answered a later
-                    # SYNC than the reference, so it keeps the floor, like a dropped repeat.
+                    # In the reference's own interval (within the resolution of it): it
+                    # answered a later SYNC than the reference, so it keeps the floor, like a
+                    # dropped repeat; and the reference keeps the interval's first value.
                     _credit_one_sync_back(drive, signal)
                 else:
                     setattr(drive, f"{prefix}_floor", getattr(drive, f"{prefix}_sync"))
                     setattr(drive, f"{prefix}_sync", answered)
                     setattr(drive, f"{prefix}_origin", answered)
-                setattr(drive, prefix, int(value) if signal == SHAFT else float(value))
+                    setattr(drive, prefix, int(value) if signal == SHAFT else float(value))
                 setattr(drive, f"{prefix}_time", received)
                 drive.implausible.pop(signal, None)
             return True

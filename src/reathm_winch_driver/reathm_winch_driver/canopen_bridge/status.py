@@ -27,4 +27,8 @@ class BridgeStatus:
     rejected_frames: int = 0       # frames of the wrong length or on the bridge's own COB-IDs
     implausible_samples: int = 0   # shaft / drum samples refused as faster than max_speed
     limited_commands: int = 0      # commands clamped into the force window or rate-limited
+    #: TPDO samples labelled by their frame's reception stamp against the SYNC send times, and
+    #: by the SYNC interval they were processed in (no usable stamp: e.g. another clock)
+    stamped_samples: int = 0
+    unstamped_samples: int = 0
     latched_faults: tuple[str, ...] = ()   # first report of each latched fault, oldest first

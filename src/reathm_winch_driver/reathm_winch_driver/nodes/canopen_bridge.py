@@ -181,6 +181,9 @@ class CanopenBridgeNode(Node):
             "rejected_frames": status.rejected_frames,
             "implausible_samples": status.implausible_samples,
             "limited_commands": status.limited_commands,
+            # TPDOs labelled by their CAN frame timestamp / by the interval they were processed in
+            "stamped_samples": status.stamped_samples,
+            "unstamped_samples": status.unstamped_samples,
             "latched_faults": " | ".join(status.latched_faults),
             "winches": " ".join(self._names)})
         # The drives' own status once the bridge has them (else the bring-up's events stand).

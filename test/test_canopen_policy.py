@@ -456,10 +456,7 @@ def test_after_a_long_gap_a_jump_is_still_bounded_by_the_feedback_timeout(signal
     def sample(jump: float) -> dict:
         if signal == "shaft angle":
             return {"shaft_counts": shaft + int(round(jump / SCALE))}
-        # Downwards: the force at the target rises by k x jump and stays in the window, so
-        # only the credit judges it (a drum jump that leaves the window out of one step's
-        # reach is refused as well: test_faults_canopen_limits.py).
-        return {"drum_angle": drum - jump}
+        return {"drum_angle": drum + jump}
     # 1.5 x the cap (far less than max_speed x the gap): refused and latched
     assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync, source="node 1",
                                          **sample(1.5 * cap))
@@ -540,10 +537,8 @@ def test_a_standstill_answer_in_the_references_interval_keeps_its_credit(signal)
     step_units = MAX_SPEED * PERIOD / SCALE if shaft_signal else MAX_SPEED * PERIOD
 
     def sample(steps):
-        if shaft_signal:
-            return {"shaft_counts": int(round(base + steps * step_units))}
-        # Downwards: the force window moves towards the slack target (only the credit judges).
-        return {"drum_angle": base - steps * step_units}
+        value = base + steps * step_units
+        return {"shaft_counts": int(round(value))} if shaft_signal else {"drum_angle": value}
     rig.sync = 3
     assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0))
     assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, **sample(0))

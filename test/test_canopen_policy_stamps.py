@@ -59,14 +59,10 @@ class StampedRig(Harness):
 
 
 def sample_of(drive, signal: str, steps: float) -> dict:
-    """A sample ``steps`` SYNC periods' worth of motion from the drive's bring-up reading.
-    The drum turns downwards: from the harness's slack start (zero force) that moves the
-    force window towards the target, so only the motion credit judges these samples (a drum
-    motion that takes the window out of a step's reach is refused as well:
-    test_faults_canopen_limits.py)."""
+    """A sample ``steps`` SYNC periods' worth of motion from the drive's bring-up reading."""
     if signal == "shaft angle":
         return {"shaft_counts": drive.start_shaft + int(round(steps * STEP))}
-    return {"drum_angle": drive.start_drum - steps * DRUM_STEP}
+    return {"drum_angle": drive.start_drum + steps * DRUM_STEP}
 
 
 def make_rig() -> tuple[StampedRig, object]:
@@ -322,8 +318,7 @@ def forged_walk(stamped: bool, syncs: int = 60, seed: int | None = None, *,
 @pytest.mark.parametrize("signal, creep", [("shaft angle", 0), ("drum angle", 0),
                                            ("shaft angle", 40), ("drum angle", 40)])
 def test_a_forged_walk_is_bounded_as_without_stamps(signal, creep):
-    """Known limit (c): two steps per SYNC at most, stamps or not (one for the drum, whose
-    window must stay within a step's reach of the target); the stamps add nothing;
+    """Known limit (c): two steps per SYNC at most, stamps or not; the stamps add nothing;
     for the drum reference as for the shaft's, and with frames creeping just within the
     resolution in between (forty an interval: they walked it 0.8 steps a SYNC further)."""
     walked_stamped, most = forged_walk(stamped=True, signal=signal, creep=creep)
@@ -332,13 +327,7 @@ def test_a_forged_walk_is_bounded_as_without_stamps(signal, creep):
     assert walked_stamped <= most and walked_unstamped <= most, (walked_stamped,
                                                                  walked_unstamped, most)
     assert walked_stamped <= walked_unstamped + resolution
-    if signal == "shaft angle":
-        assert walked_unstamped > 1.5 * 60 * step    # the attack does reach the bound
-    else:
-        # The drum walk drags the force window away from the (here unmoving) target: each
-        # SYNC it may move one step further from it, no more (J-3 eq. (5), the window test
-        # of check_feedback), half the two steps the credit alone would allow.
-        assert 59 * step <= walked_unstamped <= 60 * step + resolution
+    assert walked_unstamped > 1.5 * 60 * step        # the attack does reach the bound
 
 
 @pytest.mark.parametrize("signal", ["shaft angle", "drum angle"])

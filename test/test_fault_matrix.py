@@ -82,11 +82,6 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
      ::test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_than_the_ramp
   -> test_faults_canopen_limits.py
      ::test_the_bridge_latches_refused_and_stale_readings_as_feedback_faults
-* drum sample credited many SYNC periods at once, moving the force window out of a step's
-  reach of the last target
-  -> feedback fault latched; the reference stays; every target keeps the window at it
-  -> test_faults_canopen_limits.py
-     ::test_a_drum_jump_beyond_the_window_margin_is_a_feedback_fault
 * cycle thread held up for several periods
   -> missed cycles skipped (overrun counted), never sent back to back
   -> test_faults_canopen_limits.py

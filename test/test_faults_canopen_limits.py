@@ -23,9 +23,8 @@ which documented bound gives way); the tests keep them closed.
   the next one at once: two full target steps 0 ms apart. Decided: the next slot is one
   period after the late SYNC's send time (cycle.py, Cycle._run_cycles, _sync_sent_time).
 
-* A drum reference credited many SYNC periods at once (samples lost) could move the window
-  further than a rate-limited target can follow inside it. Decided: such a drum sample is a
-  feedback fault (policy.py, _window_out_of_step): the window stays within one step's reach.
+Open (strict xfail below): a credited drum jump larger than the window's margin in max_speed
+steps cannot be followed inside the window by a rate-limited target.
 """
 from __future__ import annotations
 
@@ -361,12 +360,15 @@ def test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later(monke
     assert bridge._overruns == overruns
 
 
-def test_a_drum_jump_beyond_the_window_margin_is_a_feedback_fault():
-    """A drum sample credited 20 SYNC periods at once (no sample in between) would move the
-    window 19.8 max_speed steps, more than the 11.25 steps between safe pretension (10 N) and
-    f_min (1 N) at 8 N/rad: no rate-limited target could keep the force in [f_min, f_max] at
-    it. Refused as a feedback fault (latched), the reference stays; every later target keeps
-    the window at it. A jump the other way, into the window's margin, is taken."""
+@pytest.mark.xfail(strict=True, reason=(
+    "open: a drum reference credited more SYNC periods at once than the force window's margin "
+    "spans in max_speed steps cannot be followed inside the window by a rate-limited target; "
+    "which bound gives way (the credit, or a latched fault) is not decided yet"))
+def test_a_drum_jump_beyond_the_window_margin_keeps_the_force_window():
+    """A drum sample credited 20 SYNC periods at once (no sample in between): the window
+    moves 19.8 max_speed steps, more than the 11.25 steps between safe pretension (10 N) and
+    f_min (1 N) at 8 N/rad. The target chases at one step per cycle (kept lag), so the force
+    at the drum reference leaves [f_min, f_max] for the cycles it needs to catch up."""
     rig = Harness()
     drive = rig.drives["winch_1"]
     rig.policy.latch("a fault")
@@ -374,16 +376,10 @@ def test_a_drum_jump_beyond_the_window_margin_is_a_feedback_fault():
         rig.cycle()
     for _ in range(19):
         rig.cycle()                          # no drum sample in these
-    reference = drive.drum_reference
-    jump = 20 * 0.99 * MAX_SPEED * PERIOD
-    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
-                                         drum_angle=reference + jump, source="node 1")
-    assert drive.drum_reference == reference
-    assert rig.faults[-1][:2] == ("winch_1", "implausible drum angle")
-    assert "force window" in rig.faults[-1][2]
+    drum = drive.drum_reference + 20 * 0.99 * MAX_SPEED * PERIOD
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, drum_angle=drum)
+    forces = []
     for _ in range(40):
         rig.cycle()
-        assert F_MIN <= rig.force("winch_1") <= F_MAX
-    # Downwards the force rises by k x jump = 15.8 N, to ~26 N: inside, so it is taken.
-    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
-                                     drum_angle=reference - jump)
+        forces.append(rig.force("winch_1"))
+    assert F_MIN <= min(forces) and max(forces) <= F_MAX, (min(forces), max(forces))

@@ -74,38 +74,6 @@ def is_feedback_fault(kind: str) -> bool:
         kind.startswith("stale ") and ("position" in kind or "drum angle" in kind))
 
 
-def _window_gap(window: tuple[int, int], target: int) -> int:
-    """Counts from ``target`` to the nearer end of ``window`` (0 inside it)."""
-    return max(window[0] - target, target - window[1], 0)
-
-
-def _window_out_of_step(drive: "WinchRecord", drum_angle: float, reference: float,
-                        period: float) -> str:
-    """Why a drum angle cannot be taken as the drum reference although the drum may have
-    moved that far: the force window at it (J-3 eq. (5), static term) lies more than one
-    ``max_speed`` step further from the last target sent than the window at the reference
-    did, so no rate-limited target could keep the spring force in [f_min, f_max] at it (a
-    drum credited many SYNC periods at once, after samples were lost). "" when it can.
-
-    Refused, it is a feedback fault: latched, safe pretension from the reference it would
-    have replaced. Within one SYNC period of plausible motion (one step) this never refuses;
-    from outside the window (a slack cable at bring-up) the window may move away by a step."""
-    config = drive.config
-    target = drive.target_counts
-    if target is None:
-        return ""
-    step = config.counts_step(config.max_speed, period)
-    before = _window_gap(config.target_window_counts(reference), target)
-    after = _window_gap(config.target_window_counts(drum_angle), target)
-    if after <= before + step:
-        return ""
-    return (f"{drum_angle:.6g} rad: the force window [{config.force_min:g}, "
-            f"{config.force_max:g}] N at it lies {after * abs(config.position_scale):.4g} rad "
-            f"from the last target sent, more than one {config.max_speed:g} rad/s step further "
-            f"than at the last plausible {reference:.6g} rad (a rate-limited target cannot "
-            f"keep the force in the window there)")
-
-
 def _credit_one_sync_back(drive: "WinchRecord", signal: str) -> None:
     """The reference of ``signal`` answered one SYNC earlier than its interval says (a later
     answer came in the same interval): its credit counts from one SYNC before, never from
@@ -650,9 +618,6 @@ class SafePretensionPolicy:
                                    f" rad from the last plausible {to_rad(reference):.6g} rad, "
                                    f"more than {config.max_speed:g} rad/s allows in "
                                    f"{credit * period * 1e3:.1f} ms ({credit:.3g} SYNC periods)")
-            elif signal == DRUM and (why := _window_out_of_step(drive, value, reference,
-                                                                    period)):
-                refused[signal] = why
             elif reference_sync == answered and abs(value - reference) > resolution:
                 repeated.append(signal)
         if not refused and repeated:

@@ -68,6 +68,7 @@ class Record:
     holding_safe: bool = True
     target_counts: int | None = None
     target_drum_angle: float = math.nan
+    window_drum_angle: float = math.nan
     shaft_reference: int | None = None
     shaft_reference_time: float = -math.inf
     shaft_reference_sync: int = -1

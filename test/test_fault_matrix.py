@@ -76,12 +76,19 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> test_faults_canopen_limits.py
      ::test_safe_pretension_without_a_feedback_fault_follows_the_drum_at_max_speed
 * plausible-looking drum frames while a feedback fault is latched (readings in doubt)
-  -> the target ramps at safe_ramp_speed, not dragged at max_speed; followed again after
-     recovery
+  -> the force window's drum angle is held: the target ramps to safe pretension there, the
+     frames move nothing; the drum followed again after recovery
   -> test_faults_canopen_limits.py
-     ::test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_than_the_ramp
+     ::test_forged_drum_frames_during_a_feedback_fault_do_not_drag_the_shaft
   -> test_faults_canopen_limits.py
      ::test_the_bridge_latches_refused_and_stale_readings_as_feedback_faults
+* drum reference credited many SYNC periods at once; a burst of answers processed late
+  -> the force window follows the reference at one max_speed step a cycle; the force at it
+     stays in [f_min, f_max]
+  -> test_faults_canopen_limits.py
+     ::test_a_drum_reference_credited_many_periods_at_once_is_reached_at_max_speed
+  -> test_faults_canopen_limits.py
+     ::test_a_burst_of_answers_processed_late_moves_the_window_one_step_a_cycle
 * cycle thread held up for several periods
   -> missed cycles skipped (overrun counted), never sent back to back
   -> test_faults_canopen_limits.py

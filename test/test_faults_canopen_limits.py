@@ -16,15 +16,17 @@ which documented bound gives way); the tests keep them closed.
   one max_speed step a cycle.
 * With the target following the drum at max_speed, forged "plausible" drum frames dragged
   the shaft four times as fast as before while a feedback fault was latched (the readings in
-  doubt). Decided: while a feedback fault is latched the target ramps at the safe ramp (the
-  old behaviour); in every other safe-pretension case it follows the drum at max_speed
-  (policy.py, SafePretensionPolicy._safe_pretension_target, is_feedback_fault).
+  doubt). Decided: while a feedback fault is latched the force window's drum angle is held:
+  the target ramps to safe pretension there and the frames move nothing; in every other
+  safe-pretension case it follows the drum at max_speed (policy.py, _window_drum).
 * A cycle held up between computing its targets and sending its SYNC sent that SYNC late and
   the next one at once: two full target steps 0 ms apart. Decided: the next slot is one
   period after the late SYNC's send time (cycle.py, Cycle._run_cycles, _sync_sent_time).
-
-Open (strict xfail below): a credited drum jump larger than the window's margin in max_speed
-steps cannot be followed inside the window by a rate-limited target.
+* A drum reference credited many SYNC periods at once (samples lost), or a burst of answers
+  processed late, moved the force window further in one cycle than a rate-limited target can
+  follow. Decided: the window is taken at the drum reference reached at no more than one
+  max_speed step a cycle (policy.py, _window_drum), so a target in it can stay in it; while
+  it catches up, the force at the new reference is what the drive can do.
 """
 from __future__ import annotations
 
@@ -41,8 +43,9 @@ from reathm_winch_driver.canopen_bridge.policy import is_feedback_fault
 
 from test_canopen_bridge import NAMES as BRIDGE_NAMES
 from test_canopen_bridge import bridge_params
-from test_canopen_policy import (F_MAX, F_MIN, MAX_SPEED, PERIOD, SAFE, SAFE_RAMP, SCALE,
-                                 STIFFNESS, Harness, safe_angle)
+from reathm_winch_driver.feedforward import spring_force
+from test_canopen_policy import (F_MAX, F_MIN, MAX_SPEED, OFFSET, PERIOD, SAFE, SAFE_RAMP,
+                                 SCALE, STIFFNESS, Harness, safe_angle)
 
 COUNT_FORCE = STIFFNESS * SCALE          # N, the spring force of one count of the shaft
 MAX_STEP = round(MAX_SPEED * PERIOD / SCALE)     # counts, one max_speed step
@@ -59,12 +62,12 @@ def _latch_a_feedback_fault(rig: Harness, drive) -> None:
     assert rig.policy.latched_reason and rig.policy.feedback_fault_latched
 
 
-def test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_than_the_ramp():
+def test_forged_drum_frames_during_a_feedback_fault_do_not_drag_the_shaft():
     """A feedback fault latched (an implausible drum sample), the target settled at safe
     pretension; then drum frames forged one max_speed step a SYNC further each (plausible),
-    the true drum at rest, for 0.5 s. The target moves at most one safe-ramp step a cycle:
-    2.5 rad in the 0.5 s, not the 10 rad of following the forged drum at max_speed (with the
-    true drum at rest: 30 N at most instead of 90 N > f_max = 50 N, J-3 eq. (5)). After
+    the true drum at rest, for 0.5 s. The window's drum angle is held while the fault is
+    latched: the target does not move (following the forged drum at max_speed it went 10 rad,
+    90 N > f_max = 50 N on the true drum at rest, J-3 eq. (5); ramping it, 2.5 rad). After
     recover() (the latch cleared) the drum is followed at max_speed again."""
     rig = Harness()
     drive = rig.drives["winch_1"]
@@ -78,9 +81,9 @@ def test_forged_drum_frames_during_a_feedback_fault_drag_the_shaft_no_faster_tha
         rig.cycle()
         assert abs(drive.target_counts - last) <= RAMP_STEP
         last = drive.target_counts
-    dragged = (drive.target_counts - start) * SCALE
-    assert dragged == pytest.approx(100 * SAFE_RAMP * PERIOD, abs=2 * SCALE), dragged
-    assert STIFFNESS * dragged + SAFE <= F_MAX
+    assert drive.target_counts == start
+    assert drive.drum_reference == pytest.approx(drive.window_drum_angle + 100 * MAX_SPEED
+                                                 * PERIOD)
     # recovered: the readings trusted again, the drum followed at max_speed
     rig.policy.clear_latch()
     assert not rig.policy.feedback_fault_latched
@@ -360,26 +363,68 @@ def test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later(monke
     assert bridge._overruns == overruns
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open: a drum reference credited more SYNC periods at once than the force window's margin "
-    "spans in max_speed steps cannot be followed inside the window by a rate-limited target; "
-    "which bound gives way (the credit, or a latched fault) is not decided yet"))
-def test_a_drum_jump_beyond_the_window_margin_keeps_the_force_window():
-    """A drum sample credited 20 SYNC periods at once (no sample in between): the window
-    moves 19.8 max_speed steps, more than the 11.25 steps between safe pretension (10 N) and
-    f_min (1 N) at 8 N/rad. The target chases at one step per cycle (kept lag), so the force
-    at the drum reference leaves [f_min, f_max] for the cycles it needs to catch up."""
+def _force_at_the_window(rig: Harness, name: str) -> float:
+    """The spring force the target asks for at the drum angle of the force window."""
+    drive = rig.drives[name]
+    return spring_force(rig.target(name), drive.window_drum_angle, STIFFNESS, OFFSET)
+
+
+@pytest.mark.parametrize("credited_periods", [4, 12, 20])
+def test_a_drum_reference_credited_many_periods_at_once_is_reached_at_max_speed(
+        credited_periods):
+    """A drum sample credited many SYNC periods at once (no sample in between): the drum
+    reference moves up to 19.8 max_speed steps in one cycle, more than the 11.25 steps
+    between safe pretension (10 N) and f_min (1 N) at 8 N/rad. The force window's drum angle
+    follows it at one max_speed step a cycle, and so does the target: the force at the
+    window's drum angle stays in [f_min, f_max] every cycle, and once the window has caught
+    up the force at the drum reference is back at safe pretension. (While it catches up, the
+    force at the new reference is what the drive can do: it cannot move faster.)"""
     rig = Harness()
     drive = rig.drives["winch_1"]
     rig.policy.latch("a fault")
     for _ in range(200):
         rig.cycle()
-    for _ in range(19):
+    for _ in range(credited_periods - 1):
         rig.cycle()                          # no drum sample in these
-    drum = drive.drum_reference + 20 * 0.99 * MAX_SPEED * PERIOD
-    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync, drum_angle=drum)
-    forces = []
-    for _ in range(40):
+    jump = credited_periods * 0.99 * MAX_SPEED * PERIOD
+    assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                     drum_angle=drive.drum_reference + jump)
+    for _ in range(credited_periods + 40):
+        window_before, target_before = drive.window_drum_angle, drive.target_counts
         rig.cycle()
-        forces.append(rig.force("winch_1"))
-    assert F_MIN <= min(forces) and max(forces) <= F_MAX, (min(forces), max(forces))
+        assert abs(drive.window_drum_angle - window_before) <= MAX_SPEED * PERIOD + 1e-12
+        assert abs(drive.target_counts - target_before) <= MAX_STEP
+        assert F_MIN <= _force_at_the_window(rig, "winch_1") <= F_MAX
+    assert drive.window_drum_angle == pytest.approx(drive.drum_reference)
+    assert rig.force("winch_1") == pytest.approx(SAFE, abs=COUNT_FORCE)
+
+
+def test_a_burst_of_answers_processed_late_moves_the_window_one_step_a_cycle():
+    """The receive thread held up for 15 SYNC periods (less than the feedback timeout), then
+    15 correctly stamped answers of a drum turning at 0.99 max_speed processed at once, again
+    and again: each is plausible and taken, so the drum reference jumps 15 steps a burst,
+    more than the 11.25 steps of margin below safe pretension; the window's drum angle, and
+    the target with it, follow one step a cycle, and the force at it stays in [f_min, f_max]
+    (a window taken at the drum reference itself left it: -2 N)."""
+    from test_canopen_policy_stamps import StampedRig
+    rig = StampedRig()
+    drive = rig.drives["winch_1"]
+    rig.policy.latch("a fault")
+
+    def targets_of_this_sync() -> None:
+        rig.policy.update_targets(rig.policy.update(True))
+
+    for _ in range(200):
+        rig.send_sync()
+        targets_of_this_sync()
+    drum = drive.drum_reference
+    for _ in range(10):
+        numbers = []
+        for _ in range(15):                  # 15 SYNCs, no answer processed meanwhile
+            numbers.append(rig.send_sync())
+            targets_of_this_sync()
+            assert F_MIN <= _force_at_the_window(rig, "winch_1") <= F_MAX
+        for number in numbers:
+            drum += 0.99 * MAX_SPEED * PERIOD
+            assert rig.process(drive, stamp=rig.answer_stamp(number), drum_angle=drum)
+    assert not rig.faults

@@ -307,6 +307,7 @@ class WinchDrive:
         self.controlword = cia402.CW_DISABLE_VOLTAGE
         self.target_counts: int | None = None
         self.target_drum_angle = math.nan    # the drum reference it was computed at, rad
+        self.window_drum_angle = math.nan    # the drum angle of the last force window, rad
         self.enabled = False                 # brought to OPERATION ENABLED by the bridge
         self.supervised = False              # CiA 402 faults of this drive are watched
         self.outputs_ready = False           # RPDO 1 is mapped: the cycle may fill it

@@ -194,6 +194,7 @@ class WinchRecord(Protocol):
     holding_safe: bool
     target_counts: int | None       # last target sent (None: nothing may be sent yet)
     target_drum_angle: float        # the drum reference it was computed at, rad
+    window_drum_angle: float        # the drum angle the last force window was taken at, rad
     shaft_reference: int | None     # last plausible shaft position, counts
     shaft_reference_time: float
     shaft_reference_sync: int       # SYNC interval it was received in
@@ -408,17 +409,18 @@ class SafePretensionPolicy:
 
     def update_target(self, drive: WinchRecord, following: bool) -> None:
         """This cycle's target of one drive, bounded whatever the feedback says: the desired
-        target is clamped into the force window at the last plausible drum angle (J-3 eq.
-        (5), static term), and the target moves towards it from the last target sent by at
+        target is clamped into the force window (J-3 eq. (5), static term) at the window's
+        drum angle (:meth:`_window_drum`: the last plausible drum angle, reached at no more
+        than ``max_speed``), and the target moves towards it from the last target sent by at
         most one rate-limited step."""
         last = drive.target_counts
         if last is None:
             return   # nothing is sent before position and drum were read (start_from)
         config = drive.config
         period = self.config.sync_period
-        drum = drive.drum_reference
-        window = config.target_window_counts(drum)
         step = config.counts_step(config.max_speed, period)
+        drum = self._window_drum(drive, step)
+        window = config.target_window_counts(drum)
         if drive.cia402_state is not cia402.Cia402State.OPERATION_ENABLED:
             # Resume from where the drive is (bumpless enable), as far as it plausibly is; a
             # drive the bridge had enabled may still act on the target: keep it in the window.
@@ -436,64 +438,72 @@ class SafePretensionPolicy:
                              f"[{config.force_min:g}, {config.force_max:g}] N at the drum angle")
             desired = clamped
         else:
-            desired = self._safe_pretension_target(drive, window)
+            desired = self._safe_pretension_target(drive, window, drum)
         desired = min(max(desired, INT32_MIN), INT32_MAX)   # 0x607A is an INTEGER32
         drive.target_counts = last + min(step, max(-step, desired - last))
         # The drum angle the target stands for. In safe pretension a step the cap cut short
-        # keeps its lag: the target stands for the drum angle it would have followed had it
-        # not been capped, so the next cycles go on chasing the drum at the full step rate
-        # instead of taking the lag as a new spring deflection (a drum reference credited
-        # several SYNC periods at once moves further than one step).
+        # (the drum's step and the ramp's together) keeps its lag: the target stands for the
+        # drum angle it would have followed had it not been capped, so the next cycles go on
+        # chasing the drum instead of taking the lag as a new spring deflection.
         lag = 0 if following or not drive.supervised else desired - drive.target_counts
         drive.target_drum_angle = drum - lag * drive.config.position_scale
+        drive.window_drum_angle = drum
 
-    def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int]) -> int:
+    def _window_drum(self, drive: WinchRecord, step: int) -> float:
+        """The drum angle this cycle's force window (and safe pretension) is taken at: the
+        last plausible drum angle, reached from the last cycle's at no more than one
+        ``max_speed`` step (``step`` counts of the shaft, in drum radians).
+
+        Why rate-limited: the window (J-3 eq. (5), static term) moves with the drum, and the
+        target moves at most one step a cycle; a window that also moves at most one step a
+        cycle can always be kept by a target that was in it. The drum reference itself can
+        move further in one cycle: a reading credited several SYNC periods after lost
+        samples, or a burst of answers processed late. The window then follows it at
+        ``max_speed``, as the drive could, instead of jumping.
+
+        Held while a feedback fault is latched (a refused shaft or drum sample, a drum
+        reading that stays off, a stale position or drum TPDO: :func:`is_feedback_fault`):
+        the readings themselves are in doubt, and the next "plausible" drum frames are as
+        likely forged or broken as true. Followed, they would drag the shaft with them (on
+        the test rig 10 rad in 0.5 s); held, the target ramps to safe pretension at the last
+        drum angle before the fault, and the frames move nothing."""
+        reference = drive.drum_reference
+        previous = drive.window_drum_angle
+        if not math.isfinite(previous):
+            return reference
+        if self.feedback_fault_latched:
+            return previous
+        reach = step * abs(drive.config.position_scale)
+        return previous + min(reach, max(-reach, reference - previous))
+
+    def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int],
+                                drum: float) -> int:
         """The desired target towards safe pretension: the spring deflection theta_s - theta_w
         of the last target sent ramps at ``safe_ramp_speed`` towards the safe one, f_safe /
-        k_theta_r + theta_0 (J-3 eq. (7)), and the target follows the drum; while a feedback
-        fault is latched, the target itself ramps at ``safe_ramp_speed`` towards the safe
-        angle at the drum reference instead (it follows the drum no faster).
+        k_theta_r + theta_0 (J-3 eq. (7)), and the target follows ``drum``, the drum angle of
+        this cycle's window (:meth:`_window_drum`: the drum reference reached at no more than
+        ``max_speed``, held while a feedback fault is latched).
 
         Why the drum: the spring force is k_theta_r (theta_s - theta_w - theta_0) (J-3 eq. (5),
         static term), so the force window moves with the drum, at up to ``max_speed``; a
         target ramping at ``safe_ramp_speed`` alone lags a drum turning faster and leaves the
-        window (a latched fault while the cable turns the drum). Carried along with the drum
-        (the last plausible drum angle against the one the last target was computed at), the
-        last target keeps its force, and only the force ramps. The caller caps the step from
-        the last target at one ``max_speed`` step, which a plausible drum motion of one SYNC
-        period never exceeds, so the window stays reachable. The accepted cost: with no
-        feedback fault latched, a slow forged drum walk within plausibility drags the shaft at
-        up to ``max_speed`` instead of ``safe_ramp_speed``; the spring force at the drum
-        reference stays within [f_min, f_max] all the same. (A drum turning at nearly
-        ``max_speed`` the way the ramp goes leaves the ramp only the rest of the step: the
-        force ramps slower, within the window.)
+        window. Carried along with the drum (the window's drum angle against the one the last
+        target was computed at), the last target keeps its force, and only the force ramps.
+        The caller caps the step from the last target at one ``max_speed`` step, as far as
+        the window's drum angle moves in a cycle, so the window stays reachable. The accepted
+        cost: with no feedback fault latched, a slow forged drum walk within plausibility
+        drags the shaft at up to ``max_speed``; the spring force at the window's drum angle
+        stays within [f_min, f_max] all the same. (A drum turning at nearly ``max_speed`` the
+        way the ramp goes leaves the ramp only the rest of the step: the force ramps slower,
+        within the window.)
 
-        Why not while a feedback fault is latched (a refused shaft or drum sample, a drum
-        reading that stays off, a stale position or drum TPDO: :func:`is_feedback_fault`):
-        then the readings themselves are in doubt, and the next "plausible" drum frames are
-        as likely forged or broken as true. Following them at ``max_speed`` would let them
-        drag the shaft at ``max_speed`` instead of ``safe_ramp_speed`` (on the test rig four
-        times as fast: 10 rad instead of 2.5 rad in 0.5 s), and with the true drum at rest
-        the true spring force (J-3 eq. (5), static term) leaves [f_min, f_max] as soon as the
-        drag passes the window's margin. Ramping the target at ``safe_ramp_speed`` bounds
-        that drag; the cost, a drum reference turning faster than the ramp leaving the target
-        outside the window at it, is accepted there, because the bridge can no longer tell a
-        true drum from a false one. In every other safe-pretension case
-        (stale or bad commands, a drive fault or EMCY, a lost heartbeat, halt, waiting for
-        commands) the drum readings are trusted and the target follows them at ``max_speed``.
-
-        Inside the ``window`` (counts at the drum reference) the ramped deflection stays
-        inside (safe pretension lies strictly inside): the clamp only undoes rounding. From
-        outside it (a slack cable after bring-up) the force ramps towards the window, never
-        pulled into it faster."""
+        Inside the ``window`` the ramped deflection stays inside (safe pretension lies
+        strictly inside): the clamp only undoes rounding. From outside it (a slack cable after
+        bring-up) the force ramps towards the window, never pulled into it faster."""
         config = drive.config
-        drum = drive.drum_reference
-        if self.feedback_fault_latched:
-            followed = float(drive.target_counts)   # the drum not followed: the target ramps
-        else:
-            # The last target carried along with the drum (its deflection, its force kept).
-            followed = drive.target_counts + ((drum - drive.target_drum_angle)
-                                              / config.position_scale)
+        # The last target carried along with the drum (its deflection, its force kept).
+        followed = drive.target_counts + ((drum - drive.target_drum_angle)
+                                          / config.position_scale)
         safe = (config.safe_shaft_angle(drum) - config.position_offset) / config.position_scale
         ramp = config.counts_step(self.config.safe_ramp_speed, self.config.sync_period)
         desired = round(followed + min(ramp, max(-ramp, safe - followed)))
@@ -519,6 +529,7 @@ class SafePretensionPolicy:
         drive.shaft_reference_origin = drive.drum_reference_origin = sync_index
         drive.shaft_reference_floor = drive.drum_reference_floor = sync_index
         drive.drum_reference = drive.target_drum_angle = float(drum_angle)
+        drive.window_drum_angle = float(drum_angle)
 
     def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
                        shaft_counts: int | None = None, drum_angle: float | None = None,

@@ -76,10 +76,12 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> test_faults_canopen_limits.py
      ::test_safe_pretension_without_a_feedback_fault_follows_the_drum_at_max_speed
 * plausible-looking drum frames while a feedback fault is latched (readings in doubt)
-  -> the force window's drum angle is held: the target ramps to safe pretension there, the
-     frames move nothing; the drum followed again after recovery
+  -> followed inside the force window, one step a cycle at most (a held target let the true
+     force run away while the drum turned); forged ones drag the shaft as far (accepted)
   -> test_faults_canopen_limits.py
-     ::test_forged_drum_frames_during_a_feedback_fault_do_not_drag_the_shaft
+     ::test_drum_frames_during_a_feedback_fault_are_followed_inside_the_window
+  -> test_faults_canopen_limits.py
+     ::test_a_shaft_fault_while_the_drum_turns_keeps_the_force_window
   -> test_faults_canopen_limits.py
      ::test_the_bridge_latches_refused_and_stale_readings_as_feedback_faults
 * drum reference credited many SYNC periods at once; a burst of answers processed late

@@ -14,11 +14,11 @@ which documented bound gives way); the tests keep them closed.
   short by the step cap took its lag as a new spring deflection and came back only at the
   safe ramp. Decided: the lag is kept (``target_drum_angle``), the target chases the drum at
   one max_speed step a cycle.
-* With the target following the drum at max_speed, forged "plausible" drum frames dragged
-  the shaft four times as fast as before while a feedback fault was latched (the readings in
-  doubt). Decided: while a feedback fault is latched the force window's drum angle is held:
-  the target ramps to safe pretension there and the frames move nothing; in every other
-  safe-pretension case it follows the drum at max_speed (policy.py, _window_drum).
+* With the target following the drum at max_speed, forged "plausible" drum frames drag the
+  shaft as far while a feedback fault is latched. Tried and dropped: ramping the target at
+  the safe ramp, then holding the window, while latched; both let the true spring force run
+  away when the drum really turned (a shaft fault while the platform moves: 58 N at f_max
+  50 N). Decided: safe pretension follows the drum, latched or not; the drag is accepted.
 * A cycle held up between computing its targets and sending its SYNC sent that SYNC late and
   the next one at once: two full target steps 0 ms apart. Decided: the next slot is one
   period after the late SYNC's send time (cycle.py, Cycle._run_cycles, _sync_sent_time).
@@ -62,28 +62,27 @@ def _latch_a_feedback_fault(rig: Harness, drive) -> None:
     assert rig.policy.latched_reason and rig.policy.feedback_fault_latched
 
 
-def test_forged_drum_frames_during_a_feedback_fault_do_not_drag_the_shaft():
+def test_drum_frames_during_a_feedback_fault_are_followed_inside_the_window():
     """A feedback fault latched (an implausible drum sample), the target settled at safe
-    pretension; then drum frames forged one max_speed step a SYNC further each (plausible),
-    the true drum at rest, for 0.5 s. The window's drum angle is held while the fault is
-    latched: the target does not move (following the forged drum at max_speed it went 10 rad,
-    90 N > f_max = 50 N on the true drum at rest, J-3 eq. (5); ramping it, 2.5 rad). After
-    recover() (the latch cleared) the drum is followed at max_speed again."""
+    pretension; then drum frames one max_speed step a SYNC further each (plausible), for
+    0.5 s. The target follows them, one step a cycle at most, and the force at the drum
+    reference stays at safe pretension: were they true, a held target would let the spring
+    force run away (J-3 eq. (5)). The accepted cost: forged ones drag the shaft as far (10 rad
+    in the 0.5 s). After recover() the drum is followed as before."""
     rig = Harness()
     drive = rig.drives["winch_1"]
     _latch_a_feedback_fault(rig, drive)
     for _ in range(200):                     # settled at safe pretension
         rig.cycle()
-    start = last = drive.target_counts
+    last = drive.target_counts
     for _ in range(100):
         assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
                                          drum_angle=drive.drum_reference + MAX_SPEED * PERIOD)
         rig.cycle()
-        assert abs(drive.target_counts - last) <= RAMP_STEP
+        assert abs(drive.target_counts - last) <= MAX_STEP
         last = drive.target_counts
-    assert drive.target_counts == start
-    assert drive.drum_reference == pytest.approx(drive.window_drum_angle + 100 * MAX_SPEED
-                                                 * PERIOD)
+        assert rig.force("winch_1") == pytest.approx(SAFE, abs=2 * COUNT_FORCE)
+    assert rig.policy.feedback_fault_latched
     # recovered: the readings trusted again, the drum followed at max_speed
     rig.policy.clear_latch()
     assert not rig.policy.feedback_fault_latched
@@ -361,6 +360,28 @@ def test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later(monke
     assert gaps[9] == pytest.approx(1.0, abs=0.05)      # the next a period after it
     assert gaps[10:] == pytest.approx([1.0] * len(gaps[10:]), abs=0.05)
     assert bridge._overruns == overruns
+
+
+def test_a_shaft_fault_while_the_drum_turns_keeps_the_force_window():
+    """A feedback fault on the shaft signal (an implausible shaft sample) latched while the
+    platform turns the drum at 2 rad/s, its samples plausible and taken: safe pretension
+    follows the drum, so the spring force at it stays at safe pretension (a window held at
+    the fault reached 58 N and rising at f_max 50 N in review)."""
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    for _ in range(200):                     # safe pretension reached (waiting for commands)
+        rig.cycle()
+    assert not rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         shaft_counts=drive.shaft_reference + 10 ** 6)
+    assert rig.policy.feedback_fault_latched
+    for _ in range(600):                     # 3 s
+        rig.cycle()
+        assert rig.policy.check_feedback(drive, rig.clock.now, rig.sync,
+                                         drum_angle=drive.drum_reference + 2.0 * PERIOD)
+        assert F_MIN <= rig.force("winch_1") <= F_MAX
+    # One cycle behind the drum's newest sample: k x 2 rad/s x one period of lag.
+    lag_force = STIFFNESS * 2.0 * PERIOD
+    assert rig.force("winch_1") == pytest.approx(SAFE - lag_force, abs=2 * COUNT_FORCE)
 
 
 def _force_at_the_window(rig: Harness, name: str) -> float:

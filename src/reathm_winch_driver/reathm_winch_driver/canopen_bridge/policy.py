@@ -18,10 +18,10 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   newer than the bad one), and until every winch has a command after start or recovery;
 * every target moves from the last target sent by at most one rate-limited step
   (``max_speed`` x ``sync_period``) towards a desired target clamped into the force window at
-  the last plausible drum angle (the static term of J-3 eq. (5) within [f_min, f_max]);
-  towards safe pretension the spring deflection ramps at ``safe_ramp_speed`` and the target
-  follows the drum, except while a feedback fault is latched: then the target itself ramps
-  at ``safe_ramp_speed`` (:meth:`SafePretensionPolicy._safe_pretension_target`); a drive not in
+  the last plausible drum angle, reached at no more than ``max_speed`` (the static term of
+  J-3 eq. (5) within [f_min, f_max]); towards safe pretension the spring deflection ramps at
+  ``safe_ramp_speed`` and the target follows the drum
+  (:meth:`SafePretensionPolicy._safe_pretension_target`); a drive not in
   OPERATION ENABLED is sent its plausible actual position (clamped into the window once the
   bridge had enabled it);
 * a shaft or drum sample further from the last plausible one than ``max_speed`` allows over
@@ -375,9 +375,9 @@ class SafePretensionPolicy:
     def latch(self, reason: str, *, feedback: bool = False) -> None:
         """A fault: safe pretension on every winch, commands refused until recovery; the
         first reason is kept and reported with the safe angle of every winch. ``feedback``:
-        a feedback fault (:func:`is_feedback_fault`), whichever reason came first: until the
-        recovery the safe-pretension target no longer follows the drum faster than the safe
-        ramp (:meth:`_safe_pretension_target`)."""
+        a feedback fault (:func:`is_feedback_fault`), kept in ``feedback_fault_latched``
+        until the recovery; safe pretension follows the drum all the same
+        (:meth:`_window_drum` says why)."""
         self.accepting = False
         self.feedback_fault_latched = self.feedback_fault_latched or feedback
         self.stop_following()
@@ -459,20 +459,18 @@ class SafePretensionPolicy:
         cycle can always be kept by a target that was in it. The drum reference itself can
         move further in one cycle: a reading credited several SYNC periods after lost
         samples, or a burst of answers processed late. The window then follows it at
-        ``max_speed``, as the drive could, instead of jumping.
+        ``max_speed``, as the drive could, instead of jumping; until it has caught up, the
+        force at the new reference is what a rate-limited drive can do.
 
-        Held while a feedback fault is latched (a refused shaft or drum sample, a drum
-        reading that stays off, a stale position or drum TPDO: :func:`is_feedback_fault`):
-        the readings themselves are in doubt, and the next "plausible" drum frames are as
-        likely forged or broken as true. Followed, they would drag the shaft with them (on
-        the test rig 10 rad in 0.5 s); held, the target ramps to safe pretension at the last
-        drum angle before the fault, and the frames move nothing."""
+        Also while a feedback fault is latched: a held window (or a target ramping at
+        ``safe_ramp_speed`` only) lets the true spring force run away as soon as the drum
+        really turns (a stale position TPDO while the platform moves: 58 N and rising at
+        f_max 50 N in review). The accepted cost: drum frames that pass plausibility, forged
+        or broken, drag the shaft at up to ``max_speed`` (10 rad in 0.5 s on the test rig)."""
         reference = drive.drum_reference
         previous = drive.window_drum_angle
         if not math.isfinite(previous):
             return reference
-        if self.feedback_fault_latched:
-            return previous
         reach = step * abs(drive.config.position_scale)
         return previous + min(reach, max(-reach, reference - previous))
 
@@ -482,7 +480,7 @@ class SafePretensionPolicy:
         of the last target sent ramps at ``safe_ramp_speed`` towards the safe one, f_safe /
         k_theta_r + theta_0 (J-3 eq. (7)), and the target follows ``drum``, the drum angle of
         this cycle's window (:meth:`_window_drum`: the drum reference reached at no more than
-        ``max_speed``, held while a feedback fault is latched).
+        ``max_speed``).
 
         Why the drum: the spring force is k_theta_r (theta_s - theta_w - theta_0) (J-3 eq. (5),
         static term), so the force window moves with the drum, at up to ``max_speed``; a
@@ -491,7 +489,7 @@ class SafePretensionPolicy:
         target was computed at), the last target keeps its force, and only the force ramps.
         The caller caps the step from the last target at one ``max_speed`` step, as far as
         the window's drum angle moves in a cycle, so the window stays reachable. The accepted
-        cost: with no feedback fault latched, a slow forged drum walk within plausibility
+        cost: a slow forged drum walk within plausibility
         drags the shaft at up to ``max_speed``; the spring force at the window's drum angle
         stays within [f_min, f_max] all the same. (A drum turning at nearly ``max_speed`` the
         way the ramp goes leaves the ramp only the rest of the step: the force ramps slower,

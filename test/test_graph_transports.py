@@ -25,21 +25,22 @@ from graph_support import missed_timing, run_graph
 
 pytestmark = pytest.mark.ros
 
-# Known failure, kept running (XPASS when it holds): with the median delays it measured, the
-# in-process loop still decays with ~10-15 % less damping than the DDS graph on the 2-core VMs
-# of 2026-12-18 (1.78 against 1.97 N s/m; 1.72 against over 1.89): the delays jitter (state age
-# median 2.4 ms, p90 4.3 ms, against f_c arriving 3.7 ms after the newest state's stamp), so
-# some cycles use a state 5 ms older, which a constant delay does not model
-# (docs/ARCHITECTURE.md, "The same cores in one process").
-JITTER_NOT_MODELLED = ("the in-process loop models the graph's delays as constants; their "
-                       "jitter adds ~10-15 % of damping over DDS (docs/ARCHITECTURE.md)")
+# Known to fail now and then, kept running (XPASS when it holds). It failed every time while
+# tau_pred counted from the newest drum sample (DDS 1.97 against 1.78 N s/m in-process): a state
+# arriving after the f_c cost that cycle 5 ms of prediction. Counted from the command time (J-3
+# eq. (17)), it held in 5 of 6 runs on the 2-core VM of 2026-12-18. What is left: the in-process
+# damping still steps with the command delay (the servo's zero-order hold is seen at the 1 ms
+# RK4's stages, a 0.5 ms grid), which the DDS graph's jitter averages out (docs/ARCHITECTURE.md,
+# "The same cores in one process").
+CONSTANT_DELAYS = ("the in-process loop models the graph's delays as constants on a 0.5 ms "
+                   "grid; the DDS graph's jitter averages over it (docs/ARCHITECTURE.md)")
 
 DOMAIN_ID = lease_domain()
 GRAPH = REPO / "config/graphs/barge_surge_decay.yaml"
 DECAY_SECONDS = 25.0
 
 
-@pytest.mark.xfail(reason=JITTER_NOT_MODELLED, strict=False)
+@pytest.mark.xfail(reason=CONSTANT_DELAYS, strict=False)
 def test_dds_and_in_process_decay_alike(tmp_path):
     short = write_parameter_file(tmp_path / "short.yaml", {"experiment": {
         "duration": DECAY_SECONDS, "start_timeout": 60.0}})

@@ -31,13 +31,23 @@ def test_predictive_feedforward_keeps_the_period_of_the_ideal_twin(params):
     hybrid, ideal, record = _decays(params)
     assert hybrid.period == pytest.approx(ideal.period, rel=0.01)
     assert ideal.damping == pytest.approx(1.6, rel=0.05)   # the twin is the model itself
-    # tau_pred = 22 ms, tuned on the DDS graph, holds in-process too: the loop reproduces the
-    # graph's delays (configured transport, the controllers' cycle on f_c).
+    # tau_pred = 18.3 ms (from the command time), tuned by decay tests: the loop reproduces
+    # the graph's delays (configured transport, the controllers' cycle on f_c).
     assert hybrid.damping == pytest.approx(ideal.damping, rel=0.10)
     assert not record["safe_mode"][50:].any()
     forces = record["true_forces"]
     assert forces.min() >= 1.0 and forces.max() <= 50.0
     assert record["target_forces"].min() >= 1.0 and record["target_forces"].max() <= 50.0
+
+
+@pytest.mark.parametrize("pipeline_delay", [0.0030, 0.0045])
+def test_the_damping_does_not_hang_on_the_age_of_the_newest_state(params, pipeline_delay):
+    """tau_pred counts from the command time (J-3 eq. (17)): f_c arriving 3.0 or 4.5 ms after
+    the pose's delivery meets a drum sample of another age, and the prediction reaches that
+    far further. Counted from the sample instead, the damping was 1.39 and 1.91 N s/m for
+    these two delays (one 5 ms older sample costs 5 ms of prediction, J-3 Remark 1)."""
+    hybrid, ideal, _ = _decays(params, **{"in_process.pipeline_delay": pipeline_delay})
+    assert hybrid.damping == pytest.approx(ideal.damping, rel=0.10), hybrid.damping
 
 
 def test_simple_feedforward_adds_the_delay_induced_damping_of_remark_1(params):

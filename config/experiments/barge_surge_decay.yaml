@@ -29,15 +29,16 @@
       gap_factor: 1.5
 
     # Winch force control (J-3). The predictive feedforward (17) compensates the position
-    # feedforward delay tau_ws between a drum-angle sample and the shaft acting on it: the
-    # sample's age when f_c arrives, the command's transport and the servo delay tau_cs =
-    # 15 ms. tau_pred = 22 ms is tau_ws of this graph as tuned by decay tests (thesis 2.1.3,
-    # verification steps 3 and 5): with 19 ms the hybrid damping came out 2.8 N s/m against
-    # the twin's 1.6 (J-3 Remark 1: ~413 N s/m per second of mismatch in surge).
+    # feedforward delay between the command and the shaft acting on it: the command's
+    # transport and the servo delay tau_cs = 15 ms (tau_pred counts from the command time; the
+    # controller adds the age of its newest drum sample). tau_pred = 18.3 ms as tuned by decay
+    # tests (thesis 2.1.3, verification steps 3 and 5): in-process 1.600 N s/m against the
+    # twin's 1.600; 18.5 ms gave 1.52, 19 ms 1.31 (J-3 Remark 1: ~413 N s/m per second of
+    # mismatch in surge).
     winch_controller:
       controller: predictive
       prediction:
-        horizon: 0.022                # s, tau_pred ~ tau_ws = tau_cs + state and command transport
+        horizon: 0.0183               # s, tau_pred: command transport + tau_cs + fit lag
 
     # The in-process loop (reathm_sim.hybrid_loop: the ROS-free `make demo`, design studies):
     # the transport delays the DDS graph adds, as its stamps measure them. The graph takes

@@ -37,8 +37,13 @@ as by stamp. A winch state whose drum angle jumps further than ``max_drum_speed`
 feedback fault (see :class:`~reathm_winch_driver.supervisor.SafetySupervisor`): it never enters
 the command, the estimators or the prediction.
 
-The prediction horizon is counted from the acquisition time of the newest drum-angle sample,
-so tau_pred covers every delay from drum sampling to the resulting shaft angle (tau_ws).
+The prediction horizon tau_pred is counted from the command time t of J-3 eq. (17): the drum
+fit is anchored at the newest drum sample, and the prediction reaches the age of that sample
+further, so tau_pred covers the delays from the command to the resulting shaft angle (command
+transport and tau_cs). A state that arrives late (transport jitter) then costs no prediction:
+counted from the sample instead, each cycle that ran on a state 5 ms older lost 5 ms of it,
+and the surge damping of the barge decay jumped between 1.39 and 1.92 N s/m as the pipeline
+delay went from 3.0 to 5.0 ms (in-process; 1.49-1.59 N s/m counted from the command time).
 """
 from __future__ import annotations
 
@@ -257,6 +262,12 @@ class WinchForceController:
         """The active control law's name."""
         return self._controller
 
+    def _state_age(self, time: float) -> float:
+        """s from the newest drum sample to ``time`` (0 before the first or for a stamp
+        ahead of ``time``)."""
+        age = time - self._state_time
+        return age if age > 0.0 else 0.0
+
     def select(self, controller: str) -> None:
         """Switch the control law at run time to one registered now (``CONTROL_LAWS``: a law
         registered after this controller was built is built on its first selection)."""
@@ -379,7 +390,9 @@ class WinchForceController:
             target = supervisor.clamp_target(self._target)
             if target != self._target:
                 notes.append(f"target force {self._target:.4g} N clamped to {target:.4g} N")
-            inputs.horizon = horizon
+            # theta_w_hat(t + tau_pred) at t = now (J-3 eq. (17)): the fit is anchored at the
+            # newest drum sample, so the prediction reaches the age of that sample further.
+            inputs.horizon = horizon + self._state_age(time)
             inputs.target_force = target
             position_feedforward, correction, note = self._law.command(inputs)
             if note:

@@ -10,28 +10,14 @@ from reathm_common.params import ParameterError
 
 from reathm_sim.cosim import load_scenario_parameters, run_scenario
 from reathm_sim.scenarios import scenario_from_params
-from reathm_winch_driver import control_laws
-from reathm_winch_driver.control_laws import (
-    CONTROL_LAWS,
-    J3_CONTROL_LAW_NAMES,
-    register_control_law,
-)
+from reathm_winch_driver.control_laws import J3_CONTROL_LAW_NAMES, register_control_law
+
+# The registry fixture (restored after each test) and a law to register, shared with the
+# registry's own tests.
+from test_winch_control_law_registry import HoldDrumLaw, registry  # noqa: F401
 
 TEST_09 = (Path(__file__).resolve().parents[1] / "config" / "scenarios"
            / "test_09_controller_comparison.yaml")
-
-
-@pytest.fixture
-def registry():
-    """The registry as it is, restored after the test."""
-    saved = dict(CONTROL_LAWS)
-    yield CONTROL_LAWS
-    CONTROL_LAWS.clear()
-    CONTROL_LAWS.update(saved)
-
-
-class HoldDrumLaw(control_laws.Feedforward):
-    """A law registered by a test: eq. (7) under another name."""
 
 
 def _scenario(controllers, durations):

@@ -69,6 +69,7 @@ class Record:
     target_counts: int | None = None
     target_drum_angle: float = math.nan
     window_drum_angle: float = math.nan
+    window_lag_since: float = math.nan
     shaft_reference: int | None = None
     shaft_reference_time: float = -math.inf
     shaft_reference_sync: int = -1

@@ -91,6 +91,14 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
      ::test_a_drum_reference_credited_many_periods_at_once_is_reached_at_max_speed
   -> test_faults_canopen_limits.py
      ::test_a_burst_of_answers_processed_late_moves_the_window_one_step_a_cycle
+* drum reference staying ahead of what the window (a rate-limited target) can follow: a walk
+  creeping beyond max_speed within the resolution
+  -> feedback fault latched after the feedback timeout ("faster than the drive can"), once;
+     an honest drum at max_speed with lost samples raises none
+  -> test_faults_canopen_limits.py
+     ::test_a_drum_walk_creeping_beyond_max_speed_is_a_feedback_fault
+  -> test_faults_canopen_limits.py
+     ::test_an_honest_drum_at_max_speed_with_lost_samples_raises_no_lag_fault
 * cycle thread held up for several periods
   -> missed cycles skipped (overrun counted), never sent back to back
   -> test_faults_canopen_limits.py

@@ -449,3 +449,47 @@ def test_a_burst_of_answers_processed_late_moves_the_window_one_step_a_cycle():
             drum += 0.99 * MAX_SPEED * PERIOD
             assert rig.process(drive, stamp=rig.answer_stamp(number), drum_angle=drum)
     assert not rig.faults
+
+
+def _drum_walk(rig: Harness, drive, per_sync: float, syncs: int, lost_every: int = 0) -> None:
+    """The drum reported turning ``per_sync`` rad a SYNC, one sample a cycle (every
+    ``lost_every``-th lost), the targets updated each cycle."""
+    drum = drive.drum_reference
+    for number in range(1, syncs + 1):
+        rig.cycle()
+        drum += per_sync
+        if lost_every and number % lost_every == 0:
+            continue
+        rig.policy.check_feedback(drive, rig.clock.now, rig.sync, drum_angle=drum)
+
+
+def test_an_honest_drum_at_max_speed_with_lost_samples_raises_no_lag_fault():
+    """The window's drum angle keeps within one step of an honest drum, at 0.99 and 1.0 x
+    max_speed with one TPDO lost every 20 SYNCs: no fault in 2 s."""
+    for speed in (0.99, 1.0):
+        rig = Harness()
+        drive = rig.drives["winch_1"]
+        rig.policy.latch("a fault")                  # safe pretension, following the drum
+        for _ in range(200):                         # safe pretension reached at rest
+            rig.cycle()
+        _drum_walk(rig, drive, speed * MAX_SPEED * PERIOD, 400, lost_every=20)
+        assert not rig.faults, (speed, rig.faults)
+        assert F_MIN <= rig.force("winch_1") <= F_MAX
+
+
+def test_a_drum_walk_creeping_beyond_max_speed_is_a_feedback_fault():
+    """Each sample max_speed's step plus 0.9 of the resolution further (each plausible on its
+    own): the window, moving at max_speed, falls further behind every cycle, and once it has
+    lagged more than a step for longer than the feedback timeout the bridge latches a
+    feedback fault naming the cause."""
+    from test_canopen_policy import DRUM_SCALE
+    rig = Harness()
+    drive = rig.drives["winch_1"]
+    rig.policy.latch("a fault")
+    _drum_walk(rig, drive, MAX_SPEED * PERIOD + 0.9 * 2 * DRUM_SCALE, 200)
+    kinds = [kind for name, kind, _ in rig.faults if name == "winch_1"]
+    assert "implausible drum angle" in kinds, rig.faults
+    message = next(m for _, kind, m in rig.faults if kind == "implausible drum angle")
+    assert "faster than the drive can" in message
+    assert len(kinds) == 1                           # reported once an episode
+

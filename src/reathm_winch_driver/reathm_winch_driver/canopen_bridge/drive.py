@@ -308,6 +308,7 @@ class WinchDrive:
         self.target_counts: int | None = None
         self.target_drum_angle = math.nan    # the drum reference it was computed at, rad
         self.window_drum_angle = math.nan    # the drum angle of the last force window, rad
+        self.window_lag_since = math.nan     # the drum ahead of the window since (clock)
         self.enabled = False                 # brought to OPERATION ENABLED by the bridge
         self.supervised = False              # CiA 402 faults of this drive are watched
         self.outputs_ready = False           # RPDO 1 is mapped: the cycle may fill it

@@ -195,6 +195,7 @@ class WinchRecord(Protocol):
     target_counts: int | None       # last target sent (None: nothing may be sent yet)
     target_drum_angle: float        # the drum reference it was computed at, rad
     window_drum_angle: float        # the drum angle the last force window was taken at, rad
+    window_lag_since: float         # clock time the drum reference got a step ahead of it
     shaft_reference: int | None     # last plausible shaft position, counts
     shaft_reference_time: float
     shaft_reference_sync: int       # SYNC interval it was received in
@@ -420,6 +421,7 @@ class SafePretensionPolicy:
         period = self.config.sync_period
         step = config.counts_step(config.max_speed, period)
         drum = self._window_drum(drive, step)
+        self._watch_window_lag(drive, drum, step)
         window = config.target_window_counts(drum)
         if drive.cia402_state is not cia402.Cia402State.OPERATION_ENABLED:
             # Resume from where the drive is (bumpless enable), as far as it plausibly is; a
@@ -473,6 +475,35 @@ class SafePretensionPolicy:
             return reference
         reach = step * abs(drive.config.position_scale)
         return previous + min(reach, max(-reach, reference - previous))
+
+    def _watch_window_lag(self, drive: WinchRecord, drum: float, step: int) -> None:
+        """The lag of the window's drum angle behind the drum reference, watched: a drum that
+        stays more than one step ahead of what the window (and so a rate-limited target) can
+        follow for longer than ``feedback_timeout``, or gets further ahead than the feedback
+        timeout's motion, is a feedback fault ("implausible drum angle": the drum moves
+        faster than the drive can follow). Reported once an episode. An honest drum stays
+        within one step, at max_speed too; a burst of answers processed late, or a drum walk
+        creeping within the resolution, does not (J-3 eq. (5): the force at the reference
+        leaves [f_min, f_max] while the window lags)."""
+        config = drive.config
+        one_step = step * abs(config.position_scale)
+        lag = abs(drive.drum_reference - drum)
+        if not lag > one_step * (1.0 + 1e-9):
+            drive.window_lag_since = math.nan
+            return
+        now = self.clock()
+        if math.isnan(drive.window_lag_since):
+            drive.window_lag_since = now
+        elif drive.window_lag_since == -math.inf:
+            return                                   # reported in this episode
+        lagging = now - drive.window_lag_since
+        farthest = config.max_speed * self.config.feedback_timeout
+        if lagging > self.config.feedback_timeout or lag > farthest:
+            drive.window_lag_since = -math.inf
+            self._fault(drive.name, "implausible drum angle",
+                        f"feedback fault: the drum reference ran {lag:.4g} rad ahead of what "
+                        f"a target moving at {config.max_speed:g} rad/s can follow, for "
+                        f"{lagging * 1e3:.0f} ms (the drum moves faster than the drive can)")
 
     def _safe_pretension_target(self, drive: WinchRecord, window: tuple[int, int],
                                 drum: float) -> int:

@@ -17,6 +17,7 @@ All buffers are allocated once; a least-squares solve runs every ``update_interv
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
 import numpy as np
@@ -199,7 +200,7 @@ class _Sampler:
         return True
 
 
-class _ModedEstimator:
+class _ModedEstimator(ABC):
     """What the spring and model estimators share: a window solved on the ``_Sampler``'s
     schedule, the mode of J-3 IV-D c and the rate-limited parameters in use (``_limited``,
     set by the subclass, which also defines ``_estimate`` and ``_retarget``)."""
@@ -224,11 +225,13 @@ class _ModedEstimator:
         self._mode = _check_mode(mode)
         self._retarget()
 
+    @abstractmethod
     def _estimate(self) -> None:
-        raise NotImplementedError
+        """Solve the window and set the targets of the rate-limited parameters."""
 
+    @abstractmethod
     def _retarget(self) -> None:
-        raise NotImplementedError
+        """Set the targets of the rate-limited parameters for the mode now in force."""
 
     def _advance(self, time: float) -> None:
         """Solve when an update is due, then move the values in use (held in ``freeze``)."""

@@ -289,6 +289,7 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
                                 implausible_samples=self._policy.implausible_samples,
                                 limited_commands=self._policy.limited_commands,
                                 stamped_samples=self._policy.stamped_samples,
+                                feedback_fault=self._policy.feedback_fault_latched,
                                 unstamped_samples=self._policy.unstamped_samples,
                                 latched_faults=tuple(event.message
                                                      for event in self._log.latched))
@@ -415,7 +416,7 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
     # ================================================================ faults
     def _fault(self, winch: str, kind: str, message: str, code: int | None = None) -> None:
         """A latched fault of one winch: reported once per kind, every winch to safe pretension
-        (a feedback fault, policy.is_feedback_fault: with the safe ramp as the drum's pace)."""
+        (a feedback fault, policy.is_feedback_fault, is reported as one in the status)."""
         drive = self._drives[winch]
         if kind in drive.fault_kinds:
             return

@@ -377,8 +377,9 @@ class SafePretensionPolicy:
         """A fault: safe pretension on every winch, commands refused until recovery; the
         first reason is kept and reported with the safe angle of every winch. ``feedback``:
         a feedback fault (:func:`is_feedback_fault`), kept in ``feedback_fault_latched``
-        until the recovery; safe pretension follows the drum all the same
-        (:meth:`_window_drum` says why)."""
+        until the recovery and reported in the bridge's status (the readings are in doubt:
+        the operator checks the encoders before recover()); safe pretension follows the drum
+        all the same (:meth:`_window_drum` says why)."""
         self.accepting = False
         self.feedback_fault_latched = self.feedback_fault_latched or feedback
         self.stop_following()

@@ -27,6 +27,8 @@ class BridgeStatus:
     rejected_frames: int = 0       # frames of the wrong length or on the bridge's own COB-IDs
     implausible_samples: int = 0   # shaft / drum samples refused as faster than max_speed
     limited_commands: int = 0      # commands clamped into the force window or rate-limited
+    #: a latched fault says the shaft or drum readings are in doubt (policy.is_feedback_fault)
+    feedback_fault: bool = False
     #: TPDO samples labelled by their frame's reception stamp against the SYNC send times, and
     #: by the SYNC interval they were processed in (no usable stamp: e.g. another clock)
     stamped_samples: int = 0

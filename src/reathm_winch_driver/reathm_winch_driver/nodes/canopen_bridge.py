@@ -185,6 +185,7 @@ class CanopenBridgeNode(Node):
             "stamped_samples": status.stamped_samples,
             "unstamped_samples": status.unstamped_samples,
             "latched_faults": " | ".join(status.latched_faults),
+            "feedback_fault": status.feedback_fault,
             "winches": " ".join(self._names)})
         # The drives' own status once the bridge has them (else the bring-up's events stand).
         drives_known = status.phase in (BridgePhase.RUNNING, BridgePhase.HALTED)

@@ -103,7 +103,8 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
         layout = layout.without_composition()
     processes = GraphProcesses(graph_environment(45), workdir / "logs")
     recorder = [resolve_executable("reathm_bringup", "reathm-record"), "--output",
-                str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder"]
+                str(workdir / "bag"), "--ros-args", "-r", "__node:=reathm_recorder",
+                "-r", f"__ns:={layout.namespace}"]
     for path in layout.parameter_files:
         recorder += ["--params-file", str(path)]
     for key, value in layout.derived_parameters:
@@ -134,10 +135,61 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
         if len(samples) >= 2:
             shares[name] = (100.0 * (samples[-1][1] - samples[0][1])
                             / (samples[-1][0] - samples[0][0]))
-    summary = summarise_run(read_run(workdir / "bag"))
+    record = read_run(workdir / "bag")
+    summary = summarise_run(record)
     mocap_delay = float(layout.parameters().get("sim.mocap.delay", 0.01))
     return {"summary": summary, "cpu_percent_of_one_core": shares,
-            "mocap_delay_ms": mocap_delay * 1e3}
+            "mocap_delay_ms": mocap_delay * 1e3, "hops": hop_breakdown(record)}
+
+
+#: The chain, hop by hop: the node (its /diagnostics status name starts with it) and the topic
+#: it reads (whose age the bag gives at the recorder's reception, i.e. about when published).
+CHAIN = (("numerical_substructure", "/reathm/platform/pose"),
+         ("load_reference", "/reathm/load/numerical"),
+         ("force_allocation", "/reathm/load/reference"),
+         ("winch_controller", "/reathm/cables/target"))
+
+
+def _median_p99(values: np.ndarray) -> dict:
+    values = values[np.isfinite(values)] * 1e3
+    if not values.size:
+        return {}
+    return {"median_ms": float(np.median(values)), "p99_ms": float(np.percentile(values, 99))}
+
+
+def hop_breakdown(record) -> list[dict]:
+    """Per hop of the chain: the input's age in the bag, and the node's own HopTiming (its
+    last /diagnostics values): age at the callback's start, core, publish (median, p99)."""
+    last_values: dict[str, dict[str, str]] = {}
+    for entry in record.diagnostics:
+        if "hop_samples" in entry.values:
+            last_values[entry.name.split(":")[0]] = entry.values
+    hops = []
+    for node, topic in CHAIN:
+        bag_age = (_median_p99(record.series(topic).age) if topic in record.topics else {})
+        for name in sorted(name for name in last_values if name.startswith(node)):
+            values = last_values[name]
+            hops.append({"node": name, "input": topic, "input_age_in_bag": bag_age, **{
+                stage: {"median_ms": float(values[f"hop_{stage}_median_ms"]),
+                        "p99_ms": float(values[f"hop_{stage}_p99_ms"])}
+                for stage in ("age_at_start", "core", "publish")}})
+    commands = [series.age for topic, series in record.topics.items()
+                if topic.startswith("/reathm/winch/") and topic.endswith("/command")]
+    if commands:
+        hops.append({"node": "(the commands, in the bag)", "input": "winch/*/command",
+                     "input_age_in_bag": _median_p99(np.concatenate(commands))})
+    return hops
+
+
+def print_hops(hops: list[dict]) -> None:
+    print("per hop, median / p99 ms: input age in the bag | age at callback start | core | "
+          "publish")
+    for hop in hops:
+        cells = [hop.get(key, {}) for key in ("input_age_in_bag", "age_at_start", "core",
+                                               "publish")]
+        text = " | ".join(f"{cell['median_ms']:7.3f} / {cell['p99_ms']:7.3f}" if cell
+                          else f"{'-':>17s}" for cell in cells)
+        print(f"  {hop['node'][:34]:34s} {text}")
 
 
 def main() -> int:
@@ -183,6 +235,7 @@ def main() -> int:
         print(f"pose -> theta_c at the drive, one process per node: median "
               f"{separate_drive['median_ms']:.2f} ms, p99 {separate_drive['p99_ms']:.2f} ms "
               f"(composed: {drive['median_ms']:.2f}, {drive['p99_ms']:.2f} ms)")
+    print_hops(graph["hops"])
     print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, "
           f"p99 {drive['p99_ms']:.2f} ms "
           f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms, "
@@ -199,6 +252,7 @@ def main() -> int:
         "hops_in_chain": 5,
         "processing_per_hop_vs_baseline_half_trip": processing / 5 / (baseline["median_ms"] / 2),
         "room_to_spare_period_over_processing": 5.0 / processing,
+        "hops": graph["hops"],
         "allocation": summary.get("allocation"),
         "cpu_percent_of_one_core": shares,
         "graph_cpu_percent_of_machine": total,

@@ -57,7 +57,6 @@ RUNTIME_ONLY = {
 #: (package, rosdep key, "undeclared" | "unused"). The test fails once an entry no longer
 #: holds, so the list only shrinks.
 KNOWN_GAPS = {
-    ("reathm_winch_driver", "builtin_interfaces", "undeclared"),
     ("reathm_winch_driver", "rcl_interfaces", "undeclared"),
     ("reathm_winch_driver", "python3-canopen", "undeclared"),
     ("reathm_winch_driver", "diagnostic_msgs", "unused"),

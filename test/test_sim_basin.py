@@ -227,3 +227,33 @@ def test_cable_wrench_is_w_of_eq_2_4():
 def test_config_is_validated(changes, word):
     with pytest.raises(ValueError, match=word):
         config(**changes)
+
+
+def test_mocap_samples_due_at_an_instant_go_out_before_the_physics_reaches_it():
+    """A real-time caller pops the samples delivered by the next sample instant before it
+    integrates up to it (basin_sim's tick): the same samples, at the same instants, as popping
+    after the integration; a sample not yet acquired is never popped early."""
+    def run(early: bool) -> list[tuple[float, float]]:
+        sim = BasinSimulation(config(initial_pose=(0.2, 0.0, 0.0),
+                                     mocap=MotionCaptureParameters(rate=200.0, delay=0.01)),
+                              RIG, LinearMooringModel(LinearMooring((16.0, 30.0, 12.0))))
+        sim.release()
+        popped = []
+        for k in range(1, 401):
+            instant = k * CYCLE
+            if early:
+                popped += [(instant, sample.acquisition_time)
+                           for sample in sim.pop_pose_samples(until=instant)]
+            sim.advance_to(instant)
+            popped += [(instant, sample.acquisition_time) for sample in sim.pop_pose_samples()]
+        return popped
+    early, late = run(True), run(False)
+    assert early == late and len(early) > 390
+    assert all(instant == pytest.approx(acquired + 0.01) for instant, acquired in early)
+    sim = BasinSimulation(config(mocap=MotionCaptureParameters(rate=200.0, delay=0.0)), RIG,
+                          LinearMooringModel(LinearMooring((16.0, 30.0, 12.0))))
+    sim.advance_to(0.1)
+    sim.pop_pose_samples()
+    assert sim.pop_pose_samples(until=0.2) == []      # with no delay, nothing is acquired yet
+    with pytest.raises(ValueError, match="before the simulation time"):
+        sim.pop_pose_samples(until=0.05)

@@ -9,6 +9,7 @@ import array
 import gc
 import os
 import sys
+import time
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -19,11 +20,14 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from reathm_common import wire
+from reathm_common.hop_timing import HopTiming
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import KeyRecorder, ParameterError, ParameterSpec
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
@@ -36,7 +40,8 @@ __all__ = [
     "now_seconds", "Diagnostics", "run_node", "run_nodes", "become_realtime",
     "REALTIME_PRIORITY_VARIABLE",
     "quaternion_from_euler", "euler_from_quaternion",
-    "pose_from_message", "pose_message", "wrench_from_message", "wrench_message",
+    "pose_from_message", "pose_message", "pose_bytes", "wrench_from_message", "wrench_bytes",
+    "create_grid_timer", "create_wire_subscription", "HopTiming",
 ]
 
 #: Every loop topic: best effort, shallow, as for sensor data: a lost sample is replaced by the
@@ -141,7 +146,41 @@ def seconds_to_stamp(seconds: float) -> Time:
 
 
 def now_seconds(node: Node) -> float:
-    return node.get_clock().now().nanoseconds * 1e-9
+    """The node's ROS time in s. Without simulated time ROS time is the system clock, read
+    directly (rclpy's ``Clock.now()`` builds two Python objects per call: 7.5 us against
+    0.1 us, and the loop reads the clock several times per message)."""
+    clock = node.get_clock()
+    if clock.clock_type == ClockType.ROS_TIME and not clock.ros_time_is_active:
+        return time.time()
+    return clock.now().nanoseconds * 1e-9
+
+
+def create_grid_timer(node: Node, period: float, epoch: float, callback: Callable[[], None],
+                      margin: float = 2e-4):
+    """A timer of ``period`` whose ticks come ``margin`` after the instants epoch + k period
+    (ROS time): it waits at start-up for that phase, since an rclpy timer ticks a whole period
+    after it is made. A simulator that publishes the samples of that grid at its ticks holds
+    each back by the phase otherwise: 0 to 5 ms more pose delay at 200 Hz, different in every
+    run (seen: 4 ms)."""
+    time.sleep((epoch + margin - now_seconds(node)) % period)
+    return node.create_timer(period, callback)
+
+
+def create_wire_subscription(node: Node, message_type: type, topic: str,
+                             decode: Callable[[bytes], Any], callback: Callable[[Any], None],
+                             on_malformed: Callable[[str], None], qos: QoSProfile = LOOP_QOS):
+    """A loop subscription that takes the CDR bytes (``raw=True``) and hands ``callback`` the
+    message as ``decode`` (a :mod:`reathm_common.wire` decoder) reads it: the fields of the
+    ROS message without rclpy's per-field Python object construction. Bytes that do not hold
+    the message go to ``on_malformed`` with the reason (the node reports and drops them)."""
+    def receive(data: bytes) -> None:
+        try:
+            message = decode(data)
+        except wire.WireError as error:
+            on_malformed(f"malformed message on {topic}: {error}")
+            return
+        callback(message)
+    return node.create_subscription(message_type, topic, receive, qos, raw=True)
 
 
 class Diagnostics:
@@ -155,7 +194,13 @@ class Diagnostics:
         self._level = OK
         self._message = "starting"
         self._values: dict[str, str] = {}
+        self._sources: list[tuple[str, Callable[[], Mapping[str, Any]]]] = []
         node.create_timer(period, self._publish)
+
+    def add_values_source(self, prefix: str, source: Callable[[], Mapping[str, Any]]) -> None:
+        """Values read from ``source`` at every periodic publish, their keys prefixed (e.g. a
+        :class:`~reathm_common.hop_timing.HopTiming` summary: ``hop_core_median_ms``)."""
+        self._sources.append((prefix, source))
 
     @property
     def level(self) -> int:
@@ -180,6 +225,9 @@ class Diagnostics:
         self._values.update({key: str(value) for key, value in values.items()})
 
     def _publish(self) -> None:
+        for prefix, source in self._sources:
+            self._values.update({f"{prefix}{key}": str(value)
+                                 for key, value in source().items()})
         status = DiagnosticStatus(
             level=bytes([self._level]), name=f"{self._node.get_name()}: {self._name}",
             message=self._message, hardware_id=self._node.get_fully_qualified_name(),
@@ -280,16 +328,21 @@ def pose_message(pose: np.ndarray, stamp_seconds: float, frame_id: str = "basin"
     return message
 
 
+def pose_bytes(pose: Sequence[float], stamp_seconds: float, frame_id: str = "basin") -> bytes:
+    """:func:`pose_message` as the CDR bytes a publisher sends as they are
+    (:mod:`reathm_common.wire`)."""
+    return wire.encode_pose_stamped(
+        wire.header(stamp_seconds, frame_id), (float(pose[0]), float(pose[1]), float(pose[2])),
+        quaternion_from_euler(float(pose[3]), float(pose[4]), float(pose[5])))
+
+
 def wrench_from_message(message: WrenchStamped) -> np.ndarray:
     """w = (Fx, Fy, Fz, Mx, My, Mz) of a WrenchStamped."""
     force, torque = message.wrench.force, message.wrench.torque
     return np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
 
 
-def wrench_message(wrench: np.ndarray, header) -> WrenchStamped:
-    """A WrenchStamped carrying ``header`` on (the stamp of the pose behind it)."""
-    message = WrenchStamped(header=header)
-    (message.wrench.force.x, message.wrench.force.y, message.wrench.force.z,
-     message.wrench.torque.x, message.wrench.torque.y,
-     message.wrench.torque.z) = (float(v) for v in wrench)
-    return message
+def wrench_bytes(wrench: Sequence[float], header) -> bytes:
+    """A WrenchStamped carrying ``header`` on (the stamp of the pose behind it), as CDR bytes
+    (:mod:`reathm_common.wire`)."""
+    return wire.encode_wrench_stamped(header, [float(v) for v in wrench])

@@ -562,7 +562,11 @@ class BasinSimulation:
                                                       self.time, samples)
                          for index, force, reference in zip(indices, forces, references)])
 
-    def pop_pose_samples(self) -> list[PoseSample]:
+    def pop_pose_samples(self, until: float | None = None) -> list[PoseSample]:
         """Motion-capture samples delivered (acquisition_time + delay <= time) since the last
-        call, oldest first; each carries its acquisition time."""
-        return self._mocap.pop_delivered(self.time)
+        call, oldest first; each carries its acquisition time. ``until`` (>= time): those of
+        the samples acquired so far that are delivered by then, so that a real-time caller
+        sends a sample at its delivery instant, before the physics has caught up with it."""
+        if until is not None and until < self.time:
+            raise ValueError(f"until ({until}) is before the simulation time ({self.time})")
+        return self._mocap.pop_delivered(self.time if until is None else until)

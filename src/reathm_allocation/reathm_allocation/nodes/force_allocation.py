@@ -17,10 +17,12 @@ from rclpy.node import Node
 
 from reathm_allocation.config import allocator_from_params
 from reathm_allocation.stamped import RejectedInput, StampedAllocator
+from reathm_common import wire
 from reathm_common.rig import DOF_NAMES, rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters,
-    pose_from_message, run_node, wrench_from_message,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
+    check_node_parameters, create_wire_subscription, pose_from_message, run_node,
+    stamp_to_seconds, wrench_from_message,
 )
 from reathm_msgs.msg import AllocationStatus, CableForces
 
@@ -43,18 +45,30 @@ class ForceAllocationNode(Node):
         self._forces_publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
         self._status_publisher = self.create_publisher(AllocationStatus, "allocation/status",
                                                        LOOP_QOS)
-        self.create_subscription(PoseStamped, "platform/pose", self._on_pose, LOOP_QOS)
-        self.create_subscription(WrenchStamped, "load/reference", self._on_reference, LOOP_QOS)
+        self._cable_names = tuple(self._rig.cable_names)
+        self._timing = HopTiming()
+        self._diagnostics.add_values_source("hop_", self._timing.summary)
+        create_wire_subscription(self, PoseStamped, "platform/pose", wire.decode_pose_stamped,
+                                 self._on_pose, self._on_malformed)
+        create_wire_subscription(self, WrenchStamped, "load/reference",
+                                 wire.decode_wrench_stamped, self._on_reference,
+                                 self._on_malformed)
         self._diagnostics.report(OK, "waiting for pose and w_ref", self._counts)
 
-    def _on_pose(self, message: PoseStamped) -> None:
+    def _on_malformed(self, reason: str) -> None:
+        self._counts["rejected"] += 1
+        self._diagnostics.report(ERROR, f"input rejected, no forces published: {reason}",
+                                 self._counts)
+
+    def _on_pose(self, message: wire.PoseStamped) -> None:
         try:
             self._allocation.push_pose(_stamp_key(message.header.stamp),
                                        pose_from_message(message))
         except RejectedInput as error:
             self._reject(message.header, str(error))
 
-    def _on_reference(self, message: WrenchStamped) -> None:
+    def _on_reference(self, message: wire.WrenchStamped) -> None:
+        self._timing.begin(stamp_to_seconds(message.header.stamp))
         if not self._allocation.has_pose:
             self._diagnostics.report(WARN, "w_ref received before any pose: not allocated")
             return
@@ -73,16 +87,17 @@ class ForceAllocationNode(Node):
             self._counts["not_converged"] += 1
         if solution.slack_active:
             self._counts["slacked"] += 1
-        self._forces_publisher.publish(CableForces(
-            header=message.header, cable_names=list(self._rig.cable_names),
-            forces=solution.forces.tolist()))
-        self._status_publisher.publish(AllocationStatus(
-            header=message.header, feasible=bool(solution.feasible),
+        self._timing.core_done()
+        self._forces_publisher.publish(wire.encode_cable_forces(
+            message.header, self._cable_names, solution.forces.tolist()))
+        self._timing.published()
+        self._status_publisher.publish(wire.encode_allocation_status(
+            message.header, feasible=bool(solution.feasible),
             slack_active=bool(solution.slack_active), converged=bool(solution.converged),
             fallback=not solution.converged, iterations=int(solution.iterations),
-            solve_time=result.solve_time,
-            cost=float(solution.cost), dof_names=self._dof_names,
-            load_reference=result.reference.tolist(), load_error=solution.load_error.tolist(),
+            solve_time=float(result.solve_time), cost=float(solution.cost),
+            dof_names=self._dof_names, load_reference=result.reference.tolist(),
+            load_error=solution.load_error.tolist(),
             message="" if solution.converged and not solution.slack_active else solution.status))
         if solution.slack_active:
             self._diagnostics.report(WARN, "w_ref infeasible: slack in use", self._counts)
@@ -94,9 +109,10 @@ class ForceAllocationNode(Node):
 
     def _reject(self, header, reason: str) -> None:
         self._counts["rejected"] += 1
-        self._status_publisher.publish(AllocationStatus(
-            header=header, feasible=False, converged=False, fallback=True,
-            dof_names=self._dof_names, message=reason))
+        self._status_publisher.publish(wire.encode_allocation_status(
+            header, feasible=False, slack_active=False, converged=False, fallback=True,
+            iterations=0, solve_time=0.0, cost=0.0, dof_names=self._dof_names,
+            load_reference=(), load_error=(), message=reason))
         self._diagnostics.report(ERROR, f"input rejected, no forces published: {reason}",
                                  self._counts)
 

@@ -14,10 +14,12 @@ import sys
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
+from reathm_common import wire
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
-    run_node, stamp_to_seconds, wrench_from_message, wrench_message,
+    ERROR, LOOP_QOS, OK, Diagnostics, HopTiming, recorded_parameters, check_node_parameters,
+    create_wire_subscription, now_seconds, run_node, stamp_to_seconds, wrench_bytes,
+    wrench_from_message,
 )
 from reathm_msgs.msg import WinchCommand
 from reathm_numerical.added_delay import added_delay_from_params
@@ -37,18 +39,25 @@ class LoadReferenceNode(Node):
         if settings is not None:
             cable = settings.timed_cable(rig_from_params(params).cable_names)
             self._measured_horizon = settings.tracker()
-            self.create_subscription(WinchCommand, f"winch/{cable}/command",
-                                     self._on_command, LOOP_QOS)
+            create_wire_subscription(self, WinchCommand, f"winch/{cable}/command",
+                                     wire.decode_winch_command, self._on_command,
+                                     self._on_malformed_command)
         check_node_parameters(self, params, owned=("load_reference",))
         self._diagnostics = Diagnostics(self, "delay compensation")
         self._publisher = self.create_publisher(WrenchStamped, "load/reference", LOOP_QOS)
-        self.create_subscription(WrenchStamped, "load/numerical", self._on_load, LOOP_QOS)
+        self._timing = HopTiming()
+        self._diagnostics.add_values_source("hop_", self._timing.summary)
+        create_wire_subscription(self, WrenchStamped, "load/numerical",
+                                 wire.decode_wrench_stamped, self._on_load, self._on_malformed)
         self._rejected = 0
         self._diagnostics.report(OK, "waiting for w_I",
                                  {"horizon_s": self._predictor.horizon,
                                   "added_delay_samples": self._added_delay.samples})
 
-    def _on_command(self, message: WinchCommand) -> None:
+    def _on_malformed_command(self, reason: str) -> None:
+        self.get_logger().warning(f"theta_c not timed: {reason}", throttle_duration_sec=1.0)
+
+    def _on_command(self, message: wire.WinchCommand) -> None:
         """The age of a theta_c as it arrives (pose acquisition -> here, as at the drive)."""
         if message.safe_mode:        # a safe-pretension command answers no pose
             return
@@ -57,16 +66,23 @@ class LoadReferenceNode(Node):
         if horizon is not None:
             self._predictor.set_horizon(horizon)
 
-    def _on_load(self, message: WrenchStamped) -> None:
+    def _on_malformed(self, reason: str) -> None:
+        self._rejected += 1
+        self._diagnostics.report(ERROR, f"w_I rejected: {reason}", {"rejected": self._rejected})
+
+    def _on_load(self, message: wire.WrenchStamped) -> None:
+        stamp = stamp_to_seconds(message.header.stamp)
+        self._timing.begin(stamp)
         try:
-            reference = self._predictor.push(stamp_to_seconds(message.header.stamp),
-                                             wrench_from_message(message))
+            reference = self._predictor.push(stamp, wrench_from_message(message))
         except ValueError as error:
             self._rejected += 1
             self._diagnostics.report(ERROR, f"w_I rejected: {error}", {"rejected": self._rejected})
             return
         reference = self._added_delay.push(reference)
-        self._publisher.publish(wrench_message(reference, message.header))
+        self._timing.core_done()
+        self._publisher.publish(wrench_bytes(reference, message.header))
+        self._timing.published()
         if self._predictor.warmed_up:
             values = {"horizon_s": self._predictor.horizon,
                       "resets": self._predictor.reset_count, "rejected": self._rejected}

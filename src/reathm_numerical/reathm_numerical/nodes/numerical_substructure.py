@@ -34,10 +34,12 @@ import time as wall_clock
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 
+from reathm_common import wire
 from reathm_common.params import ParameterError
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, check_node_parameters,
-    pose_from_message, run_node, stamp_to_seconds, wrench_message,
+    ERROR, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
+    check_node_parameters, create_wire_subscription, pose_from_message, run_node,
+    stamp_to_seconds, wrench_bytes,
 )
 from reathm_numerical.checkpoint_file import (
     CheckpointFileError, CheckpointSave, CheckpointWriter, resume_stepper,
@@ -75,7 +77,10 @@ class NumericalSubstructureNode(Node):
             self._writer = CheckpointWriter(self._checkpoints.path, self._checkpoints.model,
                                             self._checkpoints.configuration)
         self._publisher = self.create_publisher(WrenchStamped, "load/numerical", LOOP_QOS)
-        self.create_subscription(PoseStamped, "platform/pose", self._on_pose, LOOP_QOS)
+        self._timing = HopTiming()
+        self._diagnostics.add_values_source("hop_", self._timing.summary)
+        create_wire_subscription(self, PoseStamped, "platform/pose", wire.decode_pose_stamped,
+                                 self._on_pose, self._on_malformed)
         if self._writer is not None:
             self.create_timer(_VALUES_REFRESH_PERIOD, self._refresh_checkpoint_values)
         self._rejected = 0
@@ -111,8 +116,13 @@ class NumericalSubstructureNode(Node):
             return None, True
         return snapshot.last_time, False
 
-    def _on_pose(self, message: PoseStamped) -> None:
+    def _on_malformed(self, reason: str) -> None:
+        self._rejected += 1
+        self._diagnostics.report(ERROR, f"pose rejected: {reason}", {"rejected": self._rejected})
+
+    def _on_pose(self, message: wire.PoseStamped) -> None:
         stamp = stamp_to_seconds(message.header.stamp)
+        self._timing.begin(stamp)
         try:
             load = self._substructure.push(stamp, pose_from_message(message))
         except ValueError as error:
@@ -125,7 +135,9 @@ class NumericalSubstructureNode(Node):
             self._diagnostics.report(ERROR, f"numerical model failed, no w_I: {error}",
                                      {"failed_poses": self._failed})
             return
-        self._publisher.publish(wrench_message(load, message.header))
+        self._timing.core_done()
+        self._publisher.publish(wrench_bytes(load, message.header))
+        self._timing.published()
         if self._writer is None:
             self._diagnostics.report(OK, "computing w_I")
             return

@@ -21,10 +21,11 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
+from reathm_common import wire
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters, now_seconds,
-    pose_message, run_node, seconds_to_stamp, stamp_to_seconds,
+    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters,
+    create_grid_timer, create_wire_subscription, now_seconds, pose_bytes, run_node, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
 from reathm_msgs.srv import Tare
@@ -66,22 +67,24 @@ class BasinSimNode(Node):
         self._forces_publisher = self.create_publisher(
             CableForces, "sim/cable_forces", LOOP_QOS)
         self._state_publishers = []
+        self._cable_names = tuple(self._rig.cable_names)
         ideal_actuators = config.actuators == "ideal"
         for index, name in enumerate(self._rig.cable_names):
             self._state_publishers.append(
                 self.create_publisher(WinchState, f"winch/{name}/state", LOOP_QOS))
             if not ideal_actuators:
-                self.create_subscription(WinchCommand, f"winch/{name}/command",
-                                         lambda message, i=index: self._on_command(i, message),
-                                         LOOP_QOS)
+                create_wire_subscription(
+                    self, WinchCommand, f"winch/{name}/command", wire.decode_winch_command,
+                    lambda message, i=index: self._on_command(i, message), self._on_malformed)
         if ideal_actuators:
-            self.create_subscription(CableForces, "cables/target", self._on_target_forces,
-                                     LOOP_QOS)
+            create_wire_subscription(self, CableForces, "cables/target",
+                                     wire.decode_cable_forces, self._on_target_forces,
+                                     self._on_malformed)
         self.create_service(Tare, "~/tare", self._on_tare)
         self._sample_period = 1.0 / config.publish_rate
         self._samples = 0
         self._next_sample = 0.0
-        self.create_timer(self._sample_period, self._on_tick)
+        create_grid_timer(self, self._sample_period, self._epoch, self._on_tick)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
         self.create_timer(1.0, self._report_command_ages)
@@ -91,7 +94,11 @@ class BasinSimNode(Node):
     def _sim_time(self) -> float:
         return now_seconds(self) - self._epoch
 
-    def _on_command(self, index: int, message: WinchCommand) -> None:
+    def _on_malformed(self, reason: str) -> None:
+        self._rejected_commands += 1
+        self._diagnostics.report(ERROR, reason, {"rejected_commands": self._rejected_commands})
+
+    def _on_command(self, index: int, message: wire.WinchCommand) -> None:
         now = now_seconds(self)
         time = now - self._epoch
         if not message.safe_mode:  # the age at the drive: pose acquisition -> theta_c here
@@ -108,7 +115,7 @@ class BasinSimNode(Node):
             return
         self._sequencer.on_command(index, time, message.safe_mode)
 
-    def _on_target_forces(self, message: CableForces) -> None:
+    def _on_target_forces(self, message: wire.CableForces) -> None:
         """Ideal actuators: f_c pulls from now on (its cables in rig order)."""
         time = self._sim_time()
         try:
@@ -151,31 +158,33 @@ class BasinSimNode(Node):
             return
         now = self._sim_time()
         while not self.finished and self._next_sample <= now:
+            # The motion capture's samples due now were acquired a delay ago: out first, the
+            # physics of the last period (the winch states of this instant) after.
+            self._publish_poses(self._sim.pop_pose_samples(until=self._next_sample))
             self._publish_sample(self._sim.advance_to(self._next_sample))
             self._samples += 1
             self._next_sample = self._samples * self._sample_period
         self._sim.advance_to(now)
 
-    def _publish_sample(self, sim_time: float) -> None:
-        stamp = seconds_to_stamp(self._epoch + sim_time)
-        for sample in self._sim.pop_pose_samples():
+    def _publish_poses(self, samples) -> None:
+        for sample in samples:
             self._pose_publisher.publish(
-                pose_message(sample.pose, self._epoch + sample.acquisition_time))
-        self._true_pose_publisher.publish(pose_message(self._sim.pose, self._epoch + sim_time))
-        self._ideal_publisher.publish(pose_message(self._sim.twin_pose, self._epoch + sim_time))
+                pose_bytes(sample.pose, self._epoch + sample.acquisition_time))
+
+    def _publish_sample(self, sim_time: float) -> None:
+        stamp = wire.header(self._epoch + sim_time, "").stamp
+        self._publish_poses(self._sim.pop_pose_samples())
+        self._true_pose_publisher.publish(pose_bytes(self._sim.pose, self._epoch + sim_time))
+        self._ideal_publisher.publish(pose_bytes(self._sim.twin_pose, self._epoch + sim_time))
         readings = self._sim.winch_readings()
         for publisher, reading in zip(self._state_publishers, readings):
-            message = WinchState(shaft_angle=reading.shaft_angle, drum_angle=reading.drum_angle,
-                                 drum_velocity=reading.drum_velocity, force=reading.measured_force,
-                                 fault=False, drive_state="SIMULATED")
-            message.header.stamp = stamp
-            message.header.frame_id = reading.name
-            publisher.publish(message)
-        forces = CableForces(cable_names=list(self._rig.cable_names),
-                             forces=[reading.true_force for reading in readings])
-        forces.header.stamp = stamp
-        forces.header.frame_id = self._rig.name
-        self._forces_publisher.publish(forces)
+            publisher.publish(wire.encode_winch_state(
+                wire.Header(stamp, reading.name), float(reading.shaft_angle),
+                float(reading.drum_angle), float(reading.drum_velocity),
+                float(reading.measured_force), False, "SIMULATED"))
+        self._forces_publisher.publish(wire.encode_cable_forces(
+            wire.Header(stamp, self._rig.name), self._cable_names,
+            [float(reading.true_force) for reading in readings]))
         self._advance_sequence(sim_time)
 
     def _advance_sequence(self, sim_time: float) -> None:

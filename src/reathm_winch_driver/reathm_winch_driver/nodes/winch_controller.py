@@ -23,15 +23,15 @@ import math
 import re
 import sys
 
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
+from reathm_common import wire
 from reathm_common.params import get_str
 from reathm_common.ros import (
-    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters,
-    check_node_parameters, now_seconds, run_node, seconds_to_stamp, stamp_to_seconds,
+    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
+    check_node_parameters, create_wire_subscription, now_seconds, run_node, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchControllerState, WinchState
 from reathm_common.rig import rig_from_params
@@ -60,7 +60,8 @@ class WinchControllerNode(Node):
         self._controller = WinchForceController(config)
         self._cable_index: int | None = None
         self._target_force = math.nan
-        self._target_stamp = Time()
+        self._target_stamp = wire.Stamp(0, 0)
+        self._timing = HopTiming()
         self._cycle_clock = ControlCycleClock(config.control_period)
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
         prefix = f"winch/{self._winch}"
@@ -68,8 +69,11 @@ class WinchControllerNode(Node):
                                                         LOOP_QOS)
         self._state_publisher = self.create_publisher(WinchControllerState,
                                                       f"{prefix}/controller", LOOP_QOS)
-        self.create_subscription(WinchState, f"{prefix}/state", self._on_state, LOOP_QOS)
-        self.create_subscription(CableForces, "cables/target", self._on_target, LOOP_QOS)
+        self._diagnostics.add_values_source("hop_", self._timing.summary)
+        create_wire_subscription(self, WinchState, f"{prefix}/state", wire.decode_winch_state,
+                                 self._on_state, self._on_malformed)
+        create_wire_subscription(self, CableForces, "cables/target", wire.decode_cable_forces,
+                                 self._on_target, self._on_malformed)
         self.create_subscription(Bool, "estop", self._on_estop, LATCHED_QOS)
         self.create_timer(_WATCHDOG_PERIOD, self._on_watchdog)
         # The run-time switches exist even where the files leave them at their defaults, so
@@ -83,18 +87,28 @@ class WinchControllerNode(Node):
         self._diagnostics.report(WARN, "safe pretension until winch state and f_c arrive",
                                  {"controller": self._controller.controller})
 
-    def _on_target(self, message: CableForces) -> None:
+    def _on_malformed(self, reason: str) -> None:
+        """Dropped: the input it replaced goes stale and the supervisor holds the safe
+        pretension (the fault matrix's stale rows)."""
+        self._diagnostics.report(ERROR, reason)
+
+    def _on_target(self, message: wire.CableForces) -> None:
         if self._cable_index is None:
             if self._winch not in message.cable_names:
                 self._diagnostics.report(ERROR, f"f_c names no cable '{self._winch}' "
                                          f"(has {list(message.cable_names)})")
                 return
-            self._cable_index = list(message.cable_names).index(self._winch)
+            self._cable_index = message.cable_names.index(self._winch)
+        if self._cable_index >= len(message.forces):
+            self._diagnostics.report(ERROR, f"f_c has {len(message.forces)} forces for "
+                                     f"{len(message.cable_names)} cables")
+            return
         self._target_force = float(message.forces[self._cable_index])
         self._target_stamp = message.header.stamp
-        self._cycle()
+        self._timing.begin(stamp_to_seconds(self._target_stamp))
+        self._cycle(timed=True)
 
-    def _on_state(self, message: WinchState) -> None:
+    def _on_state(self, message: wire.WinchState) -> None:
         self._controller.observe(stamp_to_seconds(message.header.stamp), message.drum_angle,
                                  message.shaft_angle, message.force, now_seconds(self))
         if self._cycle_clock.due_on_state(now_seconds(self)):
@@ -111,7 +125,8 @@ class WinchControllerNode(Node):
         if self._cycle_clock.due_on_watchdog(now_seconds(self)):
             self._cycle()
 
-    def _cycle(self) -> None:
+    def _cycle(self, timed: bool = False) -> None:
+        """One command; ``timed``: on an f_c, whose hop :class:`HopTiming` measures."""
         now = now_seconds(self)
         self._cycle_clock.started(now)
         output = self._controller.command(now, self._target_force,
@@ -119,24 +134,23 @@ class WinchControllerNode(Node):
         reason = output.reason
         # A normal command carries the stamp of the f_c behind it (the pose acquisition time);
         # a safe-pretension command answers no f_c and carries the time it was computed.
-        stamp = seconds_to_stamp(now) if output.safe_mode else self._target_stamp
+        header = (wire.header(now, self._winch) if output.safe_mode
+                  else wire.Header(self._target_stamp, self._winch))
+        if timed:
+            self._timing.core_done()
         if math.isfinite(output.shaft_angle_command):
-            command = WinchCommand(shaft_angle=output.shaft_angle_command,
-                                   target_force=output.target_force, safe_mode=output.safe_mode)
-            command.header.stamp = stamp
-            command.header.frame_id = self._winch
-            self._command_publisher.publish(command)
-        state = WinchControllerState(
-            controller=output.controller, target_force=output.target_force,
-            measured_force=output.measured_force, force_error=output.force_error,
-            shaft_angle_command=output.shaft_angle_command,
-            spring_stiffness=output.spring_stiffness, spring_offset=output.spring_offset,
-            prediction_horizon=output.prediction_horizon,
-            model_coefficients=list(output.model_coefficients), safe_mode=output.safe_mode,
-            reason=reason)
-        state.header.stamp = stamp
-        state.header.frame_id = self._winch
-        self._state_publisher.publish(state)
+            self._command_publisher.publish(wire.encode_winch_command(
+                header, float(output.shaft_angle_command), float(output.target_force),
+                bool(output.safe_mode)))
+        if timed:
+            self._timing.published()
+        self._state_publisher.publish(wire.encode_winch_controller_state(
+            header, output.controller, float(output.target_force),
+            float(output.measured_force), float(output.force_error),
+            float(output.shaft_angle_command), float(output.spring_stiffness),
+            float(output.spring_offset), float(output.prediction_horizon),
+            [float(value) for value in output.model_coefficients], bool(output.safe_mode),
+            reason))
         # report() logs and republishes when the message changes: keep the measured ages
         # ("stale (0.060 s old)") out of it, so that a safe-pretension episode is one line;
         # the full reason goes with the values, published every second.

@@ -1,5 +1,7 @@
 """Cable kinematics: W(eta) of eq. 2.4, its pose derivatives (J-2 eqs. (A4)-(A5)) against
 finite differences, and the drum tangent exit point of eq. 2.5 (both winding directions)."""
+import math
+
 import numpy as np
 import pytest
 
@@ -188,3 +190,31 @@ def test_bad_dof_selection_and_anchor_inside_drum_raise():
         tangent_exit_points(np.zeros(6), ANCHORS, drums)
     with pytest.raises(KinematicsError, match="drum radii"):
         DrumTangentExits(EXIT_POINTS, -0.1, True)
+
+
+def test_the_rig_evaluator_gives_structure_matrix_at_every_pose():
+    """StructureMatrix (the allocation node's hot path) against structure_matrix: fixed exits
+    over random poses and DOF selections, drum exits, and the same refusals."""
+    from reathm_allocation.kinematics import StructureMatrix
+    rng = np.random.default_rng(1218)
+    exits = rng.uniform(-3.0, 3.0, (8, 3))
+    anchors = rng.uniform(-0.5, 0.5, (8, 3))
+    for dofs in (None, [0, 1, 5], [5, 0], list(range(6))):
+        evaluate = StructureMatrix(exits, anchors, dofs)
+        for _ in range(50):
+            pose = np.concatenate([rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.4, 0.4, 3)])
+            np.testing.assert_allclose(evaluate(pose), structure_matrix(pose, exits, anchors,
+                                                                        dofs),
+                                       rtol=0, atol=1e-14)
+    drums = DrumTangentExits(centres=exits[:4], radii=np.full(4, 0.05),
+                             clockwise=np.array([True, False, True, False]))
+    pose = np.array([0.1, -0.05, 0.0, 0.0, 0.0, 0.2])
+    np.testing.assert_array_equal(StructureMatrix(drums, anchors[:4], [0, 1, 5])(pose),
+                                  structure_matrix(pose, drums, anchors[:4], [0, 1, 5]))
+    evaluate = StructureMatrix(exits[:1], np.zeros((1, 3)))
+    with pytest.raises(KinematicsError, match="zero length"):
+        evaluate(np.concatenate([exits[0], np.zeros(3)]))
+    with pytest.raises(KinematicsError, match="finite"):
+        evaluate([math.nan, 0, 0, 0, 0, 0])
+    with pytest.raises(KinematicsError, match="exit_points"):
+        StructureMatrix(exits[:3], anchors)

@@ -30,35 +30,35 @@
       # plus the drives' servo delay, so one file predicts what each transport takes (C-2 eq.
       # (12): each ms short of the delay is -16 N s/m per s of surge damping).
       horizon: 0.030
-      # Off: over DDS on the 2-core test VM the extra subscription (winch_1's theta_c in the
-      # allocation process) cost loop timing in 3 of 3 A/B runs (theta_c at the drive p99
-      # 28-158 ms against 20-63 ms, safe-pretension episodes); with it on, the surge decay's
-      # damping came within 7.6 % of the twin's over DDS and 0.0 % in-process.
+      # On: the same file gives the twin's damping over DDS and in-process (measured
+      # 2026-12-18 with the graph's messages as CDR bytes, bench/loop.py: the extra theta_c
+      # subscription costs no loop timing any more).
       horizon_from_stamps:
-        enabled: false
+        enabled: true
         actuator_delay: 0.015         # s, tau_cs of the drives (J-3 V-B: ~15 ms)
       gap_factor: 1.5
 
     # Winch force control (J-3). The predictive feedforward (17) compensates the position
     # feedforward delay between the command and the shaft acting on it: the command's
     # transport and the servo delay tau_cs = 15 ms (tau_pred counts from the command time; the
-    # controller adds the age of its newest drum sample). tau_pred = 18.3 ms as tuned by decay
-    # tests (thesis 2.1.3, verification steps 3 and 5): in-process 1.600 N s/m against the
-    # twin's 1.600; 18.5 ms gave 1.52, 19 ms 1.31 (J-3 Remark 1: ~413 N s/m per second of
-    # mismatch in surge).
+    # controller adds the age of its newest drum sample). tau_pred = 18.0 ms as tuned by decay
+    # tests (thesis 2.1.3, verification steps 3 and 5) at the command delay below: in-process
+    # damping -0.3 % against the twin's; 17.8 ms gave +4.8 %, 18.2 ms -5.4 % (J-3 Remark 1:
+    # ~413 N s/m per second of mismatch in surge).
     winch_controller:
       controller: predictive
       prediction:
-        horizon: 0.0183               # s, tau_pred: command transport + tau_cs + fit lag
+        horizon: 0.0180               # s, tau_pred: command transport + tau_cs + fit lag
 
     # The in-process loop (reathm_sim.hybrid_loop: the ROS-free `make demo`, design studies):
     # the transport delays the DDS graph adds, as its stamps measure them. The graph takes
-    # pose acquisition -> theta_c at the drive 14.0-14.2 ms median (bench/loop.py, the demo
-    # reports), of which 10 ms are the mocap delay: ~4.2 ms along the hops, most of it before
-    # f_c reaches the winch controllers (three hops), the rest from controller to drive.
+    # pose acquisition -> theta_c at the drive 12.3-12.4 ms median (bench/loop.py, the demo
+    # reports; 2026-12-18), of which 10 ms are the mocap delay: f_c reaches the winch
+    # controllers 1.6-2.2 ms after the pose is delivered (their hop timing), theta_c the
+    # drive 0.3-0.5 ms after the controller computed it.
     in_process:
-      pipeline_delay: 0.0035          # s, pose delivered -> f_c at the winch controllers
-      command_delay: 0.0007           # s, theta_c computed -> at the drive
+      pipeline_delay: 0.0019          # s, pose delivered -> f_c at the winch controllers
+      command_delay: 0.0004           # s, theta_c computed -> at the drive
 
     # Simulator: stands for the basin, barge, cables, winches, load cells and motion capture.
     sim:

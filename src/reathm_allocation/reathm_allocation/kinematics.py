@@ -16,6 +16,7 @@ where a cable has zero length.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -33,6 +34,7 @@ __all__ = [
     "tangent_exit_point_jacobians",
     "cable_vectors",
     "structure_matrix",
+    "StructureMatrix",
     "structure_matrix_derivatives",
     "structure_matrix_with_derivatives",
 ]
@@ -274,6 +276,50 @@ def structure_matrix(pose: np.ndarray, exit_points, anchors: np.ndarray,
     if controlled_dofs is None:
         return full
     return full[rows, :]
+
+
+class StructureMatrix:
+    """W(eta) of eq. 2.4 for one rig, evaluated pose after pose: :func:`structure_matrix`
+    with the rig's geometry checked once and, for fixed exit points, the per-pose work in
+    plain floats (for n = 4 the array version spends most of its ~40 us in the overhead of
+    a dozen numpy calls on 3-vectors; ``bench/allocation.py``). Drum exits (eq. 2.5) take
+    :func:`structure_matrix` itself. Same results as :func:`structure_matrix` to rounding."""
+
+    def __init__(self, exit_points, anchors: np.ndarray,
+                 controlled_dofs: Sequence[int] | None = None):
+        self._anchors = _check_points(anchors, "anchors")
+        self._rows = _check_dofs(controlled_dofs, "controlled_dofs")
+        self._controlled_dofs = None if controlled_dofs is None else list(self._rows)
+        self._drums = exit_points if isinstance(exit_points, DrumTangentExits) else None
+        if self._drums is None:
+            exits = _check_points(exit_points, "exit_points", self._anchors.shape[0])
+            self._cables = [(tuple(exit.tolist()), tuple(anchor.tolist()))
+                            for exit, anchor in zip(exits, self._anchors)]
+
+    def __call__(self, pose: Sequence[float]) -> np.ndarray:
+        """W(eta), shape (m, n); KinematicsError for a pose that is not 6 finite numbers or
+        at which a cable has zero length."""
+        if self._drums is not None:
+            return structure_matrix(pose, self._drums, self._anchors, self._controlled_dofs)
+        values = _check_pose(pose).tolist()
+        x, y, z = values[0], values[1], values[2]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_matrix(
+            values[3], values[4], values[5]).tolist()
+        columns = []
+        for index, ((ax, ay, az), (bx, by, bz)) in enumerate(self._cables):
+            # r_i^a = R r_i^b, u_i = (p_ai - p - r_i^a) / |...|, q_i = [u_i; r_i^a x u_i]
+            lx = r00 * bx + r01 * by + r02 * bz
+            ly = r10 * bx + r11 * by + r12 * bz
+            lz = r20 * bx + r21 * by + r22 * bz
+            sx, sy, sz = ax - (x + lx), ay - (y + ly), az - (z + lz)
+            length = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if length < MINIMUM_CABLE_LENGTH:
+                raise KinematicsError(f"cable(s) [{index}] have zero length at pose {values}")
+            ux, uy, uz = sx / length, sy / length, sz / length
+            columns.append((ux, uy, uz, ly * uz - lz * uy, lz * ux - lx * uz,
+                            lx * uy - ly * ux))
+        full = np.array(columns).T
+        return full if self._controlled_dofs is None else full[self._rows, :]
 
 
 def structure_matrix_with_derivatives(pose: np.ndarray, exit_points, anchors: np.ndarray,

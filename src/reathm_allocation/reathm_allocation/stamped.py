@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reathm_allocation.allocation import AllocationSolution, ForceAllocator
-from reathm_allocation.kinematics import structure_matrix
+from reathm_allocation.kinematics import StructureMatrix
 from reathm_common.rig import Rig
 
 __all__ = ["POSE_MEMORY", "RejectedInput", "StampedAllocation", "StampedAllocator"]
@@ -62,9 +62,8 @@ class StampedAllocator:
         if isinstance(pose_memory, bool) or not isinstance(pose_memory, int) or pose_memory < 1:
             raise ValueError(f"pose_memory must be an integer >= 1, got {pose_memory!r}")
         self._allocator = allocator
-        self._exit_points = rig.exit_points
-        self._anchors = rig.anchors
         self._dofs = list(rig.controlled_dofs)
+        self._structure_matrix = StructureMatrix(rig.exit_points, rig.anchors, self._dofs)
         self._memory = pose_memory
         self._poses: OrderedDict[Hashable, np.ndarray] = OrderedDict()
         self._warm_start: AllocationSolution | None = None
@@ -103,7 +102,7 @@ class StampedAllocator:
         if not matched:
             pose = next(reversed(self._poses.values()))
         started = time.perf_counter()
-        structure = structure_matrix(pose, self._exit_points, self._anchors, self._dofs)
+        structure = self._structure_matrix(pose)
         solution = self._allocator.solve(structure, reference, warm_start=self._warm_start)
         solve_time = time.perf_counter() - started
         if solution.converged:

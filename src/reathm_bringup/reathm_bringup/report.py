@@ -172,21 +172,48 @@ def _measured_forces(record: RunRecord, states: list[str], f_min: float) -> dict
     return {"min": float(measured.min()), "max": float(measured.max()), "bring_up": bring_up}
 
 
-def measured_loop_delays(latency: Mapping[str, Any], params: Mapping[str, Any]
+def controller_hop_ages(record: RunRecord) -> dict[str, float] | None:
+    """The winch controllers' own timing of their f_c (reathm_common.hop_timing, their last
+    /diagnostics values), averaged over the controllers, in ms: ``age_at_start`` (f_c's age
+    when its cycle started) and ``computed`` (its age when theta_c was out). None when the run
+    has no such values (an older bag, the in-process loop)."""
+    last: dict[str, Mapping[str, str]] = {}
+    for entry in record.diagnostics:
+        if (entry.name.startswith("winch_controller")
+                and "hop_age_at_start_median_ms" in entry.values):
+            last[entry.name] = entry.values
+    if not last:
+        return None
+    starts = [float(values["hop_age_at_start_median_ms"]) for values in last.values()]
+    computed = [float(values["hop_age_at_start_median_ms"]) + float(values["hop_core_median_ms"])
+                + float(values["hop_publish_median_ms"]) for values in last.values()]
+    return {"age_at_start": float(np.mean(starts)), "computed": float(np.mean(computed))}
+
+
+def measured_loop_delays(latency: Mapping[str, Any], params: Mapping[str, Any],
+                         controllers: Mapping[str, float] | None = None
                          ) -> dict[str, float] | None:
     """The in-process loop's two transport delays (reathm_sim.hybrid_loop) as a DDS run
-    measured them on its stamps, medians in s: ``pipeline_delay`` = age of f_c on reception
-    minus the simulator's mocap delay (pose delivery -> f_c at the winch controllers, the
-    recorder standing for the controllers), ``command_delay`` = age of theta_c at the drive
-    minus age of f_c (f_c received -> theta_c at the drive). None without a simulated mocap
-    delay or without the stages."""
+    measured them on its stamps, medians in s: ``pipeline_delay`` = age of f_c at the winch
+    controllers minus the simulator's mocap delay (pose delivery -> f_c at the controllers),
+    ``command_delay`` = age of theta_c at the drive minus its age when the controller had it
+    out. ``controllers`` (:func:`controller_hop_ages`) gives the controllers' side; without it
+    the recorder stands for the controllers (its reception of f_c; it receives later than they
+    do, so this overstates the pipeline and understates the command delay). None without a
+    simulated mocap delay or without the stages."""
     target = latency.get("cable_target", {})
     drive = latency.get("shaft_angle_command_at_drive", {})
-    if "sim.mocap.delay" not in params or not target.get("count") or not drive.get("count"):
+    if "sim.mocap.delay" not in params or not drive.get("count"):
+        return None
+    if controllers is not None:
+        at_controllers, computed = controllers["age_at_start"], controllers["computed"]
+    elif target.get("count"):
+        at_controllers = computed = target["median_ms"]
+    else:
         return None
     mocap_delay = get_float(params, "sim.mocap.delay")
-    return {"pipeline_delay": max(0.0, target["median_ms"] * 1e-3 - mocap_delay),
-            "command_delay": max(0.0, (drive["median_ms"] - target["median_ms"]) * 1e-3)}
+    return {"pipeline_delay": max(0.0, at_controllers * 1e-3 - mocap_delay),
+            "command_delay": max(0.0, (drive["median_ms"] - computed) * 1e-3)}
 
 
 def summarise_run(record: RunRecord) -> dict[str, Any]:
@@ -251,7 +278,7 @@ def _summarise(record: RunRecord) -> tuple[dict[str, Any], LoadErrorSources | No
             "p99_ms": float(at_drive[-1]["command_age_at_drive_p99_ms"]),
             "count": int(at_drive[-1]["command_age_samples"])}
     summary["latency"] = latency
-    measured = measured_loop_delays(latency, params)
+    measured = measured_loop_delays(latency, params, controller_hop_ages(record))
     if record.transport != "in-process" and measured is not None:
         summary["measured_loop_delays"] = measured
 

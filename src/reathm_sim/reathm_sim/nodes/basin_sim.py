@@ -25,7 +25,8 @@ from reathm_common import wire
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
     ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters,
-    create_grid_timer, create_wire_subscription, now_seconds, pose_bytes, run_node, stamp_to_seconds,
+    create_grid_timer, create_wire_subscription, now_seconds, pose_bytes, run_node,
+    stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
 from reathm_msgs.srv import Tare

@@ -43,7 +43,7 @@ export REATHM_ROS_SETUP := $(ROS_MODE)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 unexport ROS_STATIC_PEERS
 
-.PHONY: setup test test-fast demo demo-can delay-sweep cosim-sweep bench clean
+.PHONY: setup test test-fast demo demo-can demo-rig delay-sweep cosim-sweep bench clean
 
 setup: $(VENV)/.packages
 
@@ -99,6 +99,20 @@ else
 	ROS_DOMAIN_ID=43 $(BIN)/reathm-demo config/graphs/demo_can.yaml --out runs/demo-can
 endif
 
+# Rehearsal of the real rig (issue 12): make demo's surge decay with the production qtm_client
+# and canopen_bridge on the rig emulator's QTM RT server and CiA 402 drives (socketcand CAN bus,
+# loopback), after make demo's own graph for comparison; one report of both in
+# runs/demo-rig/rehearsal.json (~3 min; exit 1 when the period misses 3 % or a fault occurred).
+demo-rig: setup
+ifeq ($(ROS_MODE),none)
+	@echo "demo-rig: needs the DDS graph (ROS 2 Jazzy), which this ROS-free set-up lacks" >&2; exit 2
+else
+	rm -rf runs/demo-rig
+	ROS_DOMAIN_ID=48 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo-rig/simulator
+	ROS_DOMAIN_ID=48 $(BIN)/reathm-demo config/graphs/barge_rig_rehearsal.yaml --out runs/demo-rig/rig
+	$(BIN)/python -m reathm_bringup.rehearsal runs/demo-rig
+endif
+
 # The barge moored at full scale by three MoorDyn catenary chains, Froude-scaled (1:50): a
 # surge decay and a harmonic excitation (C-2 eq. 13), over DDS where ROS 2 is there, else
 # in-process (the bags and the reports say which).
@@ -125,8 +139,9 @@ bench: setup
 	$(BIN)/python bench/winch_controller.py
 	$(BIN)/python bench/basin.py
 ifeq ($(ROS_MODE),none)
-	@echo "bench/loop.py: skipped, it measures the DDS graph (ROS-free set-up)"
+	@echo "bench/wire.py, bench/loop.py: skipped, they measure rclpy and the DDS graph (ROS-free set-up)"
 else
+	$(BIN)/python bench/wire.py
 	$(BIN)/python bench/loop.py --compare-separate
 endif
 

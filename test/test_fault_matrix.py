@@ -161,6 +161,26 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> start-up error naming the key
   -> test_faults_canopen.py
      ::test_force_settings_outside_the_rig_bounds_name_their_key
+* a drive's link on a TCP CAN bus cut (the rig emulator's socketcand bus)
+  -> heartbeat lost and stale feedback latched; safe pretension on every winch
+  -> test_rig_can_bus.py
+     ::test_a_cut_drive_link_latches_a_fault_and_holds_safe_pretension
+* malformed slcan / socketcand lines, garbage bytes on the adapter's socket
+  -> refused, counted, skipped; never a crash
+  -> test_rig_can_bus.py
+     ::test_malformed_slcan_frames_are_refused
+  -> test_rig_can_bus.py
+     ::test_garbage_on_the_socket_is_counted_and_skipped_never_a_crash
+* can.channel / can.bitrate / can.socketcand.* malformed; the TCP adapter unreachable
+  -> start-up error naming the key (after can.connect_timeout of retries)
+  -> test_rig_can_bus.py
+     ::test_bridge_channel_configuration_fails_at_start_up_naming_the_key
+  -> test_rig_can_bus.py
+     ::test_an_unreachable_adapter_fails_naming_the_key_after_the_connect_timeout
+* malformed bytes on a loop topic (the CDR codecs of reathm_common.wire)
+  -> refused with the reason, never decoded into a command (the input goes stale)
+  -> test_common_wire.py
+     ::test_bad_bytes_are_refused_with_a_reason
 
 **Winch controller (WinchForceController, supervisor)**
 

@@ -24,6 +24,7 @@ setup(
             "one_dof_sim = reathm_sim.nodes.one_dof_sim:main",
             "force_profile = reathm_sim.nodes.force_profile:main",
             "emulated_canopen_bridge = reathm_sim.nodes.emulated_canopen_bridge:main",
+            "rig_emulator = reathm_sim.nodes.rig_emulator:main",
             "reathm-cosim = reathm_sim.cosim:main",
         ],
         # The node classes by executable name, for reathm-container (several nodes in one
@@ -34,6 +35,7 @@ setup(
             "force_profile = reathm_sim.nodes.force_profile:ForceProfileNode",
             "emulated_canopen_bridge = "
             "reathm_sim.nodes.emulated_canopen_bridge:EmulatedCanopenBridgeNode",
+            "rig_emulator = reathm_sim.nodes.rig_emulator:RigEmulatorNode",
         ],
     },
 )

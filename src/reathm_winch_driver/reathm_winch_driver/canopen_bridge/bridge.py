@@ -99,6 +99,7 @@ they have, and then shuts down.
 from __future__ import annotations
 
 import logging
+import socket
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -112,7 +113,7 @@ from reathm_common.waiting import wait_until
 from . import cia402
 from .bringup import BringUp
 from .callbacks import NMT_LENGTH, SERVICE_LENGTHS, BusListener, CanCallbacks
-from .config import BridgeConfig, bridge_config_from_params
+from .config import BridgeConfig, bridge_config_from_params, parse_socket_url
 from .cycle import Cycle
 from .diagnostics import DiagnosticEvent, DiagnosticLevel
 from .drive import NodeLink, WinchDrive, WinchDriveState
@@ -127,11 +128,65 @@ logger = logging.getLogger(__name__)
 
 
 def open_bus(params: Mapping[str, Any] | BridgeConfig) -> can.BusABC:
-    """The python-can bus of ``can.interface``, ``can.channel`` and ``can.bitrate``."""
+    """The python-can bus of ``can.interface``, ``can.channel`` and ``can.bitrate``.
+
+    ``slcan``: python-can's slcan interface (Lawicel ASCII over a serial port, or over TCP
+    with a ``socket://HOST:PORT`` channel, which python-can opens with pyserial's
+    ``serial_for_url``), set to the bit rate and opened. ``socketcand``: python-can's
+    socketcand interface to the daemon at ``can.socketcand.host``:``.port``, bus
+    ``can.channel``, tuned for latency (TCP_NODELAY). A TCP adapter that refuses the
+    connection is retried with back-off, a line on the log each time, for
+    ``can.connect_timeout`` s (its server may start after the bridge); then
+    CanInitializationError naming the key."""
     config = params if isinstance(params, BridgeConfig) else bridge_config_from_params(params)
     if config.interface == "virtual":
         return can.Bus(interface="virtual", channel=config.channel)
-    return can.Bus(interface=config.interface, channel=config.channel, bitrate=config.bitrate)
+    if config.interface == "socketcand":
+        _wait_for_listener(config.socketcand_host, config.socketcand_port,
+                           config.connect_timeout, "can.socketcand.port")
+        try:
+            return can.Bus(interface="socketcand", channel=config.channel,
+                           host=config.socketcand_host, port=config.socketcand_port,
+                           tcp_tune=True)
+        except (can.CanError, OSError) as error:
+            raise can.CanInitializationError(
+                f"socketcand {config.socketcand_host}:{config.socketcand_port} bus "
+                f"{config.channel} (can.channel): {error}") from None
+    if config.interface != "slcan":
+        return can.Bus(interface=config.interface, channel=config.channel,
+                       bitrate=config.bitrate)
+    if config.channel.startswith("socket://"):
+        host, port = parse_socket_url(config.channel)
+        _wait_for_listener(host, port, config.connect_timeout, "can.channel")
+    try:
+        return can.Bus(interface="slcan", channel=config.channel, bitrate=config.bitrate,
+                       sleep_after_open=config.sleep_after_open)
+    except can.CanError as error:
+        raise can.CanInitializationError(
+            f"slcan channel {config.channel} (can.channel) cannot be opened: {error}") from None
+
+
+def _wait_for_listener(host: str, port: int, timeout: float, key: str) -> None:
+    """Until a TCP connection to host:port is accepted (then closed again): retried with
+    back-off (0.1 s doubling to 1 s), a warning each time, for ``timeout`` s; then
+    CanInitializationError naming ``key``. python-can's own TCP interfaces do not wait
+    (socketcand's spins on a refused connection for 10 s, logging every attempt)."""
+    deadline = time.monotonic() + timeout
+    delay = 0.1
+    while True:
+        try:
+            with socket.create_connection((host, port), timeout=max(0.1, min(1.0, timeout))):
+                return
+        except OSError as error:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                raise can.CanInitializationError(
+                    f"CAN adapter {host}:{port} ({key}) not reachable within {timeout:g} s: "
+                    f"{error}") from None
+            logger.warning("CAN adapter %s:%d not reachable (%s); retrying for %.1f s",
+                           host, port, error, left)
+            time.sleep(min(delay, left))   # back-off between connection attempts
+            delay = min(2.0 * delay, 1.0)
 
 
 class CanopenBridge(BringUp, Cycle, CanCallbacks):

@@ -3,6 +3,18 @@
 Keys (all below ``can.``; defaults in brackets)::
 
     can.interface [socketcan]  can.channel [can0]  can.bitrate [1000000]   (used by open_bus)
+                                       interface slcan: channel a serial device (/dev/ttyACM0,
+                                       COM3) or pyserial's URL socket://HOST:PORT (an slcan
+                                       adapter behind TCP, e.g. reathm_sim's rig emulator);
+                                       bitrate one of slcan's (SLCAN_BITRATES)
+                                       interface socketcand: channel the bus name the
+                                       socketcand daemon serves (can0), at can.socketcand.host
+                                       and can.socketcand.port [29536] (TCP)
+    can.connect_timeout [10.0]         s, slcan socket:// and socketcand only: how long
+                                       open_bus retries a refused connection (the server may
+                                       start after the bridge)
+    can.sleep_after_open [0 for socket://, else 2.0]   s, slcan only: the adapter's settle
+                                       time after the port opens (python-can's default 2 s)
     can.sync_period [0.005]            s, SYNC and RPDO period = the loop rate
     can.heartbeat_period [0.1]         s, written to each node's 0x1017 (whole ms)
     can.heartbeat_timeout [0.35]       s, the bridge's heartbeat consumer timeout
@@ -88,7 +100,13 @@ __all__ = [
     "find_variable",
     "MAX_PDO_BITS",
     "MAX_SPEED_LIMIT",
+    "SLCAN_BITRATES",
+    "parse_socket_url",
 ]
+
+#: The bit rates an slcan adapter can be set to (Lawicel commands S0-S8, S9 = 83.3 kbit/s).
+SLCAN_BITRATES = (10_000, 20_000, 50_000, 83_300, 100_000, 125_000, 250_000, 500_000, 750_000,
+                  1_000_000)
 
 MAX_PDO_BITS = 64
 #: rad/s, the highest can.<winch>.max_speed accepted (about 19,000 rpm).
@@ -220,6 +238,10 @@ class BridgeConfig:
     #: Parsed EDS of each node id (loaded once, here).
     object_dictionaries: Mapping[int, ObjectDictionary] = field(
         default_factory=dict, compare=False, repr=False)
+    connect_timeout: float = 10.0     # s, TCP adapters: retries of a refused connection
+    socketcand_host: str = ""         # socketcand: the daemon's host
+    socketcand_port: int = 0          # socketcand: the daemon's TCP port
+    sleep_after_open: float = 0.0     # s, slcan: the adapter's settle time after opening
 
     @property
     def winch_names(self) -> tuple[str, ...]:
@@ -236,6 +258,43 @@ class BridgeConfig:
             if node.node_id == node_id:
                 return node
         raise KeyError(f"no node {node_id} on this bus")
+
+
+def parse_socket_url(channel: str, key: str = "can.channel") -> tuple[str, int]:
+    """(host, port) of pyserial's ``socket://HOST:PORT`` URL (no options, no path); a
+    ParameterError naming ``key`` when it is not one."""
+    prefix = "socket://"
+    if not channel.startswith(prefix):
+        raise ParameterError(key, f"expected socket://HOST:PORT, got {channel!r}")
+    rest = channel[len(prefix):]
+    host, colon, port_text = rest.rpartition(":")
+    if not colon or not host or any(c in rest for c in "/?#@ "):
+        raise ParameterError(key, f"expected socket://HOST:PORT (a host, a colon, a port; no "
+                                  f"path or options), got {channel!r}")
+    if not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise ParameterError(key, f"the port of {channel!r} must be a number in 1..65535")
+    return host, int(port_text)
+
+
+def _check_channel(interface: str, channel: str, bitrate: int) -> None:
+    """What python-can will be asked to open must make sense, named by key, at start-up."""
+    if not interface:
+        raise ParameterError("can.interface", "must name a python-can interface (socketcan, "
+                                              "slcan, virtual, ...)")
+    if not channel:
+        raise ParameterError("can.channel", f"must not be empty (interface {interface})")
+    if interface == "slcan":
+        if "://" in channel:
+            parse_socket_url(channel)
+        elif not (channel.startswith("/dev/") or channel.upper().startswith("COM")):
+            raise ParameterError("can.channel", "an slcan channel is a serial device (/dev/..., "
+                                                f"COMn) or socket://HOST:PORT, got {channel!r}")
+        if bitrate not in SLCAN_BITRATES:
+            raise ParameterError("can.bitrate", f"slcan adapters run at one of "
+                                                f"{list(SLCAN_BITRATES)} bit/s, got {bitrate}")
+    elif channel.startswith("socket://"):
+        raise ParameterError("can.channel", f"a socket:// channel needs can.interface slcan, "
+                                            f"not {interface!r}")
 
 
 def resolve_eds_path(value: str, key: str, eds_dir: str = "") -> Path:
@@ -498,10 +557,32 @@ def bridge_config_from_params(params: Mapping[str, Any]) -> BridgeConfig:
                                    dictionaries[node.node_id])
         plan_transmit_pdos(objects, _count_pdos(dictionaries[node.node_id], 0x1800),
                            node.node_id, node.eds_key)
+    interface = get_str(params, "can.interface", "socketcan")
+    channel = str(get_str(params, "can.channel", "can0"))
+    bitrate = get_int(params, "can.bitrate", 1_000_000, minimum=10_000, maximum=1_000_000)
+    _check_channel(interface, channel, bitrate)
+    socketcand_host, socketcand_port = "", 0
+    if interface == "socketcand":
+        socketcand_host = get_str(params, "can.socketcand.host")
+        if any(c.isspace() or c in "/:" for c in socketcand_host):
+            raise ParameterError("can.socketcand.host", f"expected a host name or IPv4 "
+                                                        f"address, got {socketcand_host!r}")
+        socketcand_port = get_int(params, "can.socketcand.port", 29536, minimum=1,
+                                  maximum=65535)
+        if any(c.isspace() or c in "<>" for c in channel):
+            raise ParameterError("can.channel", f"the socketcand bus name must be one word, "
+                                                f"got {channel!r}")
+    over_socket = channel.startswith("socket://")
     return BridgeConfig(
-        interface=get_str(params, "can.interface", "socketcan"),
-        channel=str(get_str(params, "can.channel", "can0")),
-        bitrate=get_int(params, "can.bitrate", 1_000_000, minimum=10_000, maximum=1_000_000),
+        interface=interface,
+        channel=channel,
+        bitrate=bitrate,
+        connect_timeout=get_float(params, "can.connect_timeout", 10.0, minimum=0.0,
+                                  maximum=300.0),
+        socketcand_host=socketcand_host,
+        socketcand_port=socketcand_port,
+        sleep_after_open=get_float(params, "can.sleep_after_open",
+                                   0.0 if over_socket else 2.0, minimum=0.0, maximum=10.0),
         sync_period=sync_period,
         heartbeat_period=heartbeat_period,
         heartbeat_timeout=heartbeat_timeout,

@@ -1,0 +1,274 @@
+"""A CAN bus between processes on loopback: a TCP server that plays a CAN adapter and the bus
+behind it, for a production CANopen master that connects through one of python-can's own
+network interfaces while emulated CiA 402 drives sit on the server's side.
+
+:class:`CanTcpServer` is the part every protocol shares: TCP on a loopback address (port 0: the
+OS chooses), one reader thread per client, the server side's python-can bus
+(:class:`CanServerBus`, on which a ``canopen.Network`` of emulated drives runs as on any bus),
+and the bus semantics: every frame a client sends reaches the server's bus and every other
+client on the bus; every frame sent on the server's bus reaches every client on the bus. A
+subclass speaks the protocol: :class:`reathm_sim.slcan_server.SlcanServer` (Lawicel slcan
+ASCII, python-can's ``slcan`` interface over pyserial's ``socket://`` URL) and
+:class:`reathm_sim.socketcand_server.SocketcandServer` (socketcand's ASCII protocol in raw
+mode, python-can's ``socketcand`` interface).
+
+Malformed input is counted (:attr:`CanTcpServer.malformed_lines`) and skipped, never a crash;
+a client that stops reading is disconnected once :data:`MAX_UNSENT_BYTES` wait for it. The bit
+rate is not emulated: frames are not delayed (the CANopen timing is the master's SYNC).
+"""
+from __future__ import annotations
+
+import ipaddress
+import queue
+import socket
+import threading
+import time
+from collections.abc import Callable
+
+import can
+
+from reathm_common.waiting import wait_until
+
+__all__ = ["CanTcpServer", "CanServerBus", "TcpClient", "MAX_UNSENT_BYTES"]
+
+#: A client whose socket refuses this much unsent data is not reading: it is disconnected.
+MAX_UNSENT_BYTES = 1 << 20
+
+
+class TcpClient:
+    """One TCP connection: whether it is on the bus, its protocol state, its writer."""
+
+    def __init__(self, connection: socket.socket, address):
+        self.connection = connection
+        self.address = address
+        self.on_bus = False          # receives the bus's frames
+        self.may_send = False        # its frames are put on the bus
+        self.state = ""              # the protocol's own (e.g. the socketcand handshake)
+        self.write_lock = threading.Lock()
+        self.alive = True
+
+    def send(self, data: bytes) -> None:
+        with self.write_lock:
+            if not self.alive:
+                return
+            try:
+                self.connection.sendall(data)
+            except OSError:
+                self.alive = False
+
+
+class CanTcpServer:
+    """The TCP side of an emulated CAN adapter (module docstring); subclasses implement
+    :meth:`_greet`, :meth:`_line` and :meth:`_encode`, and set :attr:`TERMINATOR`."""
+
+    #: The byte that ends a line of the protocol.
+    TERMINATOR = b"\r"
+    #: The longest line taken.
+    MAX_LINE = 64
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        if not ipaddress.ip_address(host).is_loopback:
+            raise ValueError(f"the CAN server serves a loopback address only, got {host!r}")
+        if not 0 <= int(port) <= 65535:
+            raise ValueError(f"port must be in 0..65535, got {port}")
+        self.host = host
+        self._requested_port = int(port)
+        self.port = 0
+        self._listener: socket.socket | None = None
+        self._clients: set[TcpClient] = set()
+        self._lock = threading.RLock()     # re-entrant: predicates of wait_for take it
+        self._changed = threading.Condition(self._lock)
+        self._threads: list[threading.Thread] = []
+        self._stopping = threading.Event()
+        self.malformed_lines = 0
+        self.frames_from_clients = 0
+        self.frames_to_clients = 0
+        self.connections_accepted = 0
+        self.bus = CanServerBus(self)
+        #: Called with every frame a client sent, before the bus sees it (a tap for tests and
+        #: measurements); runs in that client's reader thread: keep it short.
+        self.frame_taps: list[Callable[[can.Message], None]] = []
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> CanTcpServer:
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            listener.bind((self.host, self._requested_port))
+            listener.listen(4)
+        except OSError:
+            listener.close()
+            raise
+        self._listener = listener
+        self.port = listener.getsockname()[1]
+        self._spawn(self._accept_loop, f"{type(self).__name__}-accept")
+        return self
+
+    def stop(self) -> None:
+        self._stopping.set()
+        if self._listener is not None:
+            try:
+                self._listener.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            self._listener.close()
+        self.disconnect_all()
+        for thread in self._threads:
+            thread.join(2.0)
+        self.bus.shutdown()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *_) -> None:
+        self.stop()
+
+    def disconnect_all(self) -> int:
+        """Close every client connection (a pulled adapter cable); how many were open."""
+        with self._lock:
+            clients = list(self._clients)
+        for client in clients:
+            with client.write_lock:
+                client.alive = False
+                try:
+                    client.connection.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+        return len(clients)
+
+    @property
+    def clients_on_bus(self) -> int:
+        with self._lock:
+            return sum(client.on_bus and client.alive for client in self._clients)
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Wait until ``predicate()`` holds, re-checked whenever a client connects, joins or
+        leaves the bus, or disconnects; False after ``timeout`` s."""
+        return wait_until(self._changed, predicate, timeout)
+
+    # ------------------------------------------------------------------ bus side
+    def broadcast(self, message: can.Message, exclude: TcpClient | None = None) -> None:
+        """A frame on the bus at this instant: to every client on the bus but ``exclude``."""
+        with self._lock:
+            clients = [client for client in self._clients
+                       if client.on_bus and client.alive and client is not exclude]
+        if not clients:
+            return
+        line = self._encode(message, time.time())
+        for client in clients:
+            client.send(line)
+            self.frames_to_clients += 1
+
+    def _from_client(self, client: TcpClient, message: can.Message) -> None:
+        """A frame a client sent: onto the server's bus and to the other clients."""
+        self.frames_from_clients += 1
+        for tap in self.frame_taps:
+            tap(message)
+        self.bus.deliver(message)
+        self.broadcast(message, exclude=client)
+
+    def _set_on_bus(self, client: TcpClient, on_bus: bool, may_send: bool) -> None:
+        with self._changed:
+            client.on_bus, client.may_send = on_bus, may_send
+            self._changed.notify_all()
+
+    def _malformed(self, client: TcpClient, reply: bytes | None = None) -> None:
+        self.malformed_lines += 1
+        if reply:
+            client.send(reply)
+
+    # ------------------------------------------------------------------ protocol (subclass)
+    def _greet(self, client: TcpClient) -> None:
+        """What the server says when a client connects."""
+
+    def _line(self, client: TcpClient, line: bytes, received: float) -> None:
+        raise NotImplementedError
+
+    def _encode(self, message: can.Message, timestamp: float) -> bytes:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ threads
+    def _spawn(self, target, name: str, *args) -> None:
+        thread = threading.Thread(target=target, args=args, name=name, daemon=True)
+        self._threads = [t for t in self._threads if t.is_alive()] + [thread]
+        thread.start()
+
+    def _accept_loop(self) -> None:
+        while not self._stopping.is_set():
+            try:
+                connection, address = self._listener.accept()
+            except OSError:
+                return
+            connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            client = TcpClient(connection, address)
+            with self._changed:
+                self._clients.add(client)
+                self.connections_accepted += 1
+                self._changed.notify_all()
+            self._spawn(self._serve, f"{type(self).__name__}-client-{address[1]}", client)
+
+    def _serve(self, client: TcpClient) -> None:
+        buffer = bytearray()
+        try:
+            self._greet(client)
+            while client.alive and not self._stopping.is_set():
+                try:
+                    chunk = client.connection.recv(4096)
+                except OSError:
+                    break
+                if not chunk:
+                    break
+                received = time.time()
+                buffer.extend(chunk)
+                while True:
+                    end = buffer.find(self.TERMINATOR)
+                    if end < 0:
+                        if len(buffer) > self.MAX_LINE:      # no terminator in sight: drop it
+                            buffer.clear()
+                            self._malformed(client)
+                        break
+                    line = bytes(buffer[:end])
+                    del buffer[:end + len(self.TERMINATOR)]
+                    if len(line) > self.MAX_LINE:
+                        self._malformed(client)
+                        continue
+                    self._line(client, line, received)
+        finally:
+            with self._changed:
+                client.alive = False
+                self._clients.discard(client)
+                self._changed.notify_all()
+            client.connection.close()
+
+
+class CanServerBus(can.BusABC):
+    """The server side of the bus as a python-can bus: ``send`` puts a frame on the bus (to
+    every client on it), ``recv`` gives every frame the clients sent. Made by
+    :class:`CanTcpServer` (``server.bus``)."""
+
+    def __init__(self, server: CanTcpServer, **kwargs):
+        self._server = server
+        self._received: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+        self._closed = False
+        super().__init__(channel=f"{type(server).__name__} {server.host}", **kwargs)
+        self.channel_info = f"{type(server).__name__} (emulated bus)"
+
+    def deliver(self, message: can.Message) -> None:
+        if not self._closed:
+            self._received.put(message)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self._closed:
+            raise can.CanOperationError("the CAN server's bus is shut down")
+        self._server.broadcast(msg)
+
+    def _recv_internal(self, timeout: float | None):
+        try:
+            return self._received.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+    def shutdown(self) -> None:
+        if not self._closed:
+            self._closed = True
+            super().shutdown()

@@ -1,0 +1,139 @@
+"""rig_emulator: the basin's physics behind an emulated QTM RT server and emulated CiA 402
+drives on a socketcand CAN bus, for rehearsing the real rig (reathm_sim.rig_emulator). Role
+``simulator``.
+
+It publishes no platform pose and no winch state (the production qtm_client and
+canopen_bridge do, from the emulated devices), only /reathm/sim/pose (the true hybrid pose),
+/reathm/sim/ideal_pose (the ideal twin) and /reathm/sim/cable_forces (the true tensions), on
+the 200 Hz grid, stamped with the sample instant. As measurement only, it listens to
+platform/pose and winch/<name>/command to pair each target its drives latch with the QTM frame
+that started it: diagnostics ``command_age_at_drive_*`` (the age of theta_c at the drive from
+QTM's frame time, as basin_sim reports it from the acquisition time) and ``qtm_frames_sent``.
+
+Parameters: the rig, ``sim.*`` and ``experiment.*`` and ``numerical.*`` (the twin) as
+basin_sim; the bus file's ``can.*`` (the drives the bridge expects; ``can.interface:
+socketcand``) and the QTM client's ``qtm.host`` / ``qtm.port`` / ``qtm.body`` (where the
+emulated devices listen: loopback only). Ends when the experiment has run (exit 1 when the loop
+never closed).
+"""
+from __future__ import annotations
+
+import sys
+
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+
+from reathm_common.rig import rig_from_params
+from reathm_common.ros import (
+    ERROR, LOOP_QOS, OK, Diagnostics, check_node_parameters, now_seconds, pose_message,
+    recorded_parameters, run_node, seconds_to_stamp, stamp_to_seconds,
+)
+from reathm_msgs.msg import CableForces, WinchCommand
+from reathm_numerical.config import substructure_from_params
+from reathm_sim.basin import BasinSimulation
+from reathm_sim.config import basin_config_from_params
+from reathm_sim.experiment import Phase, experiment_plan_from_params
+from reathm_sim.rig_emulator import (
+    RigEmulator, plant_without_servo_delay, rig_endpoints_from_params,
+)
+from reathm_winch_driver.canopen_bridge import bridge_config_from_params
+
+
+class RigEmulatorNode(Node):
+    def __init__(self, **node_options) -> None:
+        super().__init__("rig_emulator", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
+        params = recorded_parameters(self)
+        rig = rig_from_params(params)
+        config, servo_delay = plant_without_servo_delay(basin_config_from_params(params))
+        plan = experiment_plan_from_params(params)
+        bridge = bridge_config_from_params(params)
+        endpoints = rig_endpoints_from_params(params, bridge.interface, bridge.channel,
+                                              bridge.socketcand_host, bridge.socketcand_port)
+        substructure = substructure_from_params(params)
+        check_node_parameters(self, params, owned=("rig", "sim", "experiment", "numerical"))
+        epoch = now_seconds(self)
+        sim = BasinSimulation(config, rig, substructure, model_clock=lambda t: epoch + t)
+        self._rig = rig
+        self._emulator = RigEmulator(sim, plan, rig, bridge, config.mocap, endpoints,
+                                     servo_delay=servo_delay, seed=config.seed + 1000,
+                                     encoder_counts=config.encoder_counts)
+        self.finished = False
+        self.exit_code = 0
+        self._diagnostics = Diagnostics(self, "rig emulator")
+        self._true_pose = self.create_publisher(PoseStamped, "sim/pose", LOOP_QOS)
+        self._ideal_pose = self.create_publisher(PoseStamped, "sim/ideal_pose", LOOP_QOS)
+        self._forces = self.create_publisher(CableForces, "sim/cable_forces", LOOP_QOS)
+        latency = self._emulator.latency
+        self.create_subscription(
+            PoseStamped, "platform/pose",
+            lambda m: latency.pose_published(stamp_to_seconds(m.header.stamp),
+                                             m.pose.position.x, m.pose.position.y), LOOP_QOS)
+        for name, cable in self._emulator.cables.items():
+            self.create_subscription(
+                WinchCommand, f"winch/{name}/command",
+                lambda m, c=cable: None if m.safe_mode else latency.command_published(
+                    c, stamp_to_seconds(m.header.stamp), m.shaft_angle), LOOP_QOS)
+        self._emulator.start()
+        self.create_timer(0.005, self._publish)
+        self.create_timer(1.0, self._report)
+        self._diagnostics.report(
+            OK, f"holding the platform until the loop is closed; QTM RT on "
+                f"{endpoints.qtm_host}:{endpoints.qtm_port}, socketcand {endpoints.can_bus_name} "
+                f"on {endpoints.can_host}:{endpoints.can_port}", {"phase": Phase.HOLDING.value})
+
+    def _publish(self) -> None:
+        if self.finished:
+            return
+        emulator = self._emulator
+        if emulator.physics.failure is not None:
+            self._diagnostics.report(ERROR, f"physics failed: {emulator.physics.failure!r}")
+            self.finished, self.exit_code = True, 1
+            return
+        for sample in emulator.physics.pop_samples():
+            stamp = emulator.ros_time(sample.time)
+            self._true_pose.publish(pose_message(sample.pose, stamp))
+            self._ideal_pose.publish(pose_message(sample.twin_pose, stamp))
+            forces = CableForces(cable_names=list(self._rig.cable_names),
+                                 forces=list(sample.forces))
+            forces.header.stamp = seconds_to_stamp(stamp)
+            forces.header.frame_id = self._rig.name
+            self._forces.publish(forces)
+        while emulator.physics.phase_changes:
+            phase, instant = emulator.physics.phase_changes.popleft()
+            if phase is Phase.RUNNING:
+                self._diagnostics.report(OK, "platform released", {
+                    "phase": phase.value, "release_time": f"{emulator.ros_time(instant):.6f}"})
+            elif phase is Phase.FINISHED:
+                self._diagnostics.report(OK, "experiment finished", {"phase": phase.value})
+                self.finished = True
+            elif phase is Phase.FAILED:
+                self._diagnostics.report(ERROR, "the loop never closed: every drive must "
+                                         "follow targets", {"phase": phase.value})
+                self.finished, self.exit_code = True, 1
+
+    def _report(self) -> None:
+        emulator = self._emulator
+        values = {"qtm_frames_sent": emulator.qtm.frames_sent,
+                  "qtm_connections": emulator.qtm.connections_accepted,
+                  "can_frames_from_bridge": emulator.can_server.frames_from_clients,
+                  "can_malformed": emulator.can_server.malformed_lines,
+                  "unmatched_poses": emulator.latency.unmatched_poses}
+        ages = emulator.latency.summary_ms()
+        if ages is not None:
+            values.update({"command_age_at_drive_median_ms": f"{ages['median_ms']:.3f}",
+                           "command_age_at_drive_p99_ms": f"{ages['p99_ms']:.3f}",
+                           "command_age_samples": ages["count"]})
+        self._diagnostics.update_values(values)
+
+    def destroy_node(self) -> None:
+        self._emulator.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RigEmulatorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from conftest import REPO
+from reathm_bringup.graph import load_graph
 from reathm_bringup.delay_sweep import (
     SECTION, _point, fit_damping_line, main, run_overrides, run_sweep, summarise_case,
     sweep_plan_from_params,
@@ -69,7 +70,9 @@ def test_the_line_fit():
 def test_ideal_actuators_lose_k_of_damping_per_second_of_delay(tmp_path):
     """C-2 eq. (12) in surge and sway (must show: the slope within 15 % of -K), and the
     intercept-implied inherent delay within 3 ms of the stamps' (pose acquisition -> f_c at
-    the actuators, 13.5 ms here: the mocap's 10 ms and the pipeline's 3.5 ms)."""
+    the actuators: in-process, the mocap's delay and the configured pipeline delay)."""
+    graph = load_graph(REPO / "config/graphs/barge_ideal_actuators.yaml", []).parameters()
+    configured_delay = graph["sim.mocap.delay"] + graph["in_process.pipeline_delay"]
     params = study_params(**{"delay_sweep.added_delays": [0.0, 0.015],
                              "delay_sweep.duration": 20.0,
                              "delay_sweep.variants": ["ideal"]})
@@ -80,7 +83,7 @@ def test_ideal_actuators_lose_k_of_damping_per_second_of_delay(tmp_path):
         entry = result["transports"]["in-process"]["ideal"][case]
         assert entry["theory_slope"] == -stiffness
         assert entry["slope"] == pytest.approx(-stiffness, rel=0.15), entry
-        assert entry["stamp_measured_delay"] == pytest.approx(0.0135, abs=0.001)
+        assert entry["stamp_measured_delay"] == pytest.approx(configured_delay, abs=0.001)
         assert entry["intercept_implied_delay"] == pytest.approx(
             entry["stamp_measured_delay"], abs=0.003), entry
         assert all(point["twin_damping"] == pytest.approx(entry["twin_damping"], rel=1e-3)

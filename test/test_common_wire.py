@@ -149,3 +149,30 @@ def test_bad_bytes_are_refused_with_a_reason():
 def test_header_rounds_to_the_nanosecond_and_carries_over():
     assert wire.header(10.9999999999, "basin").stamp == wire.Stamp(11, 0)
     assert wire.header(-0.5, "").stamp == wire.Stamp(-1, 500000000)
+
+
+def test_fuzzed_bytes_give_a_message_or_a_wire_error_never_anything_else():
+    """Whatever arrives on a loop topic, a decoder returns a message or raises WireError (the
+    node reports and drops it): truncations of valid messages at every length, single-byte
+    corruptions, random tails after a valid encapsulation header (seeded)."""
+    fuzz = np.random.default_rng(20261218)
+    head = wire.header(1797619520.5, "winch_1")
+    valid = {
+        wire.decode_pose_stamped: wire.encode_pose_stamped(head, (1, 2, 3), (0, 0, 0, 1)),
+        wire.decode_wrench_stamped: wire.encode_wrench_stamped(head, range(6)),
+        wire.decode_cable_forces: wire.encode_cable_forces(head, ["w1", "w2"], [1.0, 2.0]),
+        wire.decode_winch_command: wire.encode_winch_command(head, 1.0, 2.0, False),
+        wire.decode_winch_state: wire.encode_winch_state(head, 1, 2, 3, 4, False, "OK"),
+    }
+    for decode, good in valid.items():
+        candidates = [good[:length] for length in range(len(good))]
+        for _ in range(400):
+            corrupt = bytearray(good)
+            corrupt[int(fuzz.integers(0, len(good)))] = int(fuzz.integers(0, 256))
+            candidates.append(bytes(corrupt))
+            candidates.append(wire.ENCAPSULATION + fuzz.bytes(int(fuzz.integers(0, 96))))
+        for data in candidates:
+            try:
+                decode(data)
+            except wire.WireError:
+                pass

@@ -177,10 +177,13 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
      ::test_bridge_channel_configuration_fails_at_start_up_naming_the_key
   -> test_rig_can_bus.py
      ::test_an_unreachable_adapter_fails_naming_the_key_after_the_connect_timeout
-* malformed bytes on a loop topic (the CDR codecs of reathm_common.wire)
-  -> refused with the reason, never decoded into a command (the input goes stale)
+* malformed bytes on a loop topic (the CDR codecs of reathm_common.wire), fuzzed
+  -> refused with the reason (WireError, counted), never decoded into a command, never a
+     crash (the input goes stale)
   -> test_common_wire.py
      ::test_bad_bytes_are_refused_with_a_reason
+  -> test_common_wire.py
+     ::test_fuzzed_bytes_give_a_message_or_a_wire_error_never_anything_else
 
 **Winch controller (WinchForceController, supervisor)**
 

@@ -154,12 +154,17 @@ def _padding(offset: int, size: int) -> int:
 
 def _read_string(data: bytes, offset: int) -> tuple[str, int]:
     offset += _padding(offset, 4)
+    if offset + 4 > len(data):
+        raise WireError(f"{len(data)} bytes end where a string's length is due")
     (length,) = _UINT32.unpack_from(data, offset)
     start = offset + 4
     end = start + length
     if length == 0 or end > len(data) or data[end - 1] != 0:
         raise WireError("a string without its terminating NUL")
-    return str(data[start:end - 1], "utf-8"), end
+    try:
+        return str(data[start:end - 1], "utf-8"), end
+    except UnicodeDecodeError as error:
+        raise WireError(f"a string that is not UTF-8 ({error.reason})") from None
 
 
 def _read_header(data: bytes) -> tuple[Header, int]:

@@ -567,6 +567,6 @@ class BasinSimulation:
         call, oldest first; each carries its acquisition time. ``until`` (>= time): those of
         the samples acquired so far that are delivered by then, so that a real-time caller
         sends a sample at its delivery instant, before the physics has caught up with it."""
-        if until is not None and until < self.time:
+        if until is not None and until < self.time - 1e-9:   # the step grid's rounding
             raise ValueError(f"until ({until}) is before the simulation time ({self.time})")
-        return self._mocap.pop_delivered(self.time if until is None else until)
+        return self._mocap.pop_delivered(self.time if until is None else max(until, self.time))

@@ -62,6 +62,7 @@ class WinchControllerNode(Node):
         self._target_force = math.nan
         self._target_stamp = wire.Stamp(0, 0)
         self._timing = HopTiming()
+        self._malformed = 0
         self._cycle_clock = ControlCycleClock(config.control_period)
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
         prefix = f"winch/{self._winch}"
@@ -89,21 +90,24 @@ class WinchControllerNode(Node):
 
     def _on_malformed(self, reason: str) -> None:
         """Dropped: the input it replaced goes stale and the supervisor holds the safe
-        pretension (the fault matrix's stale rows)."""
-        self._diagnostics.report(ERROR, reason)
+        pretension (the fault matrix's stale rows); counted on /diagnostics."""
+        self._malformed += 1
+        self._diagnostics.report(ERROR, reason, {"malformed_messages": self._malformed})
 
     def _on_target(self, message: wire.CableForces) -> None:
-        if self._cable_index is None:
-            if self._winch not in message.cable_names:
+        names = message.cable_names
+        index = self._cable_index
+        if index is None or index >= len(names) or names[index] != self._winch:
+            if self._winch not in names:
                 self._diagnostics.report(ERROR, f"f_c names no cable '{self._winch}' "
-                                         f"(has {list(message.cable_names)})")
+                                         f"(has {list(names)})")
                 return
-            self._cable_index = message.cable_names.index(self._winch)
-        if self._cable_index >= len(message.forces):
+            index = self._cable_index = names.index(self._winch)
+        if len(message.forces) != len(names):
             self._diagnostics.report(ERROR, f"f_c has {len(message.forces)} forces for "
-                                     f"{len(message.cable_names)} cables")
+                                     f"{len(names)} cables")
             return
-        self._target_force = float(message.forces[self._cable_index])
+        self._target_force = float(message.forces[index])
         self._target_stamp = message.header.stamp
         self._timing.begin(stamp_to_seconds(self._target_stamp))
         self._cycle(timed=True)
@@ -142,8 +146,8 @@ class WinchControllerNode(Node):
             self._command_publisher.publish(wire.encode_winch_command(
                 header, float(output.shaft_angle_command), float(output.target_force),
                 bool(output.safe_mode)))
-        if timed:
-            self._timing.published()
+            if timed:
+                self._timing.published()
         self._state_publisher.publish(wire.encode_winch_controller_state(
             header, output.controller, float(output.target_force),
             float(output.measured_force), float(output.force_error),

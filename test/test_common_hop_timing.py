@@ -18,7 +18,7 @@ def test_the_age_core_and_publish_of_each_message_are_summarised():
         timing.published()
     summary = timing.summary()
     assert summary["samples"] == 20
-    assert 4.0 <= summary["age_at_start_median_ms"] < 40.0
+    assert 4.0 - 1e-3 <= summary["age_at_start_median_ms"] < 40.0   # time.time() resolves 0.2 us
     assert 0.0 <= summary["core_median_ms"] <= summary["core_p99_ms"]
     assert 0.0 <= summary["publish_median_ms"] <= summary["publish_p99_ms"]
 

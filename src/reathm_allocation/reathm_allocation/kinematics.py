@@ -281,8 +281,8 @@ def structure_matrix(pose: np.ndarray, exit_points, anchors: np.ndarray,
 class StructureMatrix:
     """W(eta) of eq. 2.4 for one rig, evaluated pose after pose: :func:`structure_matrix`
     with the rig's geometry checked once and, for fixed exit points, the per-pose work in
-    plain floats (for n = 4 the array version spends most of its ~40 us in the overhead of
-    a dozen numpy calls on 3-vectors; ``bench/allocation.py``). Drum exits (eq. 2.5) take
+    plain floats (for n = 4 the array version spends most of its time in the overhead of a
+    dozen numpy calls on 3-vectors). Drum exits (eq. 2.5) take
     :func:`structure_matrix` itself. Same results as :func:`structure_matrix` to rounding."""
 
     def __init__(self, exit_points, anchors: np.ndarray,

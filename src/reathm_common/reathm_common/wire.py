@@ -2,8 +2,9 @@
 
 rclpy turns every received message into a Python object field by field through the message
 classes' property setters, and every published one back: on this 2-core machine a
-PoseStamped costs 57 us to deserialize and 35 us to build and serialize, a WinchCommand 26 and
-23 us (``bench/wire.py``), and a 200 Hz loop moves about forty such messages per 5 ms cycle.
+PoseStamped costs 24 us to deserialize and 16 us to build and serialize, a WinchCommand 12 and
+10 us (``bench/wire.py``, best of five), and a 200 Hz loop moves about forty such messages per
+5 ms cycle.
 The loop nodes subscribe with ``raw=True`` and publish bytes (rclpy's ``publish`` takes a
 serialized message as it is) through the codecs here instead, a few microseconds each.
 

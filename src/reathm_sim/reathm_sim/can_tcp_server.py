@@ -110,7 +110,7 @@ class CanTcpServer:
             try:
                 self._listener.shutdown(socket.SHUT_RDWR)
             except OSError:
-                pass
+                pass    # not connected / already shut: closing it below is all that is left
             self._listener.close()
         self.disconnect_all()
         for thread in self._threads:
@@ -133,7 +133,7 @@ class CanTcpServer:
                 try:
                     client.connection.shutdown(socket.SHUT_RDWR)
                 except OSError:
-                    pass
+                    pass    # the client hung up first: it is gone either way
         return len(clients)
 
     @property
@@ -182,9 +182,11 @@ class CanTcpServer:
         """What the server says when a client connects."""
 
     def _line(self, client: TcpClient, line: bytes, received: float) -> None:
+        """One protocol line from ``client`` (each protocol subclass parses its own)."""
         raise NotImplementedError
 
     def _encode(self, message: can.Message, timestamp: float) -> bytes:
+        """A bus frame in the subclass's protocol, to send to every client."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ threads

@@ -42,3 +42,27 @@ def test_only_threads_whose_name_matches_are_made_real_time():
                 pass
         release.set()
         thread.join(10.0)
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="needs Linux scheduling calls")
+def test_a_thread_that_ended_since_the_listing_is_passed_over(monkeypatch):
+    """A thread listed in /proc/self/task that is gone by its turn (ESRCH) is no refusal: the
+    others still get the priority (a vanished connection thread once left a whole process at
+    normal priority)."""
+    ended = {}
+    thread = threading.Thread(target=lambda: ended.setdefault("id", threading.get_native_id()))
+    thread.start()
+    thread.join(10.0)
+    main = threading.get_native_id()
+    listing = [str(ended["id"]), str(main)]
+    monkeypatch.setattr("reathm_common.realtime.os.listdir", lambda path: listing)
+    with pytest.raises(ProcessLookupError):      # the premise: that thread is gone
+        os.sched_getscheduler(ended["id"])
+    try:
+        granted = become_realtime(1)
+        if not granted and os.geteuid() != 0:
+            pytest.skip("SCHED_FIFO not granted here (no CAP_SYS_NICE)")
+        assert granted
+        assert _policy(main) == os.SCHED_FIFO
+    finally:
+        os.sched_setscheduler(main, os.SCHED_OTHER, os.sched_param(0))

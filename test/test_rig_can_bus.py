@@ -132,6 +132,46 @@ def test_garbage_on_the_socket_is_counted_and_skipped_never_a_crash():
             notifier.stop()
 
 
+class Answerer(can.Listener):
+    """An emulated node: answers every SYNC with ``count`` frames, from the notifier's thread."""
+
+    def __init__(self, bus: can.BusABC, count: int):
+        self.bus, self.count = bus, count
+
+    def on_message_received(self, message: can.Message) -> None:
+        if message.arbitration_id == 0x080:
+            for number in range(self.count):
+                self.bus.send(can.Message(arbitration_id=0x181 + number, data=bytes([number]),
+                                          is_extended_id=False))
+
+
+def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
+    """The frames sent while the server's bus handles one received frame (a SYNC's TPDOs)
+    reach the client in one segment, in the order sent; a frame sent from another thread
+    (a heartbeat) goes out on its own at once."""
+    with SocketcandServer() as server, socket.create_connection(("127.0.0.1", server.port)) \
+            as raw:
+        raw.settimeout(WAIT)
+        assert raw.recv(64) == b"< hi >"
+        raw.sendall(b"< open can0 >")
+        assert raw.recv(64) == b"< ok >"
+        raw.sendall(b"< rawmode >")
+        assert raw.recv(64) == b"< ok >"
+        notifier = can.Notifier(server.bus, [Answerer(server.bus, 8)], timeout=0.05)
+        try:
+            raw.sendall(b"< send 080 0 >")
+            segment = raw.recv(4096)
+            frames = segment.split(b">")[:-1]
+            assert len(frames) == 8, segment
+            assert [frame.split()[2] for frame in frames] == \
+                [f"{0x181 + number:03X}".encode() for number in range(8)]
+            server.bus.send(can.Message(arbitration_id=0x701, data=b"\x05",
+                                        is_extended_id=False))
+            assert raw.recv(4096).startswith(b"< frame 701 ")
+        finally:
+            notifier.stop()
+
+
 def test_bridge_channel_configuration_fails_at_start_up_naming_the_key():
     base = dict(load_parameter_files([FILES[0], REPO / "config/can/winch_drives.yaml"]))
     config = bridge_config_from_params({**base, "can.interface": "slcan",
@@ -263,3 +303,31 @@ def test_the_drives_report_the_physics_at_the_sync_instants_however_late_they_an
     steps = np.abs(np.diff(reported))
     assert steps.max() > 0.0                            # the drum turns
     assert reported == pytest.approx(expected, abs=1e-12)
+
+
+def test_frame_to_drive_latency_pairs_each_target_with_its_frame():
+    """A QTM frame -> the pose it became -> the command its stamp went into -> the target a
+    drive latched: the age is latch time minus frame time, per pairing; unmatched poses are
+    counted; the median and p99 come to the histogram's resolution."""
+    from reathm_sim.rig_emulator import FrameToDriveLatency
+    scale = 1e-5
+    latency = FrameToDriveLatency(scale)
+    assert latency.summary_ms() is None
+    rng = np.random.default_rng(7)
+    ages = rng.uniform(0.010, 0.020, 400)
+    for k, age in enumerate(ages):
+        frame_time, x = 100.0 + 0.005 * k, 0.001 * k
+        latency.frame_sent(frame_time, x, 0.25)
+        latency.pose_published(frame_time + 0.001, x, 0.25)      # the client's stamp
+        latency.command_published(1, frame_time + 0.001, 0.5 + k * 1e-3)
+        latency.target_latched(1, frame_time + age, 0.5 + k * 1e-3)
+    latency.pose_published(1.0, 9.9, 9.9)                          # no such frame
+    summary = latency.summary_ms()
+    assert summary["count"] == 400 and latency.unmatched_poses == 1
+    assert summary["median_ms"] == pytest.approx(np.median(ages) * 1e3, abs=0.15)
+    assert summary["p99_ms"] == pytest.approx(np.percentile(ages, 99) * 1e3, abs=0.15)
+    latency.frame_sent(200.0, 5.0, 5.0)
+    latency.pose_published(200.0, 5.0, 5.0)
+    latency.command_published(2, 200.0, 1.0)
+    latency.target_latched(2, 205.0, 1.0)                          # beyond the last bin
+    assert latency.summary_ms()["count"] == 401

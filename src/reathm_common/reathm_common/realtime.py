@@ -15,12 +15,20 @@ def become_realtime(priority: int, thread_prefix: str = "") -> bool:
     """Put the threads of this process whose name starts with ``thread_prefix`` (default: every
     thread, the node's and the DDS stack's) under SCHED_FIFO at ``priority``; threads started
     later by one of them inherit it. False (and a message) where the OS refuses, e.g. without
-    CAP_SYS_NICE: those threads then run at normal priority."""
+    CAP_SYS_NICE: those threads then run at normal priority.
+
+    A thread that ends between the listing and its turn (a process whose threads come and go,
+    e.g. a server's per-connection threads) is passed over: it has nothing left to schedule.
+    Taken as a refusal, it once left the rig emulator wholly at normal priority under a loop
+    at SCHED_FIFO, starved for 0.4 s: every drive's heartbeat lost."""
     try:
         for thread in os.listdir("/proc/self/task"):
             if thread_prefix and not _thread_name(thread).startswith(thread_prefix):
                 continue
-            os.sched_setscheduler(int(thread), os.SCHED_FIFO, os.sched_param(priority))
+            try:
+                os.sched_setscheduler(int(thread), os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:      # the thread has ended since the listing
+                continue
     except (OSError, ValueError) as error:
         print(f"real-time priority {priority} not granted ({error}); running at normal priority",
               file=sys.stderr, flush=True)

@@ -34,7 +34,7 @@ from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
 from reathm_common.rotations import euler_from_quaternion, quaternion_from_euler
 
 __all__ = [
-    "LOOP_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
+    "LOOP_QOS", "LATEST_QOS", "LATCHED_QOS", "OK", "WARN", "ERROR", "STALE",
     "node_parameters", "recorded_parameters", "check_node_parameters",
     "describe_node_parameters", "parameter_descriptor", "stamp_to_seconds", "seconds_to_stamp",
     "now_seconds", "Diagnostics", "run_node", "run_nodes", "become_realtime",
@@ -51,6 +51,13 @@ __all__ = [
 LOOP_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
+#: A subscription of which only the newest message counts: a command that a newer one
+#: supersedes before it is used (the CANopen bridge sends each winch's latest theta_c at the
+#: next SYNC). Depth 1: a backlog in a busy process never queues stale commands in front of
+#: the fresh one (depth 10 delayed theta_c by up to ten loop periods, 45 ms seen).
+LATEST_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
 #: The e-stop: the last value reaches late joiners (transient local, DESIGN.md).
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,

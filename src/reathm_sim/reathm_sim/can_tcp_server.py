@@ -149,15 +149,22 @@ class CanTcpServer:
     # ------------------------------------------------------------------ bus side
     def broadcast(self, message: can.Message, exclude: TcpClient | None = None) -> None:
         """A frame on the bus at this instant: to every client on the bus but ``exclude``."""
+        self.broadcast_frames([message], exclude)
+
+    def broadcast_frames(self, messages: list[can.Message],
+                         exclude: TcpClient | None = None) -> None:
+        """Frames on the bus at this instant, in order, in one write to each client on the bus
+        but ``exclude`` (a CAN adapter hands the host what it has in one USB or TCP packet)."""
         with self._lock:
             clients = [client for client in self._clients
                        if client.on_bus and client.alive and client is not exclude]
-        if not clients:
+        if not clients or not messages:
             return
-        line = self._encode(message, time.time())
+        now = time.time()
+        data = b"".join(self._encode(message, now) for message in messages)
         for client in clients:
-            client.send(line)
-            self.frames_to_clients += 1
+            client.send(data)
+            self.frames_to_clients += len(messages)
 
     def _from_client(self, client: TcpClient, message: can.Message) -> None:
         """A frame a client sent: onto the server's bus and to the other clients."""
@@ -246,11 +253,20 @@ class CanTcpServer:
 class CanServerBus(can.BusABC):
     """The server side of the bus as a python-can bus: ``send`` puts a frame on the bus (to
     every client on it), ``recv`` gives every frame the clients sent. Made by
-    :class:`CanTcpServer` (``server.bus``)."""
+    :class:`CanTcpServer` (``server.bus``).
+
+    The frames that the receiving thread (a python-can Notifier's, which runs the emulated
+    drives' callbacks) sends while it handles one received frame go out together, in one
+    write, when it comes back for the next frame: a SYNC's answers, the TPDOs of every drive,
+    leave as one TCP segment, as a CAN adapter batches what it received in one USB or TCP
+    packet, instead of one write (and one wake-up of the master's reader) per frame. Frames
+    sent from any other thread (heartbeat producers, EMCY of a supervisor) go out at once."""
 
     def __init__(self, server: CanTcpServer, **kwargs):
         self._server = server
         self._received: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+        self._receiving_thread: int | None = None
+        self._answers: list[can.Message] = []
         self._closed = False
         super().__init__(channel=f"{type(server).__name__} {server.host}", **kwargs)
         self.channel_info = f"{type(server).__name__} (emulated bus)"
@@ -262,9 +278,20 @@ class CanServerBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self._closed:
             raise can.CanOperationError("the CAN server's bus is shut down")
-        self._server.broadcast(msg)
+        if threading.get_ident() == self._receiving_thread:
+            self._answers.append(msg)        # with the others of this frame's handling
+        else:
+            self._server.broadcast(msg)
+
+    def flush(self) -> None:
+        """Send the receiving thread's answers held so far (in that thread)."""
+        if self._answers:
+            answers, self._answers = self._answers, []
+            self._server.broadcast_frames(answers)
 
     def _recv_internal(self, timeout: float | None):
+        self._receiving_thread = threading.get_ident()
+        self.flush()                         # the previous frame is handled: its answers out
         try:
             return self._received.get(timeout=timeout), False
         except queue.Empty:

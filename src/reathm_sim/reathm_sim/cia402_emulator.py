@@ -72,6 +72,8 @@ _ABORT_NOT_IN_OD = 0x06020000
 
 # EMCY codes (CiA 301 / CiA 402).
 EMCY_HEARTBEAT_ERROR = 0x8130
+_SUPERVISOR_IDLE = 0.5      # s, the supervisor's longest sleep when no deadline stands
+_SUPERVISOR_LATE = 0.001    # s, how far past a heartbeat deadline the supervisor wakes
 EMCY_SAFE_TORQUE_OFF = 0x5400
 
 _OPERATIONAL = "OPERATIONAL"
@@ -218,6 +220,7 @@ class Cia402DriveEmulator:
         self._update_delay_line_length()
 
         self._closed = threading.Event()
+        self._supervisor_wake = threading.Event()   # a new deadline (see _supervise)
         self._supervisor = threading.Thread(target=self._supervise, daemon=True,
                                             name=f"cia402-emulator-{node_id}")
         self._supervisor.start()
@@ -332,6 +335,7 @@ class Cia402DriveEmulator:
     def close(self) -> None:
         """Stop the supervisor thread and the heartbeat; leave the network to its owner."""
         self._closed.set()
+        self._supervisor_wake.set()
         self._supervisor.join(timeout=1.0)
         with contextlib.suppress(Exception):  # the bus may already be gone
             self.node.nmt.stop_heartbeat()
@@ -506,6 +510,7 @@ class Cia402DriveEmulator:
         self._error_register = _error_register_for(code)
         self._fault_persistent = persistent
         self._fault_reaction_end = time.monotonic() + 0.01
+        self._supervisor_wake.set()
         self._hold_position()
         self.emcy_sent.append(code)
         # The bus may be down: the fault stands, the EMCY is lost as on a real bus.
@@ -637,22 +642,39 @@ class Cia402DriveEmulator:
     def _on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self._lock:
             if self._consumer_node and can_id == 0x700 + self._consumer_node:
+                if self._consumer_last is None:     # the consumer's first deadline
+                    self._supervisor_wake.set()
                 self._consumer_last = time.monotonic()
 
     def _supervise(self) -> None:
-        """Heartbeat consumer (0x1016) and the end of the fault reaction."""
-        while not self._closed.wait(0.005):
+        """Heartbeat consumer (0x1016) and the end of the fault reaction, each at its deadline:
+        the thread sleeps until the earlier of the two (the master's last heartbeat plus the
+        consumer time, the fault reaction's end), woken early when a new one starts (a fault,
+        the first heartbeat). A heartbeat that arrives meanwhile only moves the deadline on,
+        seen when the thread wakes. (Polled every 5 ms instead, four drives' supervisors took
+        800 wake-ups a second from the rig emulator's process, which holds the physics too.)"""
+        while not self._closed.is_set():
             now = time.monotonic()
             with self._lock:
                 if (self._state is DeviceState.FAULT_REACTION_ACTIVE
                         and now >= self._fault_reaction_end):
                     self._state = DeviceState.FAULT                          # 14
                     self._changed.notify_all()
-                if (self._consumer_node and self._consumer_timeout > 0.0
-                        and self._consumer_last is not None
-                        and now - self._consumer_last > self._consumer_timeout):
+                consumer_armed = (self._consumer_node and self._consumer_timeout > 0.0
+                                  and self._consumer_last is not None)
+                if consumer_armed and now - self._consumer_last > self._consumer_timeout:
                     self._consumer_last = None      # one event per loss, re-armed on reception
+                    consumer_armed = False
                     self._enter_fault(EMCY_HEARTBEAT_ERROR, persistent=False)
+                deadline = now + _SUPERVISOR_IDLE
+                if self._state is DeviceState.FAULT_REACTION_ACTIVE:
+                    deadline = min(deadline, self._fault_reaction_end)
+                if consumer_armed:
+                    # Just past the deadline: the loss is "more than" the consumer time.
+                    deadline = min(deadline, self._consumer_last + self._consumer_timeout
+                                   + _SUPERVISOR_LATE)
+                self._supervisor_wake.clear()
+            self._supervisor_wake.wait(max(deadline - time.monotonic(), 0.0))
 
 
 class EmulatedDriveRack:

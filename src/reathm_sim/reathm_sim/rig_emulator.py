@@ -352,9 +352,17 @@ class FrameToDriveLatency:
     which frame), the commands the winch controllers published (their stamp, the pose's, and
     theta_c), and the targets the drives latched (when, and which theta_c in counts).
 
-    ROS-free and clock-agnostic: every time in s on the ROS clock. Thread-safe."""
+    ROS-free and clock-agnostic: every time in s on the ROS clock. Thread-safe.
 
-    def __init__(self, position_scale: float, capacity: int = 200 * 120 * 4):
+    The ages of the whole run are kept as a histogram of :data:`AGE_BIN` wide bins up to
+    :data:`AGE_LIMIT` (later ones in the last bin): constant memory and a constant-time
+    summary, read every second by the node while the drives add to it (a sorted copy of every
+    age grew to tens of thousands of values, milliseconds each second under the lock)."""
+
+    AGE_BIN = 1e-4       # s, the median's and p99's resolution
+    AGE_LIMIT = 2.0      # s, ages beyond fall in the last bin
+
+    def __init__(self, position_scale: float):
         self._scale = position_scale
         self._lock = threading.Lock()
         self._frames: dict[tuple[int, int], float] = {}
@@ -363,7 +371,8 @@ class FrameToDriveLatency:
         self._pose_keys: deque[int] = deque()
         self._pending: dict[tuple[int, int], float] = {}     # (cable, counts) -> frame time
         self._pending_keys: deque[tuple[int, int]] = deque()
-        self.ages: deque[float] = deque(maxlen=capacity)
+        self._age_counts = np.zeros(int(round(self.AGE_LIMIT / self.AGE_BIN)) + 1, np.int64)
+        self.count = 0
         self.unmatched_poses = 0
 
     @staticmethod
@@ -405,15 +414,21 @@ class FrameToDriveLatency:
         with self._lock:
             frame_time = self._pending.pop((cable, int(round(shaft_angle / self._scale))), None)
             if frame_time is not None:
-                self.ages.append(when - frame_time)
+                age_bin = int((when - frame_time) / self.AGE_BIN + 0.5)
+                self._age_counts[min(max(age_bin, 0), self._age_counts.size - 1)] += 1
+                self.count += 1
 
     def summary_ms(self) -> dict[str, float] | None:
         with self._lock:
-            if not self.ages:
+            if not self.count:
                 return None
-            ages = np.array(self.ages) * 1e3
-        return {"median_ms": float(np.median(ages)), "p99_ms": float(np.percentile(ages, 99)),
-                "count": int(ages.size)}
+            cumulative = np.cumsum(self._age_counts)
+            count = self.count
+
+        def quantile_ms(fraction: float) -> float:
+            index = int(np.searchsorted(cumulative, fraction * count))
+            return index * self.AGE_BIN * 1e3
+        return {"median_ms": quantile_ms(0.5), "p99_ms": quantile_ms(0.99), "count": count}
 
 
 @dataclass(frozen=True)
@@ -556,6 +571,25 @@ class RigEmulator:
             self.stop()
             raise
         return self
+
+    # ------------------------------------------------------------ fault injection
+    def set_qtm_link(self, online: bool) -> None:
+        """The positioning computer's link: offline, every QTM RT connection is aborted and
+        none is accepted (a pulled cable, QTM stopped); online, QTM listens again."""
+        if online:
+            self.qtm.start_listening()
+        else:
+            self.qtm.stop_listening()
+            self.qtm.cut_connections()
+
+    def set_drive_link(self, winch: str, online: bool) -> None:
+        """The CAN link of the drive of ``winch`` (:meth:`PhysicsBackedDrive.cut_link`);
+        KeyError naming the drives there are for another name."""
+        drive = self.drives.get(winch)
+        if drive is None:
+            raise KeyError(f"no drive of winch {winch!r} on the bus (drives: "
+                           f"{', '.join(sorted(self.drives))})")
+        drive.cut_link(not online)
 
     def _target_latched(self, cable: int, target: float, instant: float) -> None:
         self.latency.target_latched(cable, self.ros_time(instant), target)

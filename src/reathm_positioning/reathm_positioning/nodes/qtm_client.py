@@ -24,9 +24,10 @@ import sys
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
+from reathm_common import wire
 from reathm_common.ros import (
     ERROR, LOOP_QOS, OK, WARN, Diagnostics, check_node_parameters, recorded_parameters,
-    run_node, seconds_to_stamp,
+    run_node,
 )
 from reathm_positioning.client_thread import ClientThread
 from reathm_positioning.config import qtm_settings_from_params
@@ -40,15 +41,12 @@ STATUS_PERIOD = 0.1
 LEVELS = {Level.OK: OK, Level.WARN: WARN, Level.ERROR: ERROR, Level.FATAL: ERROR}
 
 
-def pose_stamped(pose: PlatformPose, frame_id: str = "basin") -> PoseStamped:
-    message = PoseStamped()
-    message.header.stamp = seconds_to_stamp(pose.stamp)
-    message.header.frame_id = frame_id
-    position, orientation = message.pose.position, message.pose.orientation
-    position.x, position.y, position.z = pose.position
-    orientation.x, orientation.y, orientation.z, orientation.w = (
-        float(value) for value in pose.quaternion)
-    return message
+def pose_bytes(pose: PlatformPose, frame_id: str = "basin") -> bytes:
+    """The PoseStamped of ``pose`` as the CDR bytes the publisher sends as they are
+    (reathm_common.wire: 200 Hz without building rclpy message objects)."""
+    return wire.encode_pose_stamped(
+        wire.header(pose.stamp, frame_id), tuple(float(value) for value in pose.position),
+        tuple(float(value) for value in pose.quaternion))
 
 
 class QtmClientNode(Node):
@@ -79,7 +77,7 @@ class QtmClientNode(Node):
 
     def _publish(self, pose: PlatformPose) -> None:
         """In the client's thread: rclpy publishers may be used from any thread."""
-        self._publisher.publish(pose_stamped(pose))
+        self._publisher.publish(pose_bytes(pose))
 
     def _values(self) -> dict[str, object]:
         counts = self._stream.counts

@@ -6,9 +6,16 @@ It publishes no platform pose and no winch state (the production qtm_client and
 canopen_bridge do, from the emulated devices), only /reathm/sim/pose (the true hybrid pose),
 /reathm/sim/ideal_pose (the ideal twin) and /reathm/sim/cable_forces (the true tensions), on
 the 200 Hz grid, stamped with the sample instant. As measurement only, it listens to
-platform/pose and winch/<name>/command to pair each target its drives latch with the QTM frame
-that started it: diagnostics ``command_age_at_drive_*`` (the age of theta_c at the drive from
-QTM's frame time, as basin_sim reports it from the acquisition time) and ``qtm_frames_sent``.
+platform/pose and the first drive's winch/<name>/command to pair each target that drive
+latches with the QTM frame that started it: diagnostics ``command_age_at_drive_*`` (the age of
+theta_c at the drive from QTM's frame time, as basin_sim reports it from the acquisition time)
+and ``qtm_frames_sent``. One drive stands for all: every winch's theta_c comes from the same
+pose through the same hops, and this process, which holds the physics and every device, saves
+the other drives' 600 messages a second.
+
+Fault injection, for rehearsing the lab's failures (std_srvs/SetBool, ``data`` true = link
+up): ``~/qtm_link`` (the positioning computer's link: connections aborted and refused while
+down) and ``~/drive_link/<winch>`` (a drive's CAN link: deaf and mute while down).
 
 Parameters: the rig, ``sim.*`` and ``experiment.*`` and ``numerical.*`` (the twin) as
 basin_sim; the bus file's ``can.*`` (the drives the bridge expects; ``can.interface:
@@ -22,11 +29,13 @@ import sys
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
 from reathm_common.rig import rig_from_params
+from reathm_common import wire
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, check_node_parameters, now_seconds, pose_message,
-    recorded_parameters, run_node, seconds_to_stamp, stamp_to_seconds,
+    ERROR, LOOP_QOS, OK, Diagnostics, check_node_parameters, create_wire_subscription,
+    now_seconds, pose_bytes, recorded_parameters, run_node, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand
 from reathm_numerical.config import substructure_from_params
@@ -64,17 +73,27 @@ class RigEmulatorNode(Node):
         self._true_pose = self.create_publisher(PoseStamped, "sim/pose", LOOP_QOS)
         self._ideal_pose = self.create_publisher(PoseStamped, "sim/ideal_pose", LOOP_QOS)
         self._forces = self.create_publisher(CableForces, "sim/cable_forces", LOOP_QOS)
+        # The loop's own messages, read as CDR bytes (reathm_common.wire): this process holds
+        # the physics and every emulated device, so it spends no time building messages.
         latency = self._emulator.latency
-        self.create_subscription(
-            PoseStamped, "platform/pose",
+        self._malformed = 0
+        create_wire_subscription(
+            self, PoseStamped, "platform/pose", wire.decode_pose_stamped,
             lambda m: latency.pose_published(stamp_to_seconds(m.header.stamp),
-                                             m.pose.position.x, m.pose.position.y), LOOP_QOS)
-        for name, cable in self._emulator.cables.items():
-            self.create_subscription(
-                WinchCommand, f"winch/{name}/command",
-                lambda m, c=cable: None if m.safe_mode else latency.command_published(
-                    c, stamp_to_seconds(m.header.stamp), m.shaft_angle), LOOP_QOS)
+                                             m.pose.position.x, m.pose.position.y),
+            self._on_malformed)
+        name, cable = next(iter(self._emulator.cables.items()))     # the bus's first drive
+        create_wire_subscription(
+            self, WinchCommand, f"winch/{name}/command", wire.decode_winch_command,
+            lambda m: None if m.safe_mode else latency.command_published(
+                cable, stamp_to_seconds(m.header.stamp), m.shaft_angle),
+            self._on_malformed)
         self._emulator.start()
+        self.create_service(SetBool, "~/qtm_link", self._on_qtm_link)
+        for name in self._emulator.drives:
+            self.create_service(SetBool, f"~/drive_link/{name}",
+                                lambda request, response, n=name: self._on_drive_link(
+                                    n, request, response))
         self.create_timer(0.005, self._publish)
         self.create_timer(1.0, self._report)
         self._diagnostics.report(
@@ -92,13 +111,10 @@ class RigEmulatorNode(Node):
             return
         for sample in emulator.physics.pop_samples():
             stamp = emulator.ros_time(sample.time)
-            self._true_pose.publish(pose_message(sample.pose, stamp))
-            self._ideal_pose.publish(pose_message(sample.twin_pose, stamp))
-            forces = CableForces(cable_names=list(self._rig.cable_names),
-                                 forces=list(sample.forces))
-            forces.header.stamp = seconds_to_stamp(stamp)
-            forces.header.frame_id = self._rig.name
-            self._forces.publish(forces)
+            self._true_pose.publish(pose_bytes(sample.pose, stamp))
+            self._ideal_pose.publish(pose_bytes(sample.twin_pose, stamp))
+            self._forces.publish(wire.encode_cable_forces(
+                wire.header(stamp, self._rig.name), self._rig.cable_names, sample.forces))
         while emulator.physics.phase_changes:
             phase, instant = emulator.physics.phase_changes.popleft()
             if phase is Phase.RUNNING:
@@ -112,9 +128,34 @@ class RigEmulatorNode(Node):
                                          "follow targets", {"phase": phase.value})
                 self.finished, self.exit_code = True, 1
 
+    def _on_qtm_link(self, request: SetBool.Request, response: SetBool.Response
+                     ) -> SetBool.Response:
+        self._emulator.set_qtm_link(request.data)
+        state = "up" if request.data else "down"
+        self._diagnostics.report(OK if request.data else ERROR, f"QTM link {state} (injected)",
+                                 {"qtm_link": state})
+        response.success, response.message = True, f"QTM link {state}"
+        return response
+
+    def _on_drive_link(self, name: str, request: SetBool.Request,
+                       response: SetBool.Response) -> SetBool.Response:
+        self._emulator.set_drive_link(name, request.data)
+        state = "up" if request.data else "down"
+        self._diagnostics.report(OK if request.data else ERROR,
+                                 f"CAN link of the {name} drive {state} (injected)",
+                                 {f"drive_link_{name}": state})
+        response.success, response.message = True, f"CAN link of {name} {state}"
+        return response
+
+    def _on_malformed(self, reason: str) -> None:
+        """A measurement tap's message that is not what its topic carries: counted."""
+        self._malformed += 1
+        self._diagnostics.report(ERROR, reason, {"malformed_messages": self._malformed})
+
     def _report(self) -> None:
         emulator = self._emulator
-        values = {"qtm_frames_sent": emulator.qtm.frames_sent,
+        values = {"malformed_messages": self._malformed,
+                  "qtm_frames_sent": emulator.qtm.frames_sent,
                   "qtm_connections": emulator.qtm.connections_accepted,
                   "can_frames_from_bridge": emulator.can_server.frames_from_clients,
                   "can_malformed": emulator.can_server.malformed_lines,

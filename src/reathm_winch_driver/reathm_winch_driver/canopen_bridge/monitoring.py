@@ -77,10 +77,17 @@ class DrumVelocityEstimator:
         self._angles.append(drum_angle)
         if len(self._times) < 2:
             return 0.0
-        times = np.fromiter(self._times, float)
-        angles = np.fromiter(self._angles, float)
-        centred = times - times.mean()
-        return float(np.dot(centred, angles - angles.mean()) / np.dot(centred, centred))
+        # The slope sum (t - t_mean)(theta - theta_mean) / sum (t - t_mean)^2 in plain floats:
+        # five samples per winch per SYNC cost less than building numpy arrays for them.
+        count = len(self._times)
+        time_mean = math.fsum(self._times) / count
+        angle_mean = math.fsum(self._angles) / count
+        covariance = spread = 0.0
+        for sample_time, angle in zip(self._times, self._angles):
+            centred = sample_time - time_mean
+            covariance += centred * (angle - angle_mean)
+            spread += centred * centred
+        return covariance / spread
 
 
 @dataclass(frozen=True, slots=True)

@@ -34,11 +34,12 @@ import time
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from reathm_common import wire
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import ParameterError, get_bool, get_int
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, recorded_parameters, describe_node_parameters,
-    now_seconds, run_node, seconds_to_stamp,
+    ERROR, LATEST_QOS, LOOP_QOS, OK, WARN, Diagnostics, create_wire_subscription,
+    describe_node_parameters, now_seconds, recorded_parameters, run_node,
 )
 from reathm_msgs.msg import WinchCommand, WinchState
 from reathm_winch_driver.canopen_bridge import (
@@ -88,9 +89,12 @@ class CanopenBridgeNode(Node):
         for name in self._names:
             self._state_publishers[name] = self.create_publisher(
                 WinchState, f"winch/{name}/state", LOOP_QOS)
-            self.create_subscription(WinchCommand, f"winch/{name}/command",
+            # Commands in and states out as CDR bytes (reathm_common.wire): 200 Hz per winch.
+            create_wire_subscription(self, WinchCommand, f"winch/{name}/command",
+                                     wire.decode_winch_command,
                                      lambda message, n=name: self._on_command(n, message),
-                                     LOOP_QOS)
+                                     lambda reason, n=name: self._on_malformed(n, reason),
+                                     LATEST_QOS)
         self.create_service(Trigger, "~/init", self._on_init)
         self.create_service(Trigger, "~/halt", self._on_halt)
         self.create_service(Trigger, "~/recover", self._on_recover)
@@ -140,11 +144,10 @@ class CanopenBridgeNode(Node):
             sample = self._monitors[name].update(state, clock_now, wall_now)
             if sample is None:
                 continue
-            message = WinchState(shaft_angle=sample.shaft_angle, drum_angle=sample.drum_angle,
-                                 drum_velocity=sample.drum_velocity, force=sample.force,
-                                 fault=sample.fault, drive_state=sample.drive_state)
-            message.header.stamp = seconds_to_stamp(sample.stamp)
-            message.header.frame_id = name
+            message = wire.encode_winch_state(
+                wire.header(sample.stamp, name), float(sample.shaft_angle),
+                float(sample.drum_angle), float(sample.drum_velocity), float(sample.force),
+                bool(sample.fault), sample.drive_state)
             try:
                 self._state_publishers[name].publish(message)
             except Exception:
@@ -153,7 +156,14 @@ class CanopenBridgeNode(Node):
                 return   # shutting down (SIGTERM shuts the context before destroy_node)
 
     # ------------------------------------------------------------ executor callbacks
-    def _on_command(self, name: str, message: WinchCommand) -> None:
+    def _on_malformed(self, name: str, reason: str) -> None:
+        """Bytes on a command topic that are not a WinchCommand: counted and reported,
+        as a refused command is; no target changes (the command timeout holds safe pretension
+        when no good command follows)."""
+        self._rejected_commands[name] += 1
+        self._drive_diagnostics[name].report(ERROR, reason)
+
+    def _on_command(self, name: str, message: wire.WinchCommand) -> None:
         try:
             self._bridge.command({name: message.shaft_angle})
         except CommandError:   # the bridge reports it and holds safe pretension

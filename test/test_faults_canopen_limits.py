@@ -493,3 +493,39 @@ def test_a_drum_walk_creeping_beyond_max_speed_is_a_feedback_fault():
     assert "faster than the drive can" in message
     assert len(kinds) == 1                           # reported once an episode
 
+
+
+@pytest.mark.parametrize("cycle_takes", [0.2, 3.0, 7.5])
+def test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow(monkeypatch, cycle_takes):
+    """The bridge's heartbeat goes out every master_heartbeat_period of time whatever the
+    cycles' pace: cycles that take 3 (7.5) periods each (a loaded machine, slots skipped)
+    still send it every 0.1 s, never 20 cycles = 0.3 s (0.75 s) apart, which the drives'
+    consumer (0.35 s) would take for a lost master; at an on-time pace, every 20th cycle."""
+    clock = _FakeClock()
+    monkeypatch.setattr(cycle_module, "time", SimpleNamespace(monotonic=clock))
+    heartbeats: list[float] = []
+    calls = [0]
+    start = clock.now
+
+    def cycle_once(heartbeat_due: bool) -> int:
+        calls[0] += 1
+        if heartbeat_due:
+            heartbeats.append(clock.now)
+        clock.now += cycle_takes * PERIOD
+        if clock.now > start + 3.0:
+            bridge._stop_cycle.set()
+        return calls[0]
+
+    def internal_error(error: Exception) -> None:
+        raise error
+
+    bridge = SimpleNamespace(
+        config=SimpleNamespace(sync_period=PERIOD, master_heartbeat_period=0.1),
+        _stop_cycle=_FakeEvent(clock), _cycle_callbacks=[], _lock=threading.RLock(),
+        _overruns=0, _cycle_count=0, _cycle_once=cycle_once, _internal_error=internal_error)
+    cycle_module.Cycle._run_cycles(bridge)
+    gaps = [later - earlier for earlier, later in zip(heartbeats, heartbeats[1:])]
+    assert heartbeats[0] == start and len(gaps) >= 25
+    # Never more than one cycle's length late, never early by more than a tenth of a period.
+    assert max(gaps) <= 0.1 + max(cycle_takes, 1.0) * PERIOD + 1e-9, gaps
+    assert min(gaps) >= 0.1 - 0.1 * PERIOD - 1e-9, gaps

@@ -45,20 +45,28 @@ class Cycle:
         carries targets moved by up to a full rate-limited step: SYNCs sent back to back
         would move the shafts several times ``max_speed`` in real time. The SYNC sent late
         still credits the drive the time it had (policy.SentSyncs: a late SYNC's credit is
-        its elapsed time, not the count); the cycle callbacks run once per cycle and the
-        bridge's heartbeat every so many cycles, both delayed by the skipped slots. A cycle
+        its elapsed time, not the count); the cycle callbacks run once per cycle, delayed by
+        the skipped slots. The bridge's heartbeat keeps time, not the count of cycles: it
+        goes out with the first cycle at least ``master_heartbeat_period`` after the last
+        one (counted in cycles, 20 slow cycles at bring-up once stretched it past the drives'
+        consumer time, and all four drives faulted with EMCY 0x8130). A cycle
         starting, or sending its SYNC, more than a period after its slot (a whole slot
         missed) is counted in ``overruns``."""
         period = self.config.sync_period
-        heartbeat_every = (max(1, int(round(self.config.master_heartbeat_period / period)))
-                           if self.config.master_heartbeat_period > 0.0 else 0)
+        # Due a tenth of a period early: the cycle that lands on the heartbeat's slot sends it.
+        heartbeat_period = self.config.master_heartbeat_period - 0.1 * period
+        last_heartbeat = -math.inf
         sync_slack = 0.1 * period        # s, a SYNC this late after its slot is on time
         next_time = time.monotonic()
         while not self._stop_cycle.is_set():
             slot = next_time
             self._sync_sent_time = None  # set by _cycle_once once its SYNC is transmitted
+            heartbeat_due = (self.config.master_heartbeat_period > 0.0
+                             and slot - last_heartbeat >= heartbeat_period)
+            if heartbeat_due:
+                last_heartbeat = slot
             try:
-                index = self._cycle_once(heartbeat_every)
+                index = self._cycle_once(heartbeat_due)
             except Exception as error:   # never let the cycle die: report and go on
                 index = self._cycle_count
                 self._internal_error(error)
@@ -81,7 +89,7 @@ class Cycle:
             else:
                 self._stop_cycle.wait(next_time - now)
 
-    def _cycle_once(self, heartbeat_every: int) -> int:
+    def _cycle_once(self, heartbeat_due: bool) -> int:
         now = time.monotonic()
         with self._lock:
             if self._supervising:
@@ -102,7 +110,6 @@ class Cycle:
             # Counted before it is sent: a TPDO answering this SYNC is in the new interval.
             self._syncs_sent += 1
             sync_number = self._syncs_sent
-            heartbeat_due = heartbeat_every and index % heartbeat_every == 0
         try:
             for cob_id, data in sending:
                 self._network.send_message(cob_id, data)

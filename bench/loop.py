@@ -16,9 +16,15 @@ diagnostics; the mocap delay of the simulator is in it) and per stage from the b
 the allocation solve time in the graph, the CPU share of each node (percent of one core) and
 of the whole graph (percent of the machine), the processing latency (pose delivery ->
 theta_c at the drive: the at-drive age less the simulator's mocap delay; median, p99) and
-the ratio of the loop period (5 ms) to its median, i.e. the room to spare; ``--json OUT``
-writes that JSON to a file too. Run from the repository root (ROS_DOMAIN_ID 44/45, apart from
-the tests' 50-101; loopback):
+the ratio of the loop period (5 ms) to its median, i.e. the room to spare, and the
+safe-pretension episodes of the run (per winch, a run of consecutive safe-mode commands
+stamped between release and the end of the experiment, from the bag). With
+``--compare-separate`` the JSON carries the same figures of the one-process-per-node run under
+``one_process_per_node``. ``--json OUT`` writes that JSON to a file too. Every per-cable table
+(CPU per process, hops per winch controller, episodes per winch) has one row per cable of the
+graph's rig, whatever their number (config/graphs/barge_surge_decay.yaml: 4 winches,
+barge_surge_decay_8_winches.yaml: 8). Run from the repository root (ROS_DOMAIN_ID 44/45, apart
+from the tests' 50-101; loopback):
 
     .venv/bin/python bench/loop.py [--graph config/graphs/G.yaml] [--duration 20] [--json OUT]
 """
@@ -36,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from reathm_bringup.bagdata import read_run
+from reathm_bringup.bagdata import RunRecord, read_run
 from reathm_bringup.graph import load_graph
 from reathm_bringup.launch import GraphProcesses, graph_environment, resolve_executable
 from reathm_bringup.report import summarise_run
@@ -125,7 +131,8 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
                     pass
             time.sleep(0.5)
             if processes.failed():
-                raise RuntimeError(f"a node failed: {processes.failed()}")
+                raise RuntimeError(f"a node failed: {processes.failed()}"
+                                   + _log_tails(workdir / "logs", processes.failed()))
     finally:
         processes.stop(keep_last=1)
     # CPU over the last `duration` seconds (start-up imports excluded)
@@ -137,9 +144,71 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
                             / (samples[-1][0] - samples[0][0]))
     record = read_run(workdir / "bag")
     summary = summarise_run(record)
-    mocap_delay = float(layout.parameters().get("sim.mocap.delay", 0.01))
+    parameters = layout.parameters()
+    mocap_delay = float(parameters.get("sim.mocap.delay", 0.01))
+    drive = summary["latency"]["shaft_angle_command_at_drive"]
+    end = (summary["release_time"] + duration if summary.get("release_time") is not None
+           else None)
     return {"summary": summary, "cpu_percent_of_one_core": shares,
-            "mocap_delay_ms": mocap_delay * 1e3, "hops": hop_breakdown(record)}
+            "graph_cpu_percent_of_machine": sum(shares.values()) / os.cpu_count(),
+            "mocap_delay_ms": mocap_delay * 1e3, "hops": hop_breakdown(record),
+            "cables": len(parameters["rig.cable_names"]),
+            # processing: pose delivery -> theta_c at the drive (the mocap delay taken out)
+            "processing_median_ms": drive["median_ms"] - mocap_delay * 1e3,
+            "processing_p99_ms": drive["p99_ms"] - mocap_delay * 1e3,
+            "safe_pretension_episodes": safe_pretension_episodes(
+                record, summary.get("release_time"), end),
+            "safe_pretension_reasons": safe_pretension_reasons(record)}
+
+
+def safe_pretension_reasons(record: RunRecord) -> dict[str, int]:
+    """Why the winch controllers held safe pretension: each distinct /diagnostics message
+    of theirs that starts with "safe pretension" (the measured ages taken out, so one text an
+    episode's cause), with how many statuses carried it over the whole run (a status goes out
+    at each change and once a second while it lasts)."""
+    reasons: dict[str, int] = {}
+    for entry in record.diagnostics:
+        if entry.name.startswith("winch_controller") and \
+                entry.message.startswith("safe pretension"):
+            reasons[entry.message] = reasons.get(entry.message, 0) + 1
+    return dict(sorted(reasons.items(), key=lambda item: -item[1]))
+
+
+def safe_pretension_episodes(record: RunRecord, start: float | None,
+                             end: float | None) -> dict[str, int]:
+    """Per winch command topic, how many times the controller went into safe pretension while
+    the experiment ran: runs of consecutive commands with ``safe_mode`` set (a safe-pretension
+    command carries the time it was computed, a normal one its pose's stamp), among the
+    commands stamped in [start, end] (the report's ``safe_mode_commands_during_run`` counts
+    the commands of the same window). No release (start None): every command counts."""
+    episodes = {}
+    for topic in sorted(record.topics):
+        if not (topic.startswith("/reathm/winch/") and topic.endswith("/command")):
+            continue
+        series = record.series(topic)
+        order = np.argsort(series.stamp, kind="stable")
+        stamps = series.stamp[order]
+        safe = series.values["safe_mode"].astype(bool)[order]
+        inside = np.ones(stamps.size, dtype=bool)
+        if start is not None:
+            inside &= stamps >= start
+        if end is not None:
+            inside &= stamps <= end
+        safe = safe[inside]
+        # an episode starts at a safe command whose predecessor (in the window) was not safe
+        episodes[topic] = int(np.count_nonzero(safe & ~np.r_[False, safe[:-1]]))
+    return episodes
+
+
+def _log_tails(log_dir: Path, failed: list[tuple[str, int]], lines: int = 15) -> str:
+    """The last lines of each failed process's log (the run's folder is temporary)."""
+    text = ""
+    for name, _ in failed:
+        path = log_dir / f"{name}.log"
+        if path.is_file():
+            tail = path.read_text(errors="replace").splitlines()[-lines:]
+            text += f"\n--- {path.name}\n" + "\n".join(tail)
+    return text
 
 
 #: The chain, hop by hop: the node (its /diagnostics status name starts with it) and the topic
@@ -192,6 +261,10 @@ def print_hops(hops: list[dict]) -> None:
         print(f"  {hop['node'][:34]:34s} {text}")
 
 
+def _nonzero(counts: dict[str, int]) -> dict[str, int]:
+    return {name: count for name, count in counts.items() if count}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="decay run, s after release")
@@ -203,23 +276,32 @@ def main() -> int:
                         help="the graph layout (default the barge surge decay)")
     parser.add_argument("--json", type=Path, help="write the JSON result to this file too")
     args = parser.parse_args()
+    # This machine may run other work: the load average says how much, next to the figures.
+    load_at_start = list(os.getloadavg())
     baseline = baseline_round_trip(args.baseline)
     print(f"baseline DDS round trip (2 hops): median {baseline['median_ms']:.3f} ms, "
           f"p99 {baseline['p99_ms']:.3f} ms")
     with tempfile.TemporaryDirectory() as directory:
         graph = run_graph(args.graph, args.duration, Path(directory))
-    separate = None
+    separate, separate_failure = None, None
     if args.compare_separate:
-        with tempfile.TemporaryDirectory() as directory:
-            separate = run_graph(args.graph, args.duration, Path(directory), composed=False)
+        # A run of every node as its own process that fails (on a loaded 2-core machine the
+        # 8-winch graph's twelve processes did not always close the loop within the start
+        # timeout) is reported as such; the composed run's figures stand.
+        try:
+            with tempfile.TemporaryDirectory() as directory:
+                separate = run_graph(args.graph, args.duration, Path(directory), composed=False)
+        except RuntimeError as error:
+            separate_failure = str(error)
+            print(f"one process per node: FAILED: {separate_failure}")
     summary = graph["summary"]
     latency = summary["latency"]
     mocap_delay = graph["mocap_delay_ms"]
     drive = latency["shaft_angle_command_at_drive"]
-    processing = drive["median_ms"] - mocap_delay
-    processing_p99 = drive["p99_ms"] - mocap_delay
+    processing = graph["processing_median_ms"]
+    processing_p99 = graph["processing_p99_ms"]
     shares = graph["cpu_percent_of_one_core"]
-    total = sum(shares.values()) / os.cpu_count()
+    total = graph["graph_cpu_percent_of_machine"]
     for name, share in sorted(shares.items(), key=lambda item: -item[1]):
         print(f"  cpu {name:28s} {share:5.1f} % of one core")
     print(f"graph cpu: {total:.1f} % of this {os.cpu_count()}-core machine")
@@ -234,15 +316,25 @@ def main() -> int:
         separate_drive = separate["summary"]["latency"]["shaft_angle_command_at_drive"]
         print(f"pose -> theta_c at the drive, one process per node: median "
               f"{separate_drive['median_ms']:.2f} ms, p99 {separate_drive['p99_ms']:.2f} ms "
-              f"(composed: {drive['median_ms']:.2f}, {drive['p99_ms']:.2f} ms)")
+              f"(composed: {drive['median_ms']:.2f}, {drive['p99_ms']:.2f} ms); processing "
+              f"{separate['processing_median_ms']:.2f} ms, p99 "
+              f"{separate['processing_p99_ms']:.2f} ms (composed: {processing:.2f}, "
+              f"{processing_p99:.2f} ms)")
+        print(f"safe-pretension episodes, one process per node: "
+              f"{sum(separate['safe_pretension_episodes'].values())} "
+              f"{_nonzero(separate['safe_pretension_episodes'])}")
     print_hops(graph["hops"])
     print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, "
           f"p99 {drive['p99_ms']:.2f} ms "
           f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms, "
           f"p99 {processing_p99:.2f} ms")
+    episodes = graph["safe_pretension_episodes"]
+    print(f"{graph['cables']} winches; safe-pretension episodes during the "
+          f"{args.duration:g} s run: {sum(episodes.values())} {_nonzero(episodes)}")
     result = {
         "benchmark": "loop", "graph": str(args.graph), "duration_s": args.duration,
-        "cpus": os.cpu_count(),
+        "cpus": os.cpu_count(), "cables": graph["cables"],
+        "load_average_at_start": load_at_start, "load_average_at_end": list(os.getloadavg()),
         "baseline_round_trip": baseline,
         "latency_at_drive": drive,
         "latency_recorded": {stage: {k: v for k, v in value.items() if k != "count"}
@@ -258,6 +350,21 @@ def main() -> int:
         "graph_cpu_percent_of_machine": total,
         "graph_cpu_percent_of_machine_one_process_per_node": separate_total,
         "period_relative_difference": summary.get("decay", {}).get("period_relative_difference"),
+        "safe_pretension_episodes": episodes,
+        "safe_pretension_episodes_total": sum(episodes.values()),
+        "safe_mode_commands_during_run": summary.get("safe_mode_commands_during_run"),
+        "safe_pretension_reasons": graph["safe_pretension_reasons"],
+        "one_process_per_node": {"failed": separate_failure} if separate_failure else
+        None if separate is None else {
+            "processing_median_ms": separate["processing_median_ms"],
+            "processing_p99_ms": separate["processing_p99_ms"],
+            "latency_at_drive": separate["summary"]["latency"]["shaft_angle_command_at_drive"],
+            "graph_cpu_percent_of_machine": separate_total,
+            "cpu_percent_of_one_core": separate["cpu_percent_of_one_core"],
+            "safe_pretension_episodes": separate["safe_pretension_episodes"],
+            "safe_pretension_episodes_total": sum(separate["safe_pretension_episodes"].values()),
+            "safe_pretension_reasons": separate["safe_pretension_reasons"],
+            "hops": separate["hops"]},
     }
     print(json.dumps(result))
     if args.json is not None:

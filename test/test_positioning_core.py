@@ -249,6 +249,24 @@ def test_the_stamp_is_the_frame_time_plus_the_lower_envelope_of_the_delay():
     assert counts.poses + counts.stamps_withheld == 1000
 
 
+def test_a_known_latency_takes_the_stamps_back_to_the_exposures():
+    """qtm.latency, QTM's shortest exposure -> receipt delay, which the offset's lower
+    envelope cannot tell from the clocks' offset: subtracted, the stamps are the exposures."""
+    offset, latency, period = 1.7e9, 0.010, 0.005
+    poses = PoseStream(PlatformFrame(), 2.0, latency=latency)
+    rng = random.Random(3)
+    stamps = []
+    for number in range(1, 401):
+        frame_time = number * period
+        result = poses.process(sample(number, timestamp_us=round(frame_time * 1e6)),
+                               offset + frame_time + latency + rng.uniform(0.0, 0.002))
+        if isinstance(result, PlatformPose):
+            stamps.append(result.stamp - (offset + frame_time))
+    assert len(stamps) >= 300 and max(abs(error) for error in stamps[100:]) < 1e-4
+    with pytest.raises(ValueError, match="latency"):
+        PoseStream(PlatformFrame(), 2.0, latency=-0.001)
+
+
 def test_the_offset_window_slides_and_follows_a_drifting_clock():
     estimator = ClockOffsetEstimator(window=1.0)
     assert estimator.offset is None
@@ -409,6 +427,8 @@ def test_the_example_configuration_is_valid_and_every_key_known():
     ({"qtm.body_to_platform.translation": [0.0, 0.1]}, "qtm.body_to_platform.translation"),
     ({"qtm.reconnect.max_delay": 0.1}, "qtm.reconnect.max_delay"),
     ({"qtm.stream_timeout": -1.0}, "qtm.stream_timeout"),
+    ({"qtm.latency": -0.01}, "qtm.latency"),
+    ({"qtm.latency": 2.0}, "qtm.latency"),
 ])
 def test_a_bad_qtm_parameter_is_named(change, key):
     params = {"qtm.host": "127.0.0.1", "qtm.body": "platform"} | change

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 import can
 import numpy as np
@@ -147,8 +148,9 @@ class Answerer(can.Listener):
 
 def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
     """The frames sent while the server's bus handles one received frame (a SYNC's TPDOs)
-    reach the client in one segment, in the order sent; a frame sent from another thread
-    (a heartbeat) goes out on its own at once."""
+    reach the client in one segment, in the order sent, stamped just after that frame was on
+    the bus (when real drives answer), not when they were computed; a frame sent from another
+    thread (a heartbeat) goes out on its own at once, stamped then."""
     with SocketcandServer() as server, socket.create_connection(("127.0.0.1", server.port)) \
             as raw:
         raw.settimeout(WAIT)
@@ -159,12 +161,17 @@ def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
         assert raw.recv(64) == b"< ok >"
         notifier = can.Notifier(server.bus, [Answerer(server.bus, 8)], timeout=0.05)
         try:
+            before = time.time()
             raw.sendall(b"< send 080 0 >")
             segment = raw.recv(4096)
             frames = segment.split(b">")[:-1]
             assert len(frames) == 8, segment
             assert [frame.split()[2] for frame in frames] == \
                 [f"{0x181 + number:03X}".encode() for number in range(8)]
+            stamps = {float(frame.split()[3]) for frame in frames}
+            assert len(stamps) == 1, stamps
+            answered = stamps.pop() - server.bus.ANSWER_BUS_TIME      # the SYNC's reception
+            assert before - 1e-6 <= answered <= time.time(), (before, answered)
             server.bus.send(can.Message(arbitration_id=0x701, data=b"\x05",
                                         is_extended_id=False))
             assert raw.recv(4096).startswith(b"< frame 701 ")

@@ -13,7 +13,8 @@ reathm_launch:
       name: barge_rig_rehearsal
       namespace: /reathm
       parameter_files: [../rigs/barge_configuration_2.yaml, ../experiments/barge_surge_decay.yaml,
-                        ../positioning/qtm_client.yaml, ../can/barge_rig_rehearsal.yaml]
+                        ../positioning/qtm_client.yaml, ../can/barge_rig_rehearsal.yaml,
+                        ../experiments/barge_rig_rehearsal.yaml]
       nodes: [rig_emulator, qtm_client, numerical_substructure, load_reference,
               force_allocation, winch_controller, canopen_bridge]
       until_exit: rig_emulator      # the emulator ends the experiment, as basin_sim does

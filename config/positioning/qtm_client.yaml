@@ -26,3 +26,8 @@
       connect_timeout: 3.0           # s for the connection and each command's reply
       stream_timeout: 1.0            # s without a frame: the connection is dropped, retried
       clock_offset_window: 10.0      # s of frames the clock offset (a minimum) is taken over
+      # s, QTM's shortest delay from an exposure to its frame's receipt here (its real-time
+      # processing and the network), which the offset estimate cannot tell from the clocks'
+      # offset: subtracted from every stamp (reathm_positioning/config.py). The lab's value
+      # from Qualisys' figures for its cameras, or measured; 0 stamps at the fastest receipt.
+      latency: 0.0

@@ -17,6 +17,16 @@
       connect_timeout: 3.0        # s for the TCP connection and each command's reply
       stream_timeout: 1.0         # s without a frame: the connection is taken as dead
       clock_offset_window: 10.0   # s of frames the clock offset's minimum is taken over
+      latency: 0.0                # s, QTM's shortest exposure -> receipt delay (see below)
+
+``qtm.latency``: the clock offset is estimated as the fastest receipt of a frame (the lower
+envelope of receipt minus frame time, reathm_positioning.clock_offset), so a stamp is the
+exposure plus the shortest delay from an exposure to its frame's receipt here: QTM's own
+real-time processing and the network. That delay, known for the lab's camera system (Qualisys
+states the real-time latency of a set-up; or measure it, e.g. a LED switched at a known
+instant in the cameras' view), is subtracted from every stamp, so that the stamps are the
+exposures, as the loop's delay compensation needs (docs/ARCHITECTURE.md: a pose's stamp is
+its acquisition time). Left at 0, every delay read from the stamps misses it.
 
 Lengths and angles in SI like every parameter of the project (QTM's mm are converted).
 """
@@ -33,6 +43,8 @@ __all__ = ["QTM_LITTLE_ENDIAN_PORT", "ReconnectPolicy", "QtmSettings", "qtm_sett
 
 #: QTM's RT server port for little-endian clients (base port 22222 + 1), qtm-rt's default.
 QTM_LITTLE_ENDIAN_PORT = 22223
+#: s, the largest ``qtm.latency`` taken: a motion capture slower than this is no loop's.
+MAX_LATENCY = 0.1
 
 
 @dataclass(frozen=True)
@@ -63,6 +75,7 @@ class QtmSettings:
     connect_timeout: float = 3.0
     stream_timeout: float = 1.0
     clock_offset_window: float = 10.0
+    latency: float = 0.0
 
     @property
     def address(self) -> str:
@@ -104,4 +117,5 @@ def qtm_settings_from_params(params: Mapping[str, Any]) -> QtmSettings:
         connect_timeout=_positive(params, "qtm.connect_timeout", 3.0),
         stream_timeout=_positive(params, "qtm.stream_timeout", 1.0),
         clock_offset_window=_positive(params, "qtm.clock_offset_window", 10.0),
+        latency=get_float(params, "qtm.latency", 0.0, minimum=0.0, maximum=MAX_LATENCY),
     )

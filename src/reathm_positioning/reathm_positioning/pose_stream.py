@@ -43,12 +43,16 @@ class PoseStream:
     """Frames in, stamped platform poses out (module docstring).
 
     ``process(sample, receipt_time)`` returns the :class:`PlatformPose` of a frame, stamped
-    with its acquisition time on the receipt clock (frame time + the estimated offset), or
+    with its acquisition time on the receipt clock (frame time + the estimated offset - the
+    ``latency`` the offset cannot see: reathm_positioning.config, ``qtm.latency``), or
     the :class:`Rejection` saying why the frame gives none (``lost_body``, ``residual``,
     ``malformed``, or ``withheld``: its stamp would not be after the last pose's)."""
 
-    def __init__(self, frame: PlatformFrame, offset_window: float):
+    def __init__(self, frame: PlatformFrame, offset_window: float, latency: float = 0.0):
+        if not 0.0 <= latency < 1.0:
+            raise ValueError(f"latency must be in [0, 1) s, got {latency}")
         self._frame = frame
+        self._latency = latency
         self._offset = ClockOffsetEstimator(offset_window)
         self._lock = threading.Lock()
         self._counts = StreamCounts()
@@ -105,7 +109,7 @@ class PoseStream:
         if isinstance(result, Rejection):
             self._problem(result)
             return result
-        stamp = frame_time + offset
+        stamp = frame_time + offset - self._latency
         if self._last_stamp is not None and stamp <= self._last_stamp:
             withheld = Rejection("withheld", f"stamp {stamp:.6f} s not after the last "
                                              f"{self._last_stamp:.6f} s (the offset fell)")

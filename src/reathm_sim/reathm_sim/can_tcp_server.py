@@ -152,16 +152,18 @@ class CanTcpServer:
         self.broadcast_frames([message], exclude)
 
     def broadcast_frames(self, messages: list[can.Message],
-                         exclude: TcpClient | None = None) -> None:
-        """Frames on the bus at this instant, in order, in one write to each client on the bus
-        but ``exclude`` (a CAN adapter hands the host what it has in one USB or TCP packet)."""
+                         exclude: TcpClient | None = None,
+                         on_bus_at: float | None = None) -> None:
+        """Frames on the bus, in order, in one write to each client on the bus but ``exclude``
+        (a CAN adapter hands the host what it has in one USB or TCP packet), stamped with the
+        instant they were on the bus: ``on_bus_at`` (s, ``time.time()``'s clock), else now."""
         with self._lock:
             clients = [client for client in self._clients
                        if client.on_bus and client.alive and client is not exclude]
         if not clients or not messages:
             return
-        now = time.time()
-        data = b"".join(self._encode(message, now) for message in messages)
+        stamp = time.time() if on_bus_at is None else on_bus_at
+        data = b"".join(self._encode(message, stamp) for message in messages)
         for client in clients:
             client.send(data)
             self.frames_to_clients += len(messages)
@@ -259,14 +261,26 @@ class CanServerBus(can.BusABC):
     drives' callbacks) sends while it handles one received frame go out together, in one
     write, when it comes back for the next frame: a SYNC's answers, the TPDOs of every drive,
     leave as one TCP segment, as a CAN adapter batches what it received in one USB or TCP
-    packet, instead of one write (and one wake-up of the master's reader) per frame. Frames
-    sent from any other thread (heartbeat producers, EMCY of a supervisor) go out at once."""
+    packet, instead of one write (and one wake-up of the master's reader) per frame. They are
+    stamped :data:`ANSWER_BUS_TIME` after the frame they answer was on the bus (its reception
+    by the server): when real drives put a SYNC's TPDOs on the bus (they sample at the SYNC
+    and answer within a fraction of a millisecond), however long this process took to compute
+    them on a loaded host; their late arrival stays late. Stamped when computed instead, the
+    answers of a SYNC held up in this process (the physics, the QTM server and four drives
+    share one interpreter) carried the next SYNC's time, and the master took a drive that
+    moved one rate-limited step per SYNC for one that moved two in one interval: a feedback
+    fault, from the emulator, that a real bus would never show. Frames sent from any other
+    thread (heartbeat producers, EMCY of a supervisor) go out at once, stamped then."""
+
+    #: s, a SYNC's answers on the bus after it: 8 frames of 8 bytes at 1 Mbit/s take ~1 ms.
+    ANSWER_BUS_TIME = 2e-4
 
     def __init__(self, server: CanTcpServer, **kwargs):
         self._server = server
         self._received: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
         self._receiving_thread: int | None = None
         self._answers: list[can.Message] = []
+        self._answering: float | None = None     # when the frame being handled was received
         self._closed = False
         super().__init__(channel=f"{type(server).__name__} {server.host}", **kwargs)
         self.channel_info = f"{type(server).__name__} (emulated bus)"
@@ -287,15 +301,20 @@ class CanServerBus(can.BusABC):
         """Send the receiving thread's answers held so far (in that thread)."""
         if self._answers:
             answers, self._answers = self._answers, []
-            self._server.broadcast_frames(answers)
+            on_bus_at = (None if self._answering is None
+                         else self._answering + self.ANSWER_BUS_TIME)
+            self._server.broadcast_frames(answers, on_bus_at=on_bus_at)
 
     def _recv_internal(self, timeout: float | None):
         self._receiving_thread = threading.get_ident()
         self.flush()                         # the previous frame is handled: its answers out
         try:
-            return self._received.get(timeout=timeout), False
+            message = self._received.get(timeout=timeout)
         except queue.Empty:
+            self._answering = None
             return None, False
+        self._answering = message.timestamp or None
+        return message, False
 
     def shutdown(self) -> None:
         if not self._closed:

@@ -62,7 +62,7 @@ class QtmClientNode(Node):
         self._diagnostics = Diagnostics(self, "QTM real-time client")
         self._statuses: queue.SimpleQueue[ClientStatus] = queue.SimpleQueue()
         self._stream = PoseStream(self._settings.platform_frame(),
-                                  self._settings.clock_offset_window)
+                                  self._settings.clock_offset_window, self._settings.latency)
         self._rate_reference: tuple[float, int] | None = None
         self._diagnostics.report(WARN, f"connecting to QTM at {self._settings.address}",
                                  self._values())

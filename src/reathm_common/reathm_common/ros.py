@@ -277,6 +277,12 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
     nodes: list[Node] = []
     executor = EventsExecutor()
     building = None
+    # What the imports allocated is collected now, before any node starts a thread with a
+    # deadline (the CAN bridge's cycle, the rig emulator's physics and drives): a full
+    # collection holds the GIL throughout (300 ms in a bridge's process here). Run after the
+    # nodes were built, it froze the bridge's cycle thread at bring-up long enough for every
+    # drive to miss the bridge's heartbeat (EMCY 0x8130).
+    gc.collect()
     try:
         for index, make_node in enumerate(makers):
             building = names[index] if names is not None else None
@@ -284,8 +290,8 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
             executor.add_node(nodes[-1])
         building = None
         # What start-up allocated lives as long as the nodes: keep it out of the collector's
-        # sweeps, so that a garbage collection in the loop stays short.
-        gc.collect()
+        # sweeps, so that a garbage collection in the loop stays short (freezing takes
+        # microseconds; the nodes' own start-up garbage, small, stays with it).
         gc.freeze()
         priority = int(os.environ.get(REALTIME_PRIORITY_VARIABLE, "0") or 0)
         if priority > 0:

@@ -495,6 +495,21 @@ def test_a_drum_walk_creeping_beyond_max_speed_is_a_feedback_fault():
 
 
 
+def _cycle_harness(clock: _FakeClock, cycle_once, master_heartbeat_period: float
+                   ) -> SimpleNamespace:
+    """What Cycle._run_cycles needs of a bridge, on ``clock``, with ``cycle_once`` as the
+    cycle's body; an internal error is raised, not reported."""
+    def internal_error(error: Exception) -> None:
+        raise error
+
+    return SimpleNamespace(
+        config=SimpleNamespace(sync_period=PERIOD,
+                               master_heartbeat_period=master_heartbeat_period),
+        _stop_cycle=_FakeEvent(clock), _cycle_callbacks=[], _lock=threading.RLock(),
+        _overruns=0, _cycle_count=0, _cycle_once=cycle_once, _internal_error=internal_error,
+        _sync_sent_time=None)
+
+
 @pytest.mark.parametrize("cycle_takes", [0.2, 3.0, 7.5])
 def test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow(monkeypatch, cycle_takes):
     """The bridge's heartbeat goes out every master_heartbeat_period of time whatever the
@@ -516,13 +531,7 @@ def test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow(monkeypatch, c
             bridge._stop_cycle.set()
         return calls[0]
 
-    def internal_error(error: Exception) -> None:
-        raise error
-
-    bridge = SimpleNamespace(
-        config=SimpleNamespace(sync_period=PERIOD, master_heartbeat_period=0.1),
-        _stop_cycle=_FakeEvent(clock), _cycle_callbacks=[], _lock=threading.RLock(),
-        _overruns=0, _cycle_count=0, _cycle_once=cycle_once, _internal_error=internal_error)
+    bridge = _cycle_harness(clock, cycle_once, master_heartbeat_period=0.1)
     cycle_module.Cycle._run_cycles(bridge)
     gaps = [later - earlier for earlier, later in zip(heartbeats, heartbeats[1:])]
     assert heartbeats[0] == start and len(gaps) >= 25

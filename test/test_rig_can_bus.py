@@ -7,6 +7,7 @@ the fault latched and safe pretension; bad channel configuration fails naming th
 malformed lines are counted and skipped. Every wait is on an event with a timeout."""
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import time
@@ -106,15 +107,21 @@ def test_malformed_socketcand_sends_are_refused(words):
         parse_send(words, 0.0)
 
 
-def test_garbage_on_the_socket_is_counted_and_skipped_never_a_crash():
-    with SocketcandServer() as server, socket.create_connection(("127.0.0.1", server.port)) \
-            as raw:
+@contextlib.contextmanager
+def raw_client_in_raw_mode(server: SocketcandServer):
+    """A bare TCP client of ``server`` through socketcand's handshake, in raw mode."""
+    with socket.create_connection(("127.0.0.1", server.port)) as raw:
         raw.settimeout(WAIT)
         assert raw.recv(64) == b"< hi >"
         raw.sendall(b"< open can0 >")
         assert raw.recv(64) == b"< ok >"
         raw.sendall(b"< rawmode >")
         assert raw.recv(64) == b"< ok >"
+        yield raw
+
+
+def test_garbage_on_the_socket_is_counted_and_skipped_never_a_crash():
+    with SocketcandServer() as server, raw_client_in_raw_mode(server) as raw:
         # a short frame, non-ASCII bytes, an over-long line, an unknown command
         raw.sendall(b"< send 123 2 11 >" + b"\xff\xfe>" + b"x" * 300 + b">< frobnicate >")
         raw.sendall(b"< echo >")
@@ -151,14 +158,7 @@ def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
     reach the client in one segment, in the order sent, stamped just after that frame was on
     the bus (when real drives answer), not when they were computed; a frame sent from another
     thread (a heartbeat) goes out on its own at once, stamped then."""
-    with SocketcandServer() as server, socket.create_connection(("127.0.0.1", server.port)) \
-            as raw:
-        raw.settimeout(WAIT)
-        assert raw.recv(64) == b"< hi >"
-        raw.sendall(b"< open can0 >")
-        assert raw.recv(64) == b"< ok >"
-        raw.sendall(b"< rawmode >")
-        assert raw.recv(64) == b"< ok >"
+    with SocketcandServer() as server, raw_client_in_raw_mode(server) as raw:
         notifier = can.Notifier(server.bus, [Answerer(server.bus, 8)], timeout=0.05)
         try:
             before = time.time()

@@ -33,6 +33,31 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> recover() refused until stop()/start()
   -> test_faults_canopen.py
      ::test_drum_reading_that_stays_off_refuses_recover_until_restart
+* shaft / drum reading that jumps and stays off, or walks on (an offset encoder on a turning
+  drum, past the reference too), through SYNCs sent late, answers bunched, hold-ups, other
+  refused readings in between
+  -> never taken however long it stays (refused samples earn the reference no credit): the
+     reference, the window and the mark that refuses recover() stay; the true drum is still
+     followed after a glitch, or a glitch then a near miss, or a glitch then a late SYNC;
+     a reference left behind by a stale encoder holds the signal until stop()/start()
+  -> test_canopen_policy_refused.py
+     ::test_a_reading_that_jumps_and_stays_off_is_never_taken
+  -> test_canopen_policy_refused.py
+     ::test_a_reading_that_stays_off_answered_twice_an_interval_is_never_taken
+  -> test_canopen_policy_refused.py
+     ::test_a_reading_that_stays_off_through_a_hold_up_is_never_taken
+  -> test_canopen_policy_refused.py
+     ::test_a_reading_that_stays_off_among_other_refused_ones_is_never_taken
+  -> test_canopen_policy_refused.py
+     ::test_an_offset_reading_the_drum_turns_past_the_reference_is_never_taken
+  -> test_canopen_policy_refused.py
+     ::test_after_a_glitch_the_turning_drum_is_followed
+  -> test_canopen_policy_refused.py
+     ::test_a_far_glitch_then_a_near_miss_holds_no_true_sample
+  -> test_canopen_policy_refused.py
+     ::test_a_glitch_ahead_then_a_sync_sent_late_holds_no_true_sample
+  -> test_canopen_policy_refused.py
+     ::test_a_reference_left_behind_by_a_stale_encoder_holds_the_signal_until_restart
 * burst of plausible-looking drum frames, back to back
   -> motion credit once per SYNC: repeats dropped and counted, a walk beyond it latched; the
      reference stays the true drum

@@ -217,10 +217,15 @@ def test_drum_reading_that_stays_off_refuses_recover_until_restart(make_rig):
     drive.set_drum_angle(DRUM[1] + 5.0)        # the encoder jumps and stays there
     assert rig.wait(lambda: rig.has_event(DiagnosticLevel.ERROR, "winch_1",
                                           "implausible drum angle"))
-    # The target stays bounded by the last plausible drum angle: the shaft does not follow.
+    # The target stays bounded by the last plausible drum angle: the shaft does not follow,
+    # however long the reading stays off. (60 SYNCs are more than the 50 periods of max_speed
+    # the 5 rad take: the refused SYNCs used to credit the reading until it was taken, sooner
+    # when the cycle was held up and its SYNCs went out late. test_canopen_policy_refused.py)
     cycles = bridge.status().cycles
-    assert rig.wait(lambda: bridge.status().cycles > cycles + 40)
+    assert rig.wait(lambda: bridge.status().cycles > cycles + 60, 2 * WAIT)
     assert abs(drive.shaft_angle - safe_angle(1)) < TOL
+    assert bridge.states()["winch_1"].reference_drum_angle == pytest.approx(
+        DRUM[1], abs=MECHANICS.drum_scale)
     with pytest.raises(BringUpError) as error:
         bridge.recover()
     assert error.value.winch == "winch_1" and error.value.step == "check feedback"

@@ -26,9 +26,18 @@ The rules (the module docstring of :mod:`.bridge` tells them from the bus side):
   bridge had enabled it);
 * a shaft or drum sample further from the last plausible one than ``max_speed`` allows over
   the SYNC periods between (at least one, at most ``can.feedback_timeout``'s) is refused and
-  latched; a second sample of a signal within one SYNC interval that moved is dropped, and
-  the reference's credit counts from one SYNC earlier (one of the two answered the SYNC
-  before and came late, so the next sample may be a step further), never from before the
+  latched. A refused sample is no lost one: a reading refused by more than two periods'
+  motion beyond its reach is remembered (the last few such readings of each signal), and a
+  later sample that continues one of them (that moved from it no more than a drum could
+  while a true one could not have reached it, or stays by it) is refused as well; so a
+  reading that jumps and stays off, or walks on from there, earns no credit by staying, by
+  SYNC count or by SYNCs sent late, while the true drum is followed after a glitch. The
+  cost: a true drum whose reading continues a refused one (the reference lagging it after
+  its encoder repeated a stale value) stays refused until stop() and start()
+  (:meth:`SafePretensionPolicy.check_feedback`);
+* a second sample of a signal within one SYNC interval that moved is dropped, and the
+  reference's credit counts from one SYNC earlier (one of the two answered the SYNC before
+  and came late, so the next sample may be a step further), never from before the
   reference it replaced; one within the resolution is taken but leaves the reference where
   the interval's first sample put it (see :meth:`SafePretensionPolicy.check_feedback`);
 * a sample's SYNC interval is the one its CAN frame was received in, told by the frame's
@@ -43,6 +52,7 @@ import bisect
 import math
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Protocol
 
 from . import cia402
@@ -63,6 +73,9 @@ _FIELD_PREFIX = {SHAFT: "shaft_reference", DRUM: "drum_reference"}
 #: (an interface stamping frames in another clock; the first answers may come before the
 #: first SYNC was recorded).
 UNSTAMPED_WARN_AFTER = 32
+#: Readings refused far off remembered per signal, the least recently seen dropped first
+#: (check_feedback): a reading that alternates among more false values than this may be taken.
+REFUSED_READINGS_KEPT = 4
 
 
 def is_feedback_fault(kind: str) -> bool:
@@ -81,6 +94,19 @@ def _credit_one_sync_back(drive: "WinchRecord", signal: str) -> None:
     prefix = _FIELD_PREFIX[signal]
     setattr(drive, f"{prefix}_origin", max(getattr(drive, f"{prefix}_floor"),
                                            getattr(drive, f"{prefix}_origin") - 1))
+
+
+@dataclass(eq=False)    # compared by identity: two readings may have the same fields
+class RefusedReading:
+    """A reading of one signal refused far off (more than two periods' motion beyond its
+    reach), carried on while later samples continue it
+    (:meth:`SafePretensionPolicy.check_feedback`)."""
+
+    value: float            # its latest sample, in the signal's unit (counts or rad)
+    sync: int               # that sample's SYNC interval
+    first_sync: int         # the interval it was first refused in
+    excess: float           # how far beyond its reach it was refused, the most of its samples
+    repeated: bool = False  # continued by a later sample: it stays, no one-off glitch
 
 
 class SentSyncs:
@@ -256,6 +282,9 @@ class SafePretensionPolicy:
         self.stamped_samples = 0            # samples labelled by their frame's reception stamp
         self.unstamped_samples = 0          # by the interval they were processed in instead
         self.unstamped_reported = False     # the fall-back of every sample was reported
+        # (winch, signal) -> the readings refused far off since its last sample taken, the
+        # most recently seen last (check_feedback).
+        self._refused: dict[tuple[str, str], list[RefusedReading]] = {}
         # The SYNCs of an earlier session: the pause since the last of them is no time the
         # drive had between two samples (the references are read again, start_from).
         self.sent_syncs.clear()
@@ -560,6 +589,8 @@ class SafePretensionPolicy:
         drive.shaft_reference_floor = drive.drum_reference_floor = sync_index
         drive.drum_reference = drive.target_drum_angle = float(drum_angle)
         drive.window_drum_angle = float(drum_angle)
+        for signal in (SHAFT, DRUM):                 # new references: nothing refused yet
+            self._refused.pop((drive.name, signal), None)
 
     def check_feedback(self, drive: WinchRecord, received: float, sync_index: int, *,
                        shaft_counts: int | None = None, drum_angle: float | None = None,
@@ -595,6 +626,67 @@ class SafePretensionPolicy:
         synchronous position samples on each SYNC and moves by at most one rate-limited target
         step per SYNC, while a drive catching up its following error after a SYNC sent late,
         or a drum turned by the cable meanwhile, moves as far as the time allows.
+
+        That credit is for samples lost, not for samples refused. It grows with every SYNC
+        of a refusal too, by count and, with SYNCs sent late (the cycle thread held up), by
+        time: a reading that jumps and stays off (an encoder that lost a multi-turn count, a
+        drive re-zeroed, a forged TPDO repeated) by less than the feedback timeout's motion
+        was taken once that much time had passed (250 ms for 5 rad at 20 rad/s, fewer SYNCs
+        when they went out late), its mark no longer kept recover() refused, and safe
+        pretension dragged the shaft after it at ``max_speed``. So a sample refused by more
+        than two periods' motion (and the resolution) beyond its reach is remembered as a
+        refused reading (:class:`RefusedReading`; the last :data:`REFUSED_READINGS_KEPT` of
+        each signal, until a sample of it is taken), and a later sample that continues one
+        is refused too, plausible from the reference or not. A sample c periods of credit
+        after the reading (:meth:`_motion_credit`) continues it when it is
+
+        * within what ``max_speed`` allows over those c periods (it could have become it),
+          the reading refused by e, more than twice that. No true sample continues a
+          reading seen once so: the drum was within the reference's credit when the
+          reading was refused e beyond it, and turned by at most c periods' motion since,
+          so it is more than e - c periods' motion from the reading;
+        * or, whatever c, within one period's motion of a reading seen more than once, or
+          within the resolution of one seen once: the reading stays. After a hold-up (a
+          SYNC sent long after the last: 95 ms was seen on a loaded 2-core machine) 2c
+          periods' motion covers e, and a reading stuck off was taken after it. A true
+          sample lands there only where the fault foretold the drum would stand; after a
+          glitch seen once (a few steps ahead on its path), only to within the resolution.
+
+        A sample that continues a reading carries it on (the reading's value and interval
+        become the sample's, unless it is of an earlier interval; the larger excess; seen
+        more than once), and so does one refused beyond its reach anyway within one period's
+        motion of it (the reading seen again); a refused one that continues none is a new
+        reading when refused far enough. A near miss (refused by no more than two periods'
+        motion beyond its reach: the drum a step or two ahead of the credit) is remembered
+        by nothing and judged by the credit as before, so the drum is followed after a
+        glitch, or a glitch and then a near miss, however it turns. In the interval a
+        reading was first refused in no credit grew since: a sample there is judged by its
+        reach alone, as before (a true answer processed after a burst of forged frames
+        walking towards it is taken).
+
+        The accepted costs. A reading that jumps by no more than two periods' motion beyond
+        its reach and stays is taken once the credit covers it (three periods' motion in all
+        with a sample every SYNC: 0.3 rad at 20 rad/s and 5 ms, 2.4 N at 8 N/rad). One that
+        moves with a turning drum (an offset encoder), seen again only more than about
+        e / (2 ``max_speed``) later (a hold-up, samples lost: 0.12 s for 5 rad) and by more
+        than the resolution or, if seen before, a period's motion from where it was, is
+        taken once the credit covers it, as a jump during a hold-up is: a true drum could be
+        there. One that moves between two samples further than ``max_speed`` allows (no drum
+        does: a noisy or a fast forged reading) continues nothing and is taken where it comes
+        within the reference's reach, as any plausible frame is; so is one alternating among
+        more than :data:`REFUSED_READINGS_KEPT` false readings.
+
+        The other way round, a true drum is held, refused for good, when its reading
+        continues a refused one: when the reference lags it by more than two periods' motion
+        beyond the credit (the encoder repeated its last value for a few samples while the
+        drum turned: 3 at 0.9 ``max_speed``, 6 at half; the credit no longer catches up with
+        it), or when it lands on a reading refused far off and seen twice (the fault
+        foretold where the drum would stand). Each true sample then continues the one
+        before, so the signal stays refused and latched, the window held while the drum
+        turns, until stop() and start() read it again, as a reading off by more than the
+        feedback timeout's motion always was. Such a lag and an offset reading on a turning
+        drum look the same; none is taken back silently (a reading back near the reference
+        may be an offset one that the drum turned past it).
 
         A second sample of a signal in one SYNC interval that moved is dropped (counted in
         ``dropped_samples``): a drive answers each SYNC once, so one of the two answered an
@@ -644,8 +736,12 @@ class SafePretensionPolicy:
                             drive.drum_reference_sync, drive.drum_reference_origin,
                             drive.drum_reference_floor))
         refused = {}
+        continuing: set[str] = set()         # refused as continuing a refused reading
         repeated = []
         answered_in: dict[str, int] = {}     # signal -> the SYNC interval of this sample
+        # signal -> (the refused reading it continues or None, how far beyond its reach it is
+        # refused or None, how far is far enough to be remembered)
+        readings_of: dict[str, tuple[RefusedReading | None, float | None, float]] = {}
         for (signal, value, reference, resolution, scale, to_rad, reference_sync, origin,
              floor) in samples:
             answered = answered_in[signal] = max(label, reference_sync)
@@ -654,13 +750,26 @@ class SafePretensionPolicy:
             since = floor if answered == reference_sync else origin
             credit = self._motion_credit(since, answered)
             reach = config.max_speed * credit * period / scale + resolution
-            if not math.isfinite(value) or abs(value - reference) > reach:
-                refused[signal] = (f"{to_rad(value):.6g} rad, {abs(value - reference) * scale:.4g}"
-                                   f" rad from the last plausible {to_rad(reference):.6g} rad, "
-                                   f"more than {config.max_speed:g} rad/s allows in "
+            one_step = config.max_speed * period / scale     # one SYNC period's motion
+            distance = abs(value - reference)
+            beyond = (distance - reach if not math.isfinite(value) or distance > reach
+                      else None)
+            continued = self._continued_reading(drive.name, signal, value, answered,
+                                                one_step, resolution, refused=beyond is not None)
+            if beyond is not None:
+                refused[signal] = (f"{to_rad(value):.6g} rad, {distance * scale:.4g} rad from "
+                                   f"the last plausible {to_rad(reference):.6g} rad, more than "
+                                   f"{config.max_speed:g} rad/s allows in "
                                    f"{credit * period * 1e3:.1f} ms ({credit:.3g} SYNC periods)")
+            elif continued is not None:
+                continuing.add(signal)
+                refused[signal] = (f"{to_rad(value):.6g} rad, {distance * scale:.4g} rad from "
+                                   f"the last plausible {to_rad(reference):.6g} rad, continuing "
+                                   f"the reading {to_rad(continued.value):.6g} rad refused "
+                                   "before")
             elif reference_sync == answered and abs(value - reference) > resolution:
                 repeated.append(signal)
+            readings_of[signal] = (continued, beyond, 2.0 * one_step + resolution)
         if not refused and repeated:
             for signal in repeated:
                 _credit_one_sync_back(drive, signal)
@@ -685,17 +794,65 @@ class SafePretensionPolicy:
                     setattr(drive, prefix, int(value) if signal == SHAFT else float(value))
                 setattr(drive, f"{prefix}_time", received)
                 drive.implausible.pop(signal, None)
+                self._refused.pop((drive.name, signal), None)
             return True
         self.implausible_samples += 1
         drive.implausible.update(refused)
+        for signal, value, *_rest in samples:
+            if signal in refused and math.isfinite(value):
+                self._remember_refused(drive.name, signal, value, answered_in[signal],
+                                       *readings_of[signal])
         for signal, why in refused.items():
             self._report(DiagnosticLevel.WARN, drive.name,
-                         f"implausible {signal} of {drive.name} refused (faster than "
-                         f"{config.max_speed:g} rad/s)")
+                         f"implausible {signal} of {drive.name} refused "
+                         + ("(it continues a refused reading)" if signal in continuing else
+                            f"(faster than {config.max_speed:g} rad/s)"))
             if latching:
                 self._fault(drive.name, f"implausible {signal}",
                             f"feedback fault: implausible {signal} {why} ({source})")
         return False
+
+    def _continued_reading(self, winch: str, signal: str, value: float, answered: int,
+                           one_step: float, resolution: float, *,
+                           refused: bool) -> RefusedReading | None:
+        """The refused reading of ``signal`` that a sample ``value`` of SYNC interval
+        ``answered`` continues, None if none (check_feedback says why these rules): within
+        ``max_speed``'s motion over the c periods since it (``one_step`` a period), the
+        reading refused by more than twice that; or, whatever c, within one period's motion
+        of a reading seen more than once, or of any when the sample is ``refused`` beyond its
+        reach anyway, or within the resolution of one seen once. A non-finite sample
+        continues none."""
+        for reading in reversed(self._refused.get((winch, signal), ())):
+            if not refused and answered <= reading.first_sync:
+                continue     # no credit grew since it was refused: judged by the reach alone
+            periods = self._motion_credit(reading.sync, answered)
+            moved = abs(value - reading.value)
+            stays = one_step if reading.repeated or refused else 0.0
+            if ((moved <= periods * one_step + resolution
+                 and reading.excess > 2.0 * periods * one_step + resolution)
+                    or moved <= stays + resolution):
+                return reading
+        return None
+
+    def _remember_refused(self, winch: str, signal: str, value: float, answered: int,
+                          continued: RefusedReading | None, beyond: float | None,
+                          far: float) -> None:
+        """A finite sample of ``signal`` refused, ``beyond`` its reach (None: within it,
+        refused as continuing ``continued``): it carries on the reading it continues (a
+        sample of an earlier interval, processed late, moves it not), or, refused more than
+        ``far`` beyond its reach, is a new one; the least recently seen dropped."""
+        readings = self._refused.setdefault((winch, signal), [])
+        if continued is not None:
+            readings.remove(continued)
+            if answered >= continued.sync:
+                continued.value, continued.sync = value, answered
+            if beyond is not None:
+                continued.excess = max(continued.excess, beyond)
+            continued.repeated = True
+            readings.append(continued)
+        elif beyond is not None and beyond > far:
+            readings.append(RefusedReading(value, answered, answered, beyond))
+        del readings[:-REFUSED_READINGS_KEPT]
 
     def _motion_credit(self, since: int, answered: int) -> float:
         """SYNC periods of motion a sample of SYNC interval ``answered`` is credited against a

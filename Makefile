@@ -43,7 +43,7 @@ export REATHM_ROS_SETUP := $(ROS_MODE)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 unexport ROS_STATIC_PEERS
 
-.PHONY: setup test test-fast demo demo-can demo-rig delay-sweep cosim-sweep bench clean
+.PHONY: setup test test-fast demo demo-can demo-rig demo-hosts delay-sweep cosim-sweep bench clean
 
 setup: $(VENV)/.packages
 
@@ -111,6 +111,21 @@ else
 	ROS_DOMAIN_ID=48 $(BIN)/reathm-demo config/graphs/barge_surge_decay.yaml --out runs/demo-rig/simulator
 	ROS_DOMAIN_ID=48 $(BIN)/reathm-demo config/graphs/barge_rig_rehearsal.yaml --out runs/demo-rig/rig
 	$(BIN)/python -m reathm_bringup.rehearsal runs/demo-rig
+endif
+
+# The lab's computers as hosts of their own (issue 15): one network namespace per computer
+# role, each running its `reathm-launch --role R`, DDS over UDP across veths (subnet
+# 198.18.15.0/24, inside the namespaces only), the recorder on the control host; conditions
+# none (kernel bridge), relay_none (the relay forwarding only: the delay's baseline), 10 ms on
+# the numerical host's link, 10 % loss, the numerical host's link cut for 2 s (the project's
+# relay: no tc netem here). Needs root (exit 2 with the reason otherwise); ~8 min. Writes
+# runs/demo-hosts/<condition>/{bag,report} and runs/demo-hosts/summary.json; exit 1 when a
+# check of the issue fails.
+demo-hosts: setup
+ifeq ($(ROS_MODE),none)
+	@echo "demo-hosts: needs the DDS graph (ROS 2 Jazzy), which this ROS-free set-up lacks" >&2; exit 2
+else
+	ROS_DOMAIN_ID=41 $(BIN)/reathm-demo-hosts config/hosts/demo_hosts.yaml --out runs/demo-hosts
 endif
 
 # The barge moored at full scale by three MoorDyn catenary chains, Froude-scaled (1:50): a

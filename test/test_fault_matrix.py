@@ -210,6 +210,11 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> test_common_wire.py
      ::test_fuzzed_bytes_give_a_message_or_a_wire_error_never_anything_else
 
+* the bridge's cycles slowed (a loaded machine, slots skipped)
+  -> its heartbeat keeps time: the drives' consumers never miss it
+  -> test_faults_canopen_limits.py
+     ::test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow
+
 **Winch controller (WinchForceController, supervisor)**
 
 * f_c stamped 1e6 s in the future
@@ -341,6 +346,16 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> rejected, reported on /diagnostics
   -> test_graph_safety.py
      ::test_non_finite_pose_and_wrench_are_rejected_and_reported
+* rig rehearsal: the positioning computer's link down, then back; a drive's CAN link cut
+  -> safe pretension within f_c's stale timeout, reconnect and recovery by itself; the
+     bridge reports the drive, holds safe pretension, keeps the fault latched; forces in bounds
+  -> test_graph_rig_rehearsal.py
+     ::test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive
+* the numerical computer's link cut for 2 s (DDS across network namespaces)
+  -> safe pretension within the stale timeout, forces in bounds, the loop back by itself,
+     the bag holds the whole episode
+  -> test_lab_hosts_graph.py
+     ::test_a_cut_link_safe_pretension_bounds_recovery_and_the_whole_episode
 """
 from __future__ import annotations
 

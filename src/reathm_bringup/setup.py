@@ -46,6 +46,7 @@ setup(
             "reathm-demo = reathm_bringup.demo:main",
             "reathm-container = reathm_bringup.container:main",
             "reathm-delay-sweep = reathm_bringup.delay_sweep:main",
+            "reathm-demo-hosts = reathm_bringup.demo_hosts:main",
         ],
     },
 )

@@ -36,6 +36,7 @@ from reathm_bringup.decay import DecayAnalysisError, analyse_decay, relative_dif
 from reathm_bringup.load_errors import (
     REFERENCE_TOPIC, SOURCE_NAMES, TARGET_TOPIC, LoadErrorSources, dof_unit, load_error_summary,
 )
+from reathm_bringup.network_figures import hop_latency, load_reference_horizon, messages_lost
 from reathm_bringup.tracking import (
     analyse_tracking, tracking_headline, tracking_plot, tracking_winches,
 )
@@ -278,6 +279,13 @@ def _summarise(record: RunRecord) -> tuple[dict[str, Any], LoadErrorSources | No
             "p99_ms": float(at_drive[-1]["command_age_at_drive_p99_ms"]),
             "count": int(at_drive[-1]["command_age_samples"])}
     summary["latency"] = latency
+    # Hop by hop as the receiving nodes timed their inputs, the samples missing at the
+    # recorder per topic, the delay compensation's horizon (reathm_bringup.network_figures).
+    summary["hop_latency"] = hop_latency(record)
+    summary["messages_lost"] = messages_lost(record, released)
+    horizon = load_reference_horizon(record, released)
+    if horizon is not None:
+        summary["load_reference_horizon"] = horizon
     measured = measured_loop_delays(latency, params, controller_hop_ages(record))
     if record.transport != "in-process" and measured is not None:
         summary["measured_loop_delays"] = measured

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from rosbags.highlevel import AnyReader
 from reathm_bringup.bagtypes import reathm_typestore
 from reathm_common.rotations import euler_from_quaternion
 
-__all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "release_time",
+__all__ = ["Series", "DiagnosticRecord", "RunRecord", "read_run", "release_time", "last_values",
            "yaw_from_quaternion", "PARAMETERS_KEY", "TRANSPORT_KEY", "NAMESPACE_KEY",
            "ANALYSIS_NAMESPACE"]
 
@@ -145,6 +146,16 @@ def _custom_data(bag: Path) -> dict[str, str]:
     """The recorder's metadata.yaml custom_data (rosbag2 format >= 6): parameters, transport."""
     metadata = yaml.safe_load((bag / "metadata.yaml").read_text())
     return metadata["rosbag2_bagfile_information"].get("custom_data") or {}
+
+
+def last_values(record: RunRecord, prefix: str, key: str) -> list[Mapping[str, str]]:
+    """The last /diagnostics values holding ``key`` of every status whose name starts with
+    ``prefix`` (one per node, in the order they first reported it)."""
+    last: dict[str, Mapping[str, str]] = {}
+    for entry in record.diagnostics:
+        if entry.name.startswith(prefix) and key in entry.values:
+            last[entry.name] = entry.values
+    return list(last.values())
 
 
 def release_time(record: RunRecord) -> float | None:

@@ -156,7 +156,7 @@ def _remove_namespace(namespace: str) -> None:
                 os.kill(pid, sig)
                 alive.append(pid)
             except ProcessLookupError:
-                pass
+                pass        # it ended by itself: nothing left to stop
         if not alive:
             break
         deadline = time.monotonic() + 5.0

@@ -30,12 +30,11 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from reathm_bringup.bagdata import RunRecord
+from reathm_bringup.bagdata import RunRecord, last_values
 
 __all__ = ["HOPS", "LOOP_TOPICS", "hop_latency", "messages_lost", "load_reference_horizon",
            "cut_episode"]
@@ -58,16 +57,6 @@ LOOP_TOPICS = ("/reathm/platform/pose", "/reathm/load/numerical", "/reathm/load/
 _SAMPLE_STAMPED = ("/reathm/sim/pose", "/reathm/sim/ideal_pose", "/reathm/sim/cable_forces")
 
 
-def _last_values(record: RunRecord, prefix: str, key: str) -> list[Mapping[str, str]]:
-    """The last /diagnostics values holding ``key`` of every status whose name starts with
-    ``prefix`` (one per node)."""
-    last: dict[str, Mapping[str, str]] = {}
-    for entry in record.diagnostics:
-        if entry.name.startswith(prefix) and key in entry.values:
-            last[entry.name] = entry.values
-    return list(last.values())
-
-
 def hop_latency(record: RunRecord) -> dict[str, Any]:
     """Per hop the input's age at the receiving node (median, p99, ms; mean over the nodes
     of a kind, e.g. the winch controllers) and the increment over the previous hop's input
@@ -79,7 +68,7 @@ def hop_latency(record: RunRecord) -> dict[str, Any]:
     if mocap is not None:
         previous = float(mocap) * 1e3
     for name, prefix, message in HOPS:
-        values = _last_values(record, prefix, "hop_age_at_start_median_ms")
+        values = last_values(record, prefix, "hop_age_at_start_median_ms")
         if not values:
             continue
         median = float(np.mean([float(v["hop_age_at_start_median_ms"]) for v in values]))
@@ -95,7 +84,7 @@ def hop_latency(record: RunRecord) -> dict[str, Any]:
     result: dict[str, Any] = {"hops": hops}
     if mocap is not None:
         result["mocap_delay_ms"] = float(mocap) * 1e3
-    drive = _last_values(record, "basin_sim", "command_age_at_drive_median_ms")
+    drive = last_values(record, "basin_sim", "command_age_at_drive_median_ms")
     if drive:
         median = float(drive[-1]["command_age_at_drive_median_ms"])
         entry = {"hop": "theta_c -> drives (basin_sim)", "message": "theta_c",

@@ -31,7 +31,7 @@ import yaml
 from rosbags.highlevel import AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
-from reathm_bringup.bagdata import RunRecord, Series, read_run, release_time
+from reathm_bringup.bagdata import RunRecord, Series, last_values, read_run, release_time
 from reathm_bringup.decay import DecayAnalysisError, analyse_decay, relative_difference
 from reathm_bringup.load_errors import (
     REFERENCE_TOPIC, SOURCE_NAMES, TARGET_TOPIC, LoadErrorSources, dof_unit, load_error_summary,
@@ -178,16 +178,12 @@ def controller_hop_ages(record: RunRecord) -> dict[str, float] | None:
     /diagnostics values), averaged over the controllers, in ms: ``age_at_start`` (f_c's age
     when its cycle started) and ``computed`` (its age when theta_c was out). None when the run
     has no such values (an older bag, the in-process loop)."""
-    last: dict[str, Mapping[str, str]] = {}
-    for entry in record.diagnostics:
-        if (entry.name.startswith("winch_controller")
-                and "hop_age_at_start_median_ms" in entry.values):
-            last[entry.name] = entry.values
+    last = last_values(record, "winch_controller", "hop_age_at_start_median_ms")
     if not last:
         return None
-    starts = [float(values["hop_age_at_start_median_ms"]) for values in last.values()]
+    starts = [float(values["hop_age_at_start_median_ms"]) for values in last]
     computed = [float(values["hop_age_at_start_median_ms"]) + float(values["hop_core_median_ms"])
-                + float(values["hop_publish_median_ms"]) for values in last.values()]
+                + float(values["hop_publish_median_ms"]) for values in last]
     return {"age_at_start": float(np.mean(starts)), "computed": float(np.mean(computed))}
 
 

@@ -279,9 +279,9 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
     building = None
     # What the imports allocated is collected now, before any node starts a thread with a
     # deadline (the CAN bridge's cycle, the rig emulator's physics and drives): a full
-    # collection holds the GIL throughout (300 ms in a bridge's process here). Run after the
-    # nodes were built, it froze the bridge's cycle thread at bring-up long enough for every
-    # drive to miss the bridge's heartbeat (EMCY 0x8130).
+    # collection holds the GIL throughout (300 ms after a bridge's imports, a scratch
+    # timing). Run after the nodes were built, it froze the bridge's cycle thread at bring-up
+    # long enough for every drive to miss the bridge's heartbeat (EMCY 0x8130).
     gc.collect()
     try:
         for index, make_node in enumerate(makers):

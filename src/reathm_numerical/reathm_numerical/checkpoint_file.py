@@ -280,7 +280,7 @@ def _lower_own_priority() -> None:
         try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         except OSError:
-            pass
+            pass    # refused: the writes keep the thread's priority, still correct
 
 
 class CheckpointWriter:

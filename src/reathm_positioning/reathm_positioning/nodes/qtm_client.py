@@ -41,7 +41,7 @@ STATUS_PERIOD = 0.1
 LEVELS = {Level.OK: OK, Level.WARN: WARN, Level.ERROR: ERROR, Level.FATAL: ERROR}
 
 
-def pose_bytes(pose: PlatformPose, frame_id: str = "basin") -> bytes:
+def platform_pose_bytes(pose: PlatformPose, frame_id: str = "basin") -> bytes:
     """The PoseStamped of ``pose`` as the CDR bytes the publisher sends as they are
     (reathm_common.wire: 200 Hz without building rclpy message objects)."""
     return wire.encode_pose_stamped(
@@ -77,7 +77,7 @@ class QtmClientNode(Node):
 
     def _publish(self, pose: PlatformPose) -> None:
         """In the client's thread: rclpy publishers may be used from any thread."""
-        self._publisher.publish(pose_bytes(pose))
+        self._publisher.publish(platform_pose_bytes(pose))
 
     def _values(self) -> dict[str, object]:
         counts = self._stream.counts

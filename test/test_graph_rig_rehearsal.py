@@ -120,7 +120,10 @@ def test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive(tmp_
         call("drive_link/winch_2", False)
         probe.spin_until(lambda: any("winch_2" in error for error in bridge_errors), 5,
                          "the bridge reporting the lost winch_2 drive")
-        probe.spin_until(all_safe, 5, "every winch at safe pretension")
+        # The bridge holds every drive at safe pretension (the controllers of the other
+        # winches still see their states and need not know).
+        probe.spin_until(lambda: bus_values.get("following_commands") == "False", 5,
+                         "the bridge holding every winch at safe pretension")
         call("drive_link/winch_2", True)
         probe.spin_until(lambda: "winch_2" in bus_values.get("latched_faults", ""), 5,
                          "the fault latched on the bus status")

@@ -153,6 +153,7 @@ bench: setup
 	$(BIN)/python bench/allocation.py
 	$(BIN)/python bench/winch_controller.py
 	$(BIN)/python bench/basin.py
+	$(BIN)/python bench/gil_handoff.py
 ifeq ($(ROS_MODE),none)
 	@echo "bench/wire.py, bench/loop.py: skipped, they measure rclpy and the DDS graph (ROS-free set-up)"
 else

@@ -61,3 +61,23 @@ def test_a_bad_command_exits_2_with_one_line(capsys):
     error = capsys.readouterr().err.strip()
     assert error.startswith("reathm-container: no node reathm_sim/no_such_node")
     assert "reathm_sim/basin_sim" in error and "\n" not in error
+
+
+def test_the_intra_process_flag_comes_first_and_only_there(monkeypatch):
+    """--intra-process before the first --node turns it on (reathm_common.ros.run_nodes);
+    anywhere else it is a bad command line."""
+    from reathm_bringup import container
+    seen = {}
+
+    def run_nodes(makers, args, names=None, intra_process=False):
+        seen.update(names=names, intra_process=intra_process)
+        return 0
+    import reathm_common.ros
+    monkeypatch.setattr(reathm_common.ros, "run_nodes", run_nodes)
+    node = ["--node", "reathm_numerical/load_reference", "--ros-args", "-r", "__node:=lr"]
+    assert container.main(["reathm-container", "--intra-process"] + node) == 0
+    assert seen == {"names": ["lr"], "intra_process": True}
+    assert container.main(["reathm-container"] + node) == 0
+    assert seen["intra_process"] is False
+    with pytest.raises(UsageError, match="expected --node"):
+        parse_arguments(["--intra-process"] + node)

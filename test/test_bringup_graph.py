@@ -1,4 +1,6 @@
 """reathm_bringup.graph: the graph layout expands per-cable nodes and validates its keys."""
+from dataclasses import replace
+
 import pytest
 
 from reathm_bringup.graph import launch_entries, load_graph
@@ -16,7 +18,7 @@ def test_barge_graph_has_one_controller_per_winch(repo):
     assert set(layout.roles) == {"simulator", "numerical", "control"}
     assert [n.name for n in layout.nodes_for("numerical")] == ["numerical_substructure"]
     controller = layout.nodes[-1]
-    assert controller.process == "winch_controllers"
+    assert controller.process == "control"
     arguments = controller.ros_arguments(layout.parameter_files)
     assert arguments[:3] == ["--ros-args", "-r", "__node:=winch_controller_winch_4"]
     assert arguments[-2:] == ["-p", "winch_name:=winch_4"]
@@ -64,33 +66,33 @@ def test_launch_entries_are_the_launchers_processes(repo):
 
 
 def test_a_process_group_runs_its_nodes_in_one_container(repo):
-    """graph.<entry>.process: the barge's control computer runs two processes, each a
-    reathm-container given every node's own ROS arguments, at the highest priority."""
-    from reathm_bringup.graph import CONTAINER, REALTIME_PRIORITY_VARIABLE, launch_entries
+    """graph.<entry>.process: the barge's control computer runs one process, a
+    reathm-container given every node's own ROS arguments, at the highest priority, with
+    intra-process delivery (graph.intra_process)."""
+    from reathm_bringup.graph import (CONTAINER, INTRA_PROCESS_FLAG, REALTIME_PRIORITY_VARIABLE,
+                                      launch_entries)
     layout = load_graph(repo / "config/graphs/barge_surge_decay.yaml")
+    assert layout.intra_process
     processes = layout.processes_for(None)
-    assert [p.name for p in processes] == ["basin_sim", "numerical_substructure", "allocation",
-                                           "winch_controllers"]
-    assert [p.name for p in layout.processes_for("control")] == ["allocation",
-                                                                 "winch_controllers"]
-    assert layout.process_of("winch_controller_winch_3") == "winch_controllers"
+    assert [p.name for p in processes] == ["basin_sim", "numerical_substructure", "control"]
+    assert [p.name for p in layout.processes_for("control")] == ["control"]
+    assert layout.process_of("winch_controller_winch_3") == "control"
     assert layout.process_of("basin_sim") == "basin_sim"
-    controllers = processes[-1]
-    assert controllers.composed and controllers.realtime_priority == 35
-    package, executable, arguments = controllers.command(layout.parameter_files)
+    control = processes[-1]
+    assert control.composed and control.intra_process and control.realtime_priority == 35
+    assert [n.name for n in control.nodes][:2] == ["load_reference", "force_allocation"]
+    package, executable, arguments = control.command(layout.parameter_files)
     assert (package, executable) == CONTAINER
-    groups = " ".join(arguments).split("--node ")[1:]
-    assert len(groups) == 4
-    for cable, group in zip(("winch_1", "winch_2", "winch_3", "winch_4"), groups):
+    assert arguments[0] == INTRA_PROCESS_FLAG
+    groups = " ".join(arguments[1:]).split("--node ")[1:]
+    assert len(groups) == 6
+    for node, group in zip(control.nodes, groups):
         words = group.split()
-        assert words[0] == "reathm_winch_driver/winch_controller"
-        expected = controllers.nodes[int(cable[-1]) - 1].ros_arguments(layout.parameter_files)
-        assert words[1:] == expected
-        assert f"__node:=winch_controller_{cable}" in words and f"winch_name:={cable}" in words
-    allocation = processes[2]
-    assert [n.name for n in allocation.nodes] == ["load_reference", "force_allocation"]
-    assert allocation.realtime_priority == 30
-    entry = launch_entries(layout, "control")[1]
+        assert words[0] == f"{node.package}/{node.executable}"
+        assert words[1:] == node.ros_arguments(layout.parameter_files)
+    for cable, group in zip(("winch_1", "winch_2", "winch_3", "winch_4"), groups[2:]):
+        assert f"__node:=winch_controller_{cable}" in group and f"winch_name:={cable}" in group
+    entry = launch_entries(layout, "control")[0]
     assert entry.composed and (entry.package, entry.executable) == CONTAINER
     assert list(entry.arguments) == arguments and entry.parameters == {}
     assert entry.environment == {REALTIME_PRIORITY_VARIABLE: "35"}
@@ -98,6 +100,20 @@ def test_a_process_group_runs_its_nodes_in_one_container(repo):
     assert not single.composed
     assert single.command(layout.parameter_files) == (
         "reathm_sim", "basin_sim", single.nodes[0].ros_arguments(layout.parameter_files))
+    # Without graph.intra_process a composed process delivers through DDS alone.
+    plain = replace(layout, intra_process=False).processes_for("control")[0]
+    assert plain.command(layout.parameter_files)[2] == arguments[1:]
+
+
+def test_intra_process_must_be_a_boolean(repo, tmp_path):
+    rig = repo / "config/rigs/barge_configuration_2.yaml"
+    graph = {"graph": {"name": "g", "parameter_files": [str(rig)], "nodes": ["a"],
+                       "intra_process": "yes", "a": {"package": "p", "executable": "e",
+                                                     "role": "r"}}}
+    path = write_parameter_file(tmp_path / "g.yaml", graph, "reathm_launch")
+    with pytest.raises(ParameterError) as raised:
+        load_graph(path)
+    assert raised.value.key == "graph.intra_process"
 
 
 @pytest.mark.parametrize("second, message", [

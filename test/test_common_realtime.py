@@ -1,11 +1,21 @@
 """become_realtime's thread filter (reathm_common.realtime): the recorder gives its priority to
-its DDS threads only, so a thread whose name does not match keeps its normal scheduling."""
+its DDS threads only, so a thread whose name does not match keeps its normal scheduling; a
+process made real-time takes the short thread switch interval."""
 import os
+import sys
 import threading
 
 import pytest
 
-from reathm_common.realtime import become_realtime
+from reathm_common.realtime import REALTIME_SWITCH_INTERVAL, become_realtime
+
+
+@pytest.fixture(autouse=True)
+def keep_switch_interval():
+    """become_realtime sets the interpreter's switch interval: the test process keeps its own."""
+    interval = sys.getswitchinterval()
+    yield
+    sys.setswitchinterval(interval)
 
 
 def _policy(thread_id: int) -> int:
@@ -34,6 +44,7 @@ def test_only_threads_whose_name_matches_are_made_real_time():
             pytest.skip("SCHED_FIFO not granted here (no CAP_SYS_NICE)")
         assert _policy(ids["worker"]) == os.SCHED_FIFO
         assert _policy(main) == os.SCHED_OTHER      # not named rtprobe.*: left alone
+        assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL)
     finally:
         for thread_id in (main, ids["worker"]):     # whatever happened, back to normal
             try:
@@ -66,3 +77,13 @@ def test_a_thread_that_ended_since_the_listing_is_passed_over(monkeypatch):
         assert _policy(main) == os.SCHED_FIFO
     finally:
         os.sched_setscheduler(main, os.SCHED_OTHER, os.sched_param(0))
+
+
+def test_a_refused_priority_leaves_the_switch_interval(monkeypatch):
+    def refuse(*_):
+        raise PermissionError("Operation not permitted")
+    monkeypatch.setattr("reathm_common.realtime.os.sched_setscheduler", refuse)
+    sys.setswitchinterval(0.005)
+    assert not become_realtime(1)
+    assert sys.getswitchinterval() == pytest.approx(0.005)
+    assert REALTIME_SWITCH_INTERVAL < 0.001     # well inside one 5 ms loop period

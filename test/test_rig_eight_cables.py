@@ -168,7 +168,10 @@ def decay_summary(tmp_path_factory):
     """The 8-winch graph's experiment, in-process, recorded and summarised as `reathm-demo
     --transport in-process` does (reathm_bringup.demo._run_in_process)."""
     layout = load_graph(GRAPH)
-    assert len(layout.processes_for(None)) == 4      # basin_sim, numerical, the two composed
+    # basin_sim, numerical, and the control computer's nodes composed, handing over directly
+    assert [p.name for p in layout.processes_for(None)] == ["basin_sim",
+                                                            "numerical_substructure", "control"]
+    assert layout.intra_process
     parameters = layout.parameters()
     parameters["experiment.duration"] = 20.0
     bag = tmp_path_factory.mktemp("eight") / "bag"

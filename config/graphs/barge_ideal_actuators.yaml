@@ -14,6 +14,7 @@ reathm_launch:
       nodes: [basin_sim, numerical_substructure, load_reference, force_allocation]
       until_exit: basin_sim
       recorder_realtime_priority: 20
+      intra_process: true   # w_ref to the allocation directly (see barge_surge_decay.yaml)
       basin_sim:
         realtime_priority: 40
         package: reathm_sim
@@ -29,10 +30,10 @@ reathm_launch:
         package: reathm_numerical
         executable: load_reference
         role: control
-        process: allocation
+        process: control
       force_allocation:
         realtime_priority: 30
         package: reathm_allocation
         executable: force_allocation
         role: control
-        process: allocation
+        process: control

@@ -19,6 +19,10 @@ reathm_launch:
               force_allocation, winch_controller, canopen_bridge]
       until_exit: rig_emulator      # the emulator ends the experiment, as basin_sim does
       recorder_realtime_priority: 20  # its DDS threads only: see barge_surge_decay.yaml
+      # The control computer's loop nodes in one process, handing w_ref and f_c to each other
+      # directly (see barge_surge_decay.yaml); the CAN bridge keeps a process of its own, so
+      # that its SYNC cycle never waits for their Python.
+      intra_process: true
       rig_emulator:
         realtime_priority: 40
         package: reathm_sim
@@ -39,19 +43,19 @@ reathm_launch:
         package: reathm_numerical
         executable: load_reference
         role: control
-        process: allocation
+        process: control
       force_allocation:
         realtime_priority: 30
         package: reathm_allocation
         executable: force_allocation
         role: control
-        process: allocation
+        process: control
       winch_controller:
         realtime_priority: 35
         package: reathm_winch_driver
         executable: winch_controller
         role: control
-        process: winch_controllers
+        process: control
         for_each_cable: true
       canopen_bridge:
         realtime_priority: 39

@@ -24,7 +24,12 @@ reathm_launch:
       recorder_realtime_priority: 20
       # The control computer's nodes share one process (reathm-container): on the 2-core test
       # machine six processes of one message in and one out at 200 Hz cost more in per-process
-      # overhead than in their own work (bench/loop.py prints each process's CPU).
+      # overhead than in their own work (bench/loop.py prints each process's CPU). With
+      # intra_process they hand w_ref and f_c to each other directly, as rclcpp's
+      # use_intra_process_comms does, and still publish them on DDS for the recorder and every
+      # other reader (reathm_common.intra_process): bench/loop.py measured 2.23 -> 1.92 ms
+      # processing and 46.9 -> 39.7 % CPU against two processes without it.
+      intra_process: true
       basin_sim:
         realtime_priority: 40
         package: reathm_sim
@@ -40,18 +45,18 @@ reathm_launch:
         package: reathm_numerical
         executable: load_reference
         role: control
-        process: allocation
+        process: control
       force_allocation:
         realtime_priority: 30
         package: reathm_allocation
         executable: force_allocation
         role: control
-        process: allocation
+        process: control
       winch_controller:
         realtime_priority: 35
         package: reathm_winch_driver
         executable: winch_controller
         role: control
-        process: winch_controllers
+        process: control
         # One node per winch of the rig, named winch_controller_<cable>, -p winch_name:=<cable>.
         for_each_cable: true

@@ -1,12 +1,15 @@
 """reathm-container: several nodes of the graph in one process.
 
-    reathm-container --node PACKAGE/EXECUTABLE --ros-args ARGUMENTS...
+    reathm-container [--intra-process] --node PACKAGE/EXECUTABLE --ros-args ARGUMENTS...
                      [--node PACKAGE/EXECUTABLE --ros-args ARGUMENTS...]...
 
 Each node is built with its own ROS arguments (``__node``/``__ns`` remaps, parameter files,
 ``-p`` overrides), exactly those it gets as a process of its own, and ignores any process-wide
 ones; all of them spin on one executor (reathm_common.ros.run_nodes). reathm-launch and the
 launch file start it for the nodes of a ``graph.<entry>.process`` group (reathm_bringup.graph).
+With ``--intra-process`` (the graph's ``graph.intra_process``) the loop's messages between
+its nodes are delivered directly, and still go out on DDS for every other reader
+(reathm_common.intra_process).
 
 A node is found by its package's ``reathm_nodes`` entry point, named like its executable:
 every node package lists its node classes there (its setup.py), as a C++ package registers
@@ -19,7 +22,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
-__all__ = ["NODE_ENTRY_POINT_GROUP", "ComposedNode", "parse_arguments", "node_class", "main"]
+from reathm_bringup.graph import INTRA_PROCESS_FLAG
+
+__all__ = ["NODE_ENTRY_POINT_GROUP", "INTRA_PROCESS_FLAG", "ComposedNode", "parse_arguments",
+           "node_class", "main"]
 
 #: The entry-point group of the node classes: name = executable, value = module:NodeClass.
 NODE_ENTRY_POINT_GROUP = "reathm_nodes"
@@ -84,8 +90,9 @@ def node_class(package: str, executable: str) -> Callable[..., object]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
+    intra_process = argv[1:2] == [INTRA_PROCESS_FLAG]
     try:
-        composed = parse_arguments(argv[1:])
+        composed = parse_arguments(argv[2:] if intra_process else argv[1:])
         classes = [node_class(node.package, node.executable) for node in composed]
     except UsageError as error:
         print(f"reathm-container: {error}", file=sys.stderr, flush=True)
@@ -96,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return lambda: cls(cli_args=list(node.ros_arguments), use_global_arguments=False)
 
     return run_nodes([maker(cls, node) for cls, node in zip(classes, composed)], [argv[0]],
-                     names=[node.label for node in composed])
+                     names=[node.label for node in composed], intra_process=intra_process)
 
 
 if __name__ == "__main__":

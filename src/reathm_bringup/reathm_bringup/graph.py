@@ -10,7 +10,10 @@ Nodes of one role may share a process (``graph.<entry>.process: <name>``): they 
 one ``reathm-container`` (one rclpy context and executor, see reathm_bringup.container), as a
 C++ graph composes components. Each keeps its own name, namespace and parameters. What it saves
 is the per-process cost: on the 2-core test machine the four winch controllers of the barge took
-about 80 % of a core as four processes and 57 % in one.
+about 80 % of a core as four processes and 57 % in one. With ``graph.intra_process: true`` the
+nodes of a composed process hand their loop messages to each other directly, as rclcpp's
+``use_intra_process_comms`` does, and still publish them on DDS for every other reader
+(reathm_common.intra_process).
 
 Every node of a graph runs in the graph's namespace ``graph.namespace`` (default
 :data:`DEFAULT_NAMESPACE`, ``/reathm``): the nodes name their topics relative to it
@@ -43,12 +46,15 @@ from reathm_common.rig import rig_from_params
 
 __all__ = ["NodeSpec", "ProcessSpec", "GraphLayout", "LaunchEntry", "CONTAINER", "load_graph",
            "launch_entries", "node_environment", "namespace_from_params", "DEFAULT_NAMESPACE",
+           "INTRA_PROCESS_FLAG",
            "REALTIME_PRIORITY_VARIABLE"]
 
 #: The namespace of a graph's nodes and topics unless ``graph.namespace`` says otherwise.
 DEFAULT_NAMESPACE = "/reathm"
 #: The executable that runs several nodes in one process: (package, executable).
 CONTAINER = ("reathm_bringup", "reathm-container")
+#: The container's first argument that turns on intra-process delivery between its nodes.
+INTRA_PROCESS_FLAG = "--intra-process"
 #: A process group's name: a letter, then letters, digits and _ (it names the log file too).
 _PROCESS_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 #: A fully qualified ROS 2 namespace: /token(/token)*, each token a letter then [A-Za-z0-9_].
@@ -95,6 +101,7 @@ class ProcessSpec:
 
     name: str                     # the node's name, or the group's
     nodes: tuple[NodeSpec, ...]
+    intra_process: bool = False   # composed: deliver between its nodes directly
 
     @property
     def composed(self) -> bool:
@@ -116,7 +123,7 @@ class ProcessSpec:
         if not self.composed:
             node = self.nodes[0]
             return node.package, node.executable, node.ros_arguments(parameter_files)
-        arguments: list[str] = []
+        arguments: list[str] = [INTRA_PROCESS_FLAG] if self.intra_process else []
         for node in self.nodes:
             arguments += ["--node", f"{node.package}/{node.executable}"]
             arguments += node.ros_arguments(parameter_files)
@@ -134,6 +141,9 @@ class GraphLayout:
     #: Parameters the loader adds for every node: the directories of relative file parameters
     #: (reathm_common.paths.relative_file_bases), also given to each node as -p overrides.
     derived_parameters: tuple[tuple[str, str], ...] = ()
+    #: ``graph.intra_process``: the nodes of each composed process deliver to each other
+    #: directly (their messages still go out on DDS).
+    intra_process: bool = False
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -154,7 +164,8 @@ class GraphLayout:
         groups: dict[str, list[NodeSpec]] = {}
         for node in self.nodes_for(role):
             groups.setdefault(node.process or node.name, []).append(node)
-        return tuple(ProcessSpec(name, tuple(nodes)) for name, nodes in groups.items())
+        return tuple(ProcessSpec(name, tuple(nodes), self.intra_process)
+                     for name, nodes in groups.items())
 
     def process_of(self, node_name: str) -> str:
         """The name of the process a node runs in."""
@@ -233,9 +244,10 @@ def load_graph(path: str | Path, extra_parameter_files: Sequence[str | Path] = (
         raise ParameterError("graph.until_exit", f"{until_exit!r} is not a node of the graph")
     recorder_priority = get_int(params, "graph.recorder_realtime_priority", 0, minimum=0,
                                 maximum=99)
+    intra_process = get_bool(params, "graph.intra_process", False)
     check_known_keys(given, params.asked, ("graph",))   # a misspelt key names the right one
     return GraphLayout(name, parameter_files, tuple(nodes), until_exit, recorder_priority,
-                       namespace, derived)
+                       namespace, derived, intra_process)
 
 
 @dataclass(frozen=True)

@@ -5,10 +5,16 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["REALTIME_PRIORITY_VARIABLE", "become_realtime"]
+__all__ = ["REALTIME_PRIORITY_VARIABLE", "REALTIME_SWITCH_INTERVAL", "become_realtime"]
 
 #: Set by reathm-launch: the SCHED_FIFO priority a node takes once it is built.
 REALTIME_PRIORITY_VARIABLE = "REATHM_REALTIME_PRIORITY"
+#: s, the interpreter's thread switch interval in a real-time process: a thread that waits for
+#: the GIL (a CAN reader with a SYNC in its socket) asks the running one to let go after this
+#: long. CPython's default, 5 ms, is the loop's whole period: a physics step catching up held
+#: the rig emulator's CAN reader back for as long, two SYNCs were then read in one go and
+#: answered with time stamps 0.2 ms apart (the bridge: "sampled twice in one SYNC interval").
+REALTIME_SWITCH_INTERVAL = 2e-4
 
 
 def become_realtime(priority: int, thread_prefix: str = "") -> bool:
@@ -20,7 +26,9 @@ def become_realtime(priority: int, thread_prefix: str = "") -> bool:
     A thread that ends between the listing and its turn (a process whose threads come and go,
     e.g. a server's per-connection threads) is passed over: it has nothing left to schedule.
     Taken as a refusal, it once left the rig emulator wholly at normal priority under a loop
-    at SCHED_FIFO, starved for 0.4 s: every drive's heartbeat lost."""
+    at SCHED_FIFO, starved for 0.4 s: every drive's heartbeat lost.
+
+    The interpreter's switch interval becomes :data:`REALTIME_SWITCH_INTERVAL` as well."""
     try:
         for thread in os.listdir("/proc/self/task"):
             if thread_prefix and not _thread_name(thread).startswith(thread_prefix):
@@ -33,6 +41,7 @@ def become_realtime(priority: int, thread_prefix: str = "") -> bool:
         print(f"real-time priority {priority} not granted ({error}); running at normal priority",
               file=sys.stderr, flush=True)
         return False
+    sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
     return True
 
 

@@ -28,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from reathm_common import wire
 from reathm_common.hop_timing import HopTiming
+from reathm_common.intra_process import IntraProcessTopics
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import KeyRecorder, ParameterError, ParameterSpec
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
@@ -41,7 +42,7 @@ __all__ = [
     "REALTIME_PRIORITY_VARIABLE",
     "quaternion_from_euler", "euler_from_quaternion",
     "pose_from_message", "pose_message", "pose_bytes", "wrench_from_message", "wrench_bytes",
-    "create_grid_timer", "create_wire_subscription", "HopTiming",
+    "create_grid_timer", "create_wire_subscription", "create_wire_publisher", "HopTiming",
 ]
 
 #: Every loop topic: best effort, shallow, as for sensor data: a lost sample is replaced by the
@@ -175,11 +176,17 @@ def create_grid_timer(node: Node, period: float, epoch: float, callback: Callabl
 
 def create_wire_subscription(node: Node, message_type: type, topic: str,
                              decode: Callable[[bytes], Any], callback: Callable[[Any], None],
-                             on_malformed: Callable[[str], None], qos: QoSProfile = LOOP_QOS):
+                             on_malformed: Callable[[str], None], qos: QoSProfile = LOOP_QOS,
+                             intra_process: bool = True):
     """A loop subscription that takes the CDR bytes (``raw=True``) and hands ``callback`` the
     message as ``decode`` (a :mod:`reathm_common.wire` decoder) reads it: the fields of the
     ROS message without rclpy's per-field Python object construction. Bytes that do not hold
-    the message go to ``on_malformed`` with the reason (the node reports and drops them)."""
+    the message go to ``on_malformed`` with the reason (the node reports and drops them).
+
+    In a process run with intra-process delivery (:func:`run_nodes`), the publications of
+    the nodes composed with this one reach it directly (:mod:`reathm_common.intra_process`)
+    and their DDS copies are dropped; ``intra_process=False`` keeps this reader on DDS alone
+    (one that times the transport, as a remote reader would see it)."""
     def receive(data: bytes) -> None:
         try:
             message = decode(data)
@@ -187,7 +194,42 @@ def create_wire_subscription(node: Node, message_type: type, topic: str,
             on_malformed(f"malformed message on {topic}: {error}")
             return
         callback(message)
+    local = _intra_process_topics
+    if local is not None and intra_process:
+        receive = local.subscribe(node.resolve_topic_name(topic), receive)
     return node.create_subscription(message_type, topic, receive, qos, raw=True)
+
+
+class _IntraProcessPublisher:
+    """An rclpy publisher of CDR bytes whose publications also reach the readers composed in
+    its process directly (:mod:`reathm_common.intra_process`)."""
+
+    def __init__(self, publisher, topics: IntraProcessTopics):
+        self._publisher = publisher
+        self._topics = topics
+        self._topic = publisher.topic_name
+
+    def publish(self, data: bytes) -> None:
+        self._publisher.publish(data)
+        self._topics.published(self._topic, data)
+
+    def __getattr__(self, name: str):   # topic_name, get_subscription_count, ...
+        return getattr(self._publisher, name)
+
+
+def create_wire_publisher(node: Node, message_type: type, topic: str,
+                          qos: QoSProfile = LOOP_QOS):
+    """A loop publisher of CDR bytes (:mod:`reathm_common.wire`): rclpy's own, or, in a
+    process run with intra-process delivery (:func:`run_nodes`), one whose publications
+    also go directly to the readers of :func:`create_wire_subscription` composed with it."""
+    publisher = node.create_publisher(message_type, topic, qos)
+    local = _intra_process_topics
+    return publisher if local is None else _IntraProcessPublisher(publisher, local)
+
+
+#: The intra-process topics of this process while :func:`run_nodes` runs nodes with
+#: ``intra_process=True``; None otherwise (every message goes through DDS).
+_intra_process_topics: IntraProcessTopics | None = None
 
 
 class Diagnostics:
@@ -235,6 +277,10 @@ class Diagnostics:
         for prefix, source in self._sources:
             self._values.update({f"{prefix}{key}": str(value)
                                  for key, value in source().items()})
+        local = _intra_process_topics
+        if local is not None:   # the process's own counts: deliveries, DDS copies dropped
+            self._values["intra_process_delivered"] = str(local.delivered)
+            self._values["intra_process_echoes_dropped"] = str(local.echoes_dropped)
         status = DiagnosticStatus(
             level=bytes([self._level]), name=f"{self._node.get_name()}: {self._name}",
             message=self._message, hardware_id=self._node.get_fully_qualified_name(),
@@ -262,12 +308,18 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
 
 
 def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = None,
-              realtime_threads: str = "", names: Sequence[str] | None = None) -> int:
+              realtime_threads: str = "", names: Sequence[str] | None = None,
+              intra_process: bool = False) -> int:
     """:func:`run_node` for several nodes composed in one process: one rclpy context, one
-    executor, no process boundary between them (their messages still go through DDS, rclpy
-    has no intra-process transport). Built in order; the process ends when any node sets
-    ``finished`` (the run is over) or on shutdown, with the largest ``exit_code`` of its
-    nodes. ``names`` (one per maker) name the node a configuration error came from."""
+    executor, no process boundary between them. Built in order; the process ends when any
+    node sets ``finished`` (the run is over) or on shutdown, with the largest ``exit_code`` of
+    its nodes. ``names`` (one per maker) name the node a configuration error came from.
+
+    Their messages go through DDS; with ``intra_process`` the loop's byte topics published by
+    one of them also reach the others directly, at the end of the publishing callback
+    (:mod:`reathm_common.intra_process`, rclcpp's ``use_intra_process_comms``), and still go
+    out on DDS for every reader elsewhere."""
+    global _intra_process_topics
     try:
         rclpy.init(args=args if args is not None else sys.argv)
     except RCLError as error:  # rcl could not parse a --params-file or a -p argument
@@ -283,6 +335,8 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
     # timing). Run after the nodes were built, it froze the bridge's cycle thread at bring-up
     # long enough for every drive to miss the bridge's heartbeat (EMCY 0x8130).
     gc.collect()
+    if intra_process:
+        _intra_process_topics = IntraProcessTopics()
     try:
         for index, make_node in enumerate(makers):
             building = names[index] if names is not None else None
@@ -310,6 +364,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
             raise
         # A callback was still running when SIGTERM/SIGINT shut the context down.
     finally:
+        _intra_process_topics = None
         executor.shutdown()
         for node in nodes:
             node.destroy_node()

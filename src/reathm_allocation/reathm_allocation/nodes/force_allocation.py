@@ -20,9 +20,9 @@ from reathm_allocation.stamped import RejectedInput, StampedAllocator
 from reathm_common import wire
 from reathm_common.rig import DOF_NAMES, rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
-    check_node_parameters, create_wire_subscription, pose_from_message, run_node,
-    stamp_to_seconds, wrench_from_message,
+    ERROR, OK, WARN, Diagnostics, HopTiming, recorded_parameters, check_node_parameters,
+    create_wire_publisher, create_wire_subscription, pose_from_message, run_node, stamp_to_seconds,
+    wrench_from_message,
 )
 from reathm_msgs.msg import AllocationStatus, CableForces
 
@@ -42,9 +42,9 @@ class ForceAllocationNode(Node):
         self._dof_names = [DOF_NAMES[i] for i in self._rig.controlled_dofs]
         self._counts = {"solves": 0, "rejected": 0, "not_converged": 0, "slacked": 0}
         self._diagnostics = Diagnostics(self, "force allocation")
-        self._forces_publisher = self.create_publisher(CableForces, "cables/target", LOOP_QOS)
-        self._status_publisher = self.create_publisher(AllocationStatus, "allocation/status",
-                                                       LOOP_QOS)
+        self._forces_publisher = create_wire_publisher(self, CableForces, "cables/target")
+        self._status_publisher = create_wire_publisher(self, AllocationStatus,
+                                                       "allocation/status")
         self._cable_names = tuple(self._rig.cable_names)
         self._timing = HopTiming()
         self._diagnostics.add_values_source("hop_", self._timing.summary)

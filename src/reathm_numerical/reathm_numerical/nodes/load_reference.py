@@ -17,9 +17,9 @@ from rclpy.node import Node
 from reathm_common import wire
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, HopTiming, recorded_parameters, check_node_parameters,
-    create_wire_subscription, now_seconds, run_node, stamp_to_seconds, wrench_bytes,
-    wrench_from_message,
+    ERROR, OK, Diagnostics, HopTiming, recorded_parameters, check_node_parameters,
+    create_wire_publisher, create_wire_subscription, now_seconds, run_node, stamp_to_seconds,
+    wrench_bytes, wrench_from_message,
 )
 from reathm_msgs.msg import WinchCommand
 from reathm_numerical.added_delay import added_delay_from_params
@@ -39,12 +39,14 @@ class LoadReferenceNode(Node):
         if settings is not None:
             cable = settings.timed_cable(rig_from_params(params).cable_names)
             self._measured_horizon = settings.tracker()
+            # Through DDS even when composed with the controller: the age stands for the one
+            # at the drive, which a direct hand-over in this process would understate.
             create_wire_subscription(self, WinchCommand, f"winch/{cable}/command",
                                      wire.decode_winch_command, self._on_command,
-                                     self._on_malformed_command)
+                                     self._on_malformed_command, intra_process=False)
         check_node_parameters(self, params, owned=("load_reference",))
         self._diagnostics = Diagnostics(self, "delay compensation")
-        self._publisher = self.create_publisher(WrenchStamped, "load/reference", LOOP_QOS)
+        self._publisher = create_wire_publisher(self, WrenchStamped, "load/reference")
         self._timing = HopTiming()
         self._diagnostics.add_values_source("hop_", self._timing.summary)
         create_wire_subscription(self, WrenchStamped, "load/numerical",

@@ -37,9 +37,9 @@ from rclpy.node import Node
 from reathm_common import wire
 from reathm_common.params import ParameterError
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
-    check_node_parameters, create_wire_subscription, pose_from_message, run_node,
-    stamp_to_seconds, wrench_bytes,
+    ERROR, OK, WARN, Diagnostics, HopTiming, recorded_parameters, check_node_parameters,
+    create_wire_publisher, create_wire_subscription, pose_from_message, run_node, stamp_to_seconds,
+    wrench_bytes,
 )
 from reathm_numerical.checkpoint_file import (
     CheckpointFileError, CheckpointSave, CheckpointWriter, resume_stepper,
@@ -76,7 +76,7 @@ class NumericalSubstructureNode(Node):
         if self._checkpoints is not None:
             self._writer = CheckpointWriter(self._checkpoints.path, self._checkpoints.model,
                                             self._checkpoints.configuration)
-        self._publisher = self.create_publisher(WrenchStamped, "load/numerical", LOOP_QOS)
+        self._publisher = create_wire_publisher(self, WrenchStamped, "load/numerical")
         self._timing = HopTiming()
         self._diagnostics.add_values_source("hop_", self._timing.summary)
         create_wire_subscription(self, PoseStamped, "platform/pose", wire.decode_pose_stamped,

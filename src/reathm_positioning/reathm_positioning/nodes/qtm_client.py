@@ -26,7 +26,8 @@ from rclpy.node import Node
 
 from reathm_common import wire
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, WARN, Diagnostics, check_node_parameters, recorded_parameters,
+    ERROR, OK, WARN, Diagnostics, check_node_parameters, create_wire_publisher,
+    recorded_parameters,
     run_node,
 )
 from reathm_positioning.client_thread import ClientThread
@@ -58,7 +59,7 @@ class QtmClientNode(Node):
         check_node_parameters(self, params, owned=("qtm",))
         self.finished = False
         self.exit_code = 0
-        self._publisher = self.create_publisher(PoseStamped, "platform/pose", LOOP_QOS)
+        self._publisher = create_wire_publisher(self, PoseStamped, "platform/pose")
         self._diagnostics = Diagnostics(self, "QTM real-time client")
         self._statuses: queue.SimpleQueue[ClientStatus] = queue.SimpleQueue()
         self._stream = PoseStream(self._settings.platform_frame(),

@@ -24,8 +24,8 @@ from rclpy.node import Node
 from reathm_common import wire
 from reathm_common.rig import rig_from_params
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, recorded_parameters, check_node_parameters,
-    create_grid_timer, create_wire_subscription, now_seconds, pose_bytes, run_node,
+    ERROR, OK, Diagnostics, recorded_parameters, check_node_parameters, create_grid_timer,
+    create_wire_publisher, create_wire_subscription, now_seconds, pose_bytes, run_node,
     stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchState
@@ -59,20 +59,16 @@ class BasinSimNode(Node):
         self.exit_code = 0
         self._rejected_commands = 0
         self._diagnostics = Diagnostics(self, "basin simulator")
-        self._pose_publisher = self.create_publisher(
-            PoseStamped, "platform/pose", LOOP_QOS)
-        self._true_pose_publisher = self.create_publisher(
-            PoseStamped, "sim/pose", LOOP_QOS)
-        self._ideal_publisher = self.create_publisher(
-            PoseStamped, "sim/ideal_pose", LOOP_QOS)
-        self._forces_publisher = self.create_publisher(
-            CableForces, "sim/cable_forces", LOOP_QOS)
+        self._pose_publisher = create_wire_publisher(self, PoseStamped, "platform/pose")
+        self._true_pose_publisher = create_wire_publisher(self, PoseStamped, "sim/pose")
+        self._ideal_publisher = create_wire_publisher(self, PoseStamped, "sim/ideal_pose")
+        self._forces_publisher = create_wire_publisher(self, CableForces, "sim/cable_forces")
         self._state_publishers = []
         self._cable_names = tuple(self._rig.cable_names)
         ideal_actuators = config.actuators == "ideal"
         for index, name in enumerate(self._rig.cable_names):
             self._state_publishers.append(
-                self.create_publisher(WinchState, f"winch/{name}/state", LOOP_QOS))
+                create_wire_publisher(self, WinchState, f"winch/{name}/state"))
             if not ideal_actuators:
                 create_wire_subscription(
                     self, WinchCommand, f"winch/{name}/command", wire.decode_winch_command,

@@ -34,7 +34,7 @@ from std_srvs.srv import SetBool
 from reathm_common.rig import rig_from_params
 from reathm_common import wire
 from reathm_common.ros import (
-    ERROR, LOOP_QOS, OK, Diagnostics, check_node_parameters, create_wire_subscription,
+    ERROR, OK, Diagnostics, check_node_parameters, create_wire_publisher, create_wire_subscription,
     now_seconds, pose_bytes, recorded_parameters, run_node, stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand
@@ -70,9 +70,9 @@ class RigEmulatorNode(Node):
         self.finished = False
         self.exit_code = 0
         self._diagnostics = Diagnostics(self, "rig emulator")
-        self._true_pose = self.create_publisher(PoseStamped, "sim/pose", LOOP_QOS)
-        self._ideal_pose = self.create_publisher(PoseStamped, "sim/ideal_pose", LOOP_QOS)
-        self._forces = self.create_publisher(CableForces, "sim/cable_forces", LOOP_QOS)
+        self._true_pose = create_wire_publisher(self, PoseStamped, "sim/pose")
+        self._ideal_pose = create_wire_publisher(self, PoseStamped, "sim/ideal_pose")
+        self._forces = create_wire_publisher(self, CableForces, "sim/cable_forces")
         # The loop's own messages, read as CDR bytes (reathm_common.wire): this process holds
         # the physics and every emulated device, so it spends no time building messages.
         latency = self._emulator.latency

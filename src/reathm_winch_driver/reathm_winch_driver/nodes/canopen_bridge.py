@@ -38,7 +38,7 @@ from reathm_common import wire
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import ParameterError, get_bool, get_int
 from reathm_common.ros import (
-    ERROR, LATEST_QOS, LOOP_QOS, OK, WARN, Diagnostics, create_wire_subscription,
+    ERROR, LATEST_QOS, OK, WARN, Diagnostics, create_wire_publisher, create_wire_subscription,
     describe_node_parameters, now_seconds, recorded_parameters, run_node,
 )
 from reathm_msgs.msg import WinchCommand, WinchState
@@ -87,8 +87,8 @@ class CanopenBridgeNode(Node):
                                    for name in self._names}
         self._state_publishers = {}
         for name in self._names:
-            self._state_publishers[name] = self.create_publisher(
-                WinchState, f"winch/{name}/state", LOOP_QOS)
+            self._state_publishers[name] = create_wire_publisher(
+                self, WinchState, f"winch/{name}/state")
             # Commands in and states out as CDR bytes (reathm_common.wire): 200 Hz per winch.
             create_wire_subscription(self, WinchCommand, f"winch/{name}/command",
                                      wire.decode_winch_command,

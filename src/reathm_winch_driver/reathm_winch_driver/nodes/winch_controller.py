@@ -30,8 +30,9 @@ from std_msgs.msg import Bool
 from reathm_common import wire
 from reathm_common.params import get_str
 from reathm_common.ros import (
-    ERROR, LATCHED_QOS, LOOP_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
-    check_node_parameters, create_wire_subscription, now_seconds, run_node, stamp_to_seconds,
+    ERROR, LATCHED_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
+    check_node_parameters, create_wire_publisher, create_wire_subscription, now_seconds, run_node,
+    stamp_to_seconds,
 )
 from reathm_msgs.msg import CableForces, WinchCommand, WinchControllerState, WinchState
 from reathm_common.rig import rig_from_params
@@ -66,10 +67,10 @@ class WinchControllerNode(Node):
         self._cycle_clock = ControlCycleClock(config.control_period)
         self._diagnostics = Diagnostics(self, f"winch {self._winch} force control")
         prefix = f"winch/{self._winch}"
-        self._command_publisher = self.create_publisher(WinchCommand, f"{prefix}/command",
-                                                        LOOP_QOS)
-        self._state_publisher = self.create_publisher(WinchControllerState,
-                                                      f"{prefix}/controller", LOOP_QOS)
+        self._command_publisher = create_wire_publisher(self, WinchCommand,
+                                                        f"{prefix}/command")
+        self._state_publisher = create_wire_publisher(self, WinchControllerState,
+                                                      f"{prefix}/controller")
         self._diagnostics.add_values_source("hop_", self._timing.summary)
         create_wire_subscription(self, WinchState, f"{prefix}/state", wire.decode_winch_state,
                                  self._on_state, self._on_malformed)

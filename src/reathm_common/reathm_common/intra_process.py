@@ -1,0 +1,113 @@
+"""Intra-process delivery between the nodes composed in one process: what rclcpp's component
+containers do with ``use_intra_process_comms``, for the loop's CDR-bytes topics in rclpy
+(which has no intra-process transport: a message from one composed node to another went out
+through DDS and back, an executor wake-up and a take for each reader).
+
+ROS-free; ``reathm_common.ros`` wires it to the publishers and subscriptions of a composed
+process (``run_nodes(..., intra_process=True)``). The rules:
+
+* A publication still goes out on DDS, unchanged, for every reader outside the process (the
+  recorder, the other computers, ``ros2 topic echo``). Its readers in this process get the
+  same bytes handed to them directly as well.
+* The direct delivery is deferred to the end of the callback that published (so a node's own
+  timing and the order of its publications are as they were), then runs in publication
+  order; what those deliveries publish in turn is queued behind them, never nested.
+* The DDS copy of a publication that was delivered directly reaches the local readers too;
+  each recognises it by its bytes among the last ``echo_memory`` local publications of the
+  topic and drops it. Bytes carry the stamp of the sample, so equal bytes are the same sample.
+* Only publications on the thread that runs the executor are delivered directly; one from
+  another thread (a device thread) goes through DDS alone and reaches the local readers
+  through DDS, as before.
+
+Typical use (what the glue does)::
+
+    topics = IntraProcessTopics()
+    on_dds = topics.subscribe("/reathm/cables/target", receive)   # the DDS callback
+    ...                                    # inside a callback run through topics.dispatch:
+    dds_publisher.publish(data); topics.published("/reathm/cables/target", data)
+"""
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable
+
+__all__ = ["IntraProcessTopics", "ECHO_MEMORY"]
+
+#: Local publications per topic whose DDS copies are recognised (more than any loop QoS
+#: depth: a reader's DDS queue cannot hold an older copy than that).
+ECHO_MEMORY = 32
+
+Receive = Callable[[bytes], None]
+
+
+class IntraProcessTopics:
+    """The topics of one process: who reads them here, what was published here lately.
+
+    Args:
+        echo_memory: local publications remembered per topic to drop their DDS copies.
+        thread: the ident of the thread that runs the executor (default: the caller's).
+    """
+
+    def __init__(self, echo_memory: int = ECHO_MEMORY, thread: int | None = None):
+        if isinstance(echo_memory, bool) or not isinstance(echo_memory, int) or echo_memory < 1:
+            raise ValueError(f"echo_memory must be an integer >= 1, got {echo_memory!r}")
+        self._echo_memory = echo_memory
+        self._thread = threading.get_ident() if thread is None else thread
+        self._readers: dict[str, list[Receive]] = {}
+        self._echoes: dict[str, dict[bytes, None]] = {}
+        self._pending: deque[tuple[Receive, bytes]] = deque()
+        self._depth = 0
+        #: Counts: direct deliveries, DDS copies dropped.
+        self.delivered = 0
+        self.echoes_dropped = 0
+
+    def subscribe(self, topic: str, receive: Receive) -> Receive:
+        """Register ``receive`` as a reader of ``topic`` (fully qualified name) in this
+        process; returns the callback its DDS subscription must run: it drops the DDS copies
+        of local publications and runs the rest through :meth:`dispatch`."""
+        self._readers.setdefault(topic, []).append(receive)
+        echoes = self._echoes.setdefault(topic, {})
+
+        def from_dds(data: bytes) -> None:
+            if data in echoes:
+                self.echoes_dropped += 1
+                return
+            self.dispatch(receive, data)
+        return from_dds
+
+    def dispatch(self, callback: Callable[..., None], *arguments) -> None:
+        """Run an executor callback; what it publishes to local readers is delivered when it
+        returns (and what those publish, after them)."""
+        self._depth += 1
+        try:
+            callback(*arguments)
+        finally:
+            self._depth -= 1
+        if self._depth == 0:
+            self._drain()
+
+    def published(self, topic: str, data: bytes) -> None:
+        """``data`` went out on DDS on ``topic``: hand it to the local readers (at the end of
+        the running callback, or now outside one), and remember it to drop its DDS copy."""
+        readers = self._readers.get(topic)
+        if not readers or threading.get_ident() != self._thread:
+            return
+        echoes = self._echoes[topic]
+        echoes[data] = None
+        if len(echoes) > self._echo_memory:
+            del echoes[next(iter(echoes))]
+        self._pending.extend((receive, data) for receive in readers)
+        if self._depth == 0:
+            self._drain()
+
+    def _drain(self) -> None:
+        pending = self._pending
+        while pending:
+            receive, data = pending.popleft()
+            self.delivered += 1
+            self._depth += 1
+            try:
+                receive(data)
+            finally:
+                self._depth -= 1

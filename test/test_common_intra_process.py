@@ -1,0 +1,116 @@
+"""reathm_common.intra_process: direct delivery between composed nodes, deferred to the end
+of the publishing callback, in publication order, each DDS copy dropped once delivered."""
+import threading
+
+import pytest
+
+from reathm_common.intra_process import ECHO_MEMORY, IntraProcessTopics
+
+TARGET = "/reathm/cables/target"
+COMMAND = "/reathm/winch/winch_1/command"
+
+
+class Log:
+    def __init__(self):
+        self.events = []
+
+    def reader(self, name, then=None):
+        def receive(data):
+            self.events.append((name, data))
+            if then is not None:
+                then(data)
+        return receive
+
+
+def test_a_publication_inside_a_callback_reaches_local_readers_when_it_returns():
+    topics, log = IntraProcessTopics(), Log()
+    for name in ("controller_1", "controller_2"):
+        topics.subscribe(TARGET, log.reader(name))
+
+    def allocation_callback(data):
+        topics.published(TARGET, b"f_c 1")
+        log.events.append(("allocation published status", None))   # still its own turn
+    topics.dispatch(allocation_callback, b"w_ref 1")
+    assert log.events == [("allocation published status", None),
+                          ("controller_1", b"f_c 1"), ("controller_2", b"f_c 1")]
+    assert topics.delivered == 2
+
+
+def test_what_a_delivery_publishes_is_queued_behind_it_not_nested():
+    topics, log = IntraProcessTopics(), Log()
+    topics.subscribe(TARGET, log.reader("controller_1",
+                                        then=lambda data: topics.published(COMMAND, b"theta 1")))
+    topics.subscribe(TARGET, log.reader("controller_2"))
+    topics.subscribe(COMMAND, log.reader("bridge"))
+    topics.dispatch(lambda data: topics.published(TARGET, b"f_c"), b"w_ref")
+    assert [name for name, _ in log.events] == ["controller_1", "controller_2", "bridge"]
+
+
+def test_the_dds_copy_of_a_local_publication_is_dropped_and_others_pass():
+    topics, log = IntraProcessTopics(), Log()
+    from_dds = topics.subscribe(TARGET, log.reader("controller"))
+    topics.published(TARGET, b"f_c local")          # outside a callback: delivered now
+    assert log.events == [("controller", b"f_c local")]
+    from_dds(b"f_c local")                          # its copy through DDS
+    from_dds(b"f_c from another computer")
+    assert log.events == [("controller", b"f_c local"),
+                          ("controller", b"f_c from another computer")]
+    assert topics.echoes_dropped == 1
+
+
+def test_every_local_reader_drops_the_copy_it_gets():
+    topics, log = IntraProcessTopics(), Log()
+    readers = [topics.subscribe(TARGET, log.reader(f"controller_{i}")) for i in range(4)]
+    topics.published(TARGET, b"f_c")
+    for from_dds in readers:
+        from_dds(b"f_c")
+    assert len(log.events) == 4 and topics.echoes_dropped == 4
+
+
+def test_the_echo_memory_is_bounded():
+    topics, log = IntraProcessTopics(echo_memory=4), Log()
+    from_dds = topics.subscribe(TARGET, log.reader("controller"))
+    for index in range(6):
+        topics.published(TARGET, b"f_c %d" % index)
+    for index in range(6):
+        from_dds(b"f_c %d" % index)
+    # the two oldest are forgotten, so their (very late) DDS copies pass
+    assert [data for _, data in log.events[6:]] == [b"f_c 0", b"f_c 1"]
+    assert ECHO_MEMORY > 10   # more than a loop subscription's depth
+
+
+def test_a_topic_without_local_readers_is_left_to_dds():
+    topics, log = IntraProcessTopics(), Log()
+    topics.subscribe(TARGET, log.reader("controller"))
+    topics.published("/reathm/allocation/status", b"status")
+    assert log.events == [] and topics.delivered == 0
+
+
+def test_a_publication_from_another_thread_goes_through_dds_alone():
+    topics, log = IntraProcessTopics(), Log()
+    from_dds = topics.subscribe(TARGET, log.reader("controller"))
+    thread = threading.Thread(target=topics.published, args=(TARGET, b"f_c device thread"))
+    thread.start()
+    thread.join()
+    assert log.events == []
+    from_dds(b"f_c device thread")                 # so its DDS copy is the one delivered
+    assert log.events == [("controller", b"f_c device thread")]
+
+
+def test_a_failing_reader_leaves_the_dispatcher_usable():
+    topics, log = IntraProcessTopics(), Log()
+
+    def broken(data):
+        raise RuntimeError("reader failed")
+    topics.subscribe(TARGET, broken)
+    with pytest.raises(RuntimeError):
+        topics.published(TARGET, b"f_c 1")
+    topics.subscribe(COMMAND, log.reader("bridge"))
+    topics.dispatch(lambda data: topics.published(COMMAND, b"theta"), b"x")
+    assert log.events == [("bridge", b"theta")]
+
+
+@pytest.mark.parametrize("memory", [0, -1, 2.5, True])
+def test_a_bad_echo_memory_is_refused(memory):
+    with pytest.raises(ValueError, match="echo_memory"):
+        IntraProcessTopics(echo_memory=memory)

@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -265,6 +266,13 @@ def _nonzero(counts: dict[str, int]) -> dict[str, int]:
     return {name: count for name, count in counts.items() if count}
 
 
+def interpreter_speed_us() -> float:
+    """us per ``sum(range(1000))``, best of five rounds: this VM's Python speed varies about
+    2x within a day (11-24 us seen on 2026-12-25), so figures of runs compare only at the
+    same speed; printed at the start and end of every run."""
+    return min(timeit.repeat("sum(range(1000))", number=2000, repeat=5)) / 2000 * 1e6
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="decay run, s after release")
@@ -278,6 +286,8 @@ def main() -> int:
     args = parser.parse_args()
     # This machine may run other work: the load average says how much, next to the figures.
     load_at_start = list(os.getloadavg())
+    speed_at_start = interpreter_speed_us()
+    print(f"interpreter speed: sum(range(1000)) {speed_at_start:.1f} us")
     baseline = baseline_round_trip(args.baseline)
     print(f"baseline DDS round trip (2 hops): median {baseline['median_ms']:.3f} ms, "
           f"p99 {baseline['p99_ms']:.3f} ms")
@@ -328,6 +338,9 @@ def main() -> int:
           f"p99 {drive['p99_ms']:.2f} ms "
           f"(of which mocap delay {mocap_delay:.0f} ms); processing {processing:.2f} ms, "
           f"p99 {processing_p99:.2f} ms")
+    speed_at_end = interpreter_speed_us()
+    print(f"interpreter speed: sum(range(1000)) {speed_at_start:.1f} us at the start, "
+          f"{speed_at_end:.1f} us at the end")
     episodes = graph["safe_pretension_episodes"]
     print(f"{graph['cables']} winches; safe-pretension episodes during the "
           f"{args.duration:g} s run: {sum(episodes.values())} {_nonzero(episodes)}")
@@ -335,6 +348,7 @@ def main() -> int:
         "benchmark": "loop", "graph": str(args.graph), "duration_s": args.duration,
         "cpus": os.cpu_count(), "cables": graph["cables"],
         "load_average_at_start": load_at_start, "load_average_at_end": list(os.getloadavg()),
+        "interpreter_speed_us": [speed_at_start, speed_at_end],
         "baseline_round_trip": baseline,
         "latency_at_drive": drive,
         "latency_recorded": {stage: {k: v for k, v in value.items() if k != "count"}

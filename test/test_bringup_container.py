@@ -65,15 +65,19 @@ def test_a_bad_command_exits_2_with_one_line(capsys):
 
 def test_the_intra_process_flag_comes_first_and_only_there(monkeypatch):
     """--intra-process before the first --node turns it on (reathm_common.ros.run_nodes);
-    anywhere else it is a bad command line."""
+    anywhere else it is a bad command line. ROS-free: the node class and run_nodes are
+    stand-ins."""
+    import types
+
     from reathm_bringup import container
     seen = {}
 
     def run_nodes(makers, args, names=None, intra_process=False):
         seen.update(names=names, intra_process=intra_process)
         return 0
-    import reathm_common.ros
-    monkeypatch.setattr(reathm_common.ros, "run_nodes", run_nodes)
+    monkeypatch.setitem(sys.modules, "reathm_common.ros",
+                        types.SimpleNamespace(run_nodes=run_nodes))
+    monkeypatch.setattr(container, "node_class", lambda package, executable: object)
     node = ["--node", "reathm_numerical/load_reference", "--ros-args", "-r", "__node:=lr"]
     assert container.main(["reathm-container", "--intra-process"] + node) == 0
     assert seen == {"names": ["lr"], "intra_process": True}
@@ -81,3 +85,5 @@ def test_the_intra_process_flag_comes_first_and_only_there(monkeypatch):
     assert seen["intra_process"] is False
     with pytest.raises(UsageError, match="expected --node"):
         parse_arguments(["--intra-process"] + node)
+    with pytest.raises(UsageError, match="comes first"):
+        parse_arguments(node + ["--intra-process"])

@@ -44,7 +44,6 @@ def test_only_threads_whose_name_matches_are_made_real_time():
             pytest.skip("SCHED_FIFO not granted here (no CAP_SYS_NICE)")
         assert _policy(ids["worker"]) == os.SCHED_FIFO
         assert _policy(main) == os.SCHED_OTHER      # not named rtprobe.*: left alone
-        assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL)
     finally:
         for thread_id in (main, ids["worker"]):     # whatever happened, back to normal
             try:
@@ -79,11 +78,16 @@ def test_a_thread_that_ended_since_the_listing_is_passed_over(monkeypatch):
         os.sched_setscheduler(main, os.SCHED_OTHER, os.sched_param(0))
 
 
-def test_a_refused_priority_leaves_the_switch_interval(monkeypatch):
+def test_the_switch_interval_is_the_process_s_granted_or_not(monkeypatch):
+    """The GIL's hand-over matters at any priority: a whole process asking for one takes the
+    short interval even where SCHED_FIFO is refused; a thread filter (the recorder's DDS
+    threads) leaves the interpreter's alone."""
     def refuse(*_):
         raise PermissionError("Operation not permitted")
     monkeypatch.setattr("reathm_common.realtime.os.sched_setscheduler", refuse)
     sys.setswitchinterval(0.005)
-    assert not become_realtime(1)
+    become_realtime(1, "dds.")
     assert sys.getswitchinterval() == pytest.approx(0.005)
+    assert not become_realtime(1)
+    assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL)
     assert REALTIME_SWITCH_INTERVAL < 0.001     # well inside one 5 ms loop period

@@ -67,6 +67,8 @@ def parse_arguments(argv: Sequence[str]) -> list[ComposedNode]:
         while end < len(argv) and argv[end] != "--node":
             end += 1
         arguments = tuple(argv[index + 2:end])
+        if INTRA_PROCESS_FLAG in arguments:
+            raise UsageError(f"{INTRA_PROCESS_FLAG} comes first, before the first --node")
         if arguments and arguments[0] != "--ros-args":
             raise UsageError(f"the arguments of {argv[index + 1]} must start with --ros-args, "
                              f"got {arguments[0]!r}")

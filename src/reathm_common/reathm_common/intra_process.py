@@ -9,15 +9,23 @@ process (``run_nodes(..., intra_process=True)``). The rules:
 * A publication still goes out on DDS, unchanged, for every reader outside the process (the
   recorder, the other computers, ``ros2 topic echo``). Its readers in this process get the
   same bytes handed to them directly as well.
-* The direct delivery is deferred to the end of the callback that published (so a node's own
-  timing and the order of its publications are as they were), then runs in publication
-  order; what those deliveries publish in turn is queued behind them, never nested.
+* The direct delivery is deferred to the end of the subscription callback that published (so
+  a node's own timing and the order of its publications are as they were), then runs in
+  publication order; what those deliveries publish in turn is queued behind them, never
+  nested. A publication outside a subscription callback (a timer's) is delivered before
+  its ``publish`` returns, in the same order and just as unnested.
 * The DDS copy of a publication that was delivered directly reaches the local readers too;
   each recognises it by its bytes among the last ``echo_memory`` local publications of the
-  topic and drops it. Bytes carry the stamp of the sample, so equal bytes are the same sample.
+  topic and drops it. This takes equal bytes for the same sample: every loop message
+  carries the stamp of its sample, so another publisher's message with the same bytes is a
+  repeat of that sample. A reader's DDS queue must be shallower than ``echo_memory``, or a
+  copy could come after it was forgotten (checked at :meth:`subscribe`).
 * Only publications on the thread that runs the executor are delivered directly; one from
   another thread (a device thread) goes through DDS alone and reaches the local readers
   through DDS, as before.
+* A publication no reader in the loop waits for (a log topic: the allocation's status, a
+  controller's state) can be deferred (:meth:`defer`): it goes out once the running callback
+  and every hand-over it led to are done, so that the loop's next hop does not wait for it.
 
 Typical use (what the glue does)::
 
@@ -57,15 +65,22 @@ class IntraProcessTopics:
         self._readers: dict[str, list[Receive]] = {}
         self._echoes: dict[str, dict[bytes, None]] = {}
         self._pending: deque[tuple[Receive, bytes]] = deque()
+        self._deferred: deque[Callable[[], None]] = deque()
         self._depth = 0
         #: Counts: direct deliveries, DDS copies dropped.
         self.delivered = 0
         self.echoes_dropped = 0
 
-    def subscribe(self, topic: str, receive: Receive) -> Receive:
+    def subscribe(self, topic: str, receive: Receive, queue_depth: int) -> Receive:
         """Register ``receive`` as a reader of ``topic`` (fully qualified name) in this
-        process; returns the callback its DDS subscription must run: it drops the DDS copies
-        of local publications and runs the rest through :meth:`dispatch`."""
+        process whose DDS subscription keeps the last ``queue_depth`` samples; returns the
+        callback that subscription must run: it drops the DDS copies of local publications
+        and runs the rest through :meth:`dispatch`. Raises ValueError for a queue as deep as
+        the echo memory (or unbounded: ``queue_depth`` 0)."""
+        if not 0 < queue_depth < self._echo_memory:
+            raise ValueError(f"a reader of {topic} keeping {queue_depth or 'every'} sample(s) "
+                             f"cannot be told the DDS copies of local publications: it must "
+                             f"keep fewer than {self._echo_memory}")
         self._readers.setdefault(topic, []).append(receive)
         echoes = self._echoes.setdefault(topic, {})
 
@@ -82,10 +97,10 @@ class IntraProcessTopics:
         self._depth += 1
         try:
             callback(*arguments)
-        finally:
+        finally:               # what it published went out on DDS: its local readers get it
             self._depth -= 1
-        if self._depth == 0:
-            self._drain()
+            if self._depth == 0:
+                self._drain()
 
     def published(self, topic: str, data: bytes) -> None:
         """``data`` went out on DDS on ``topic``: hand it to the local readers (at the end of
@@ -101,13 +116,34 @@ class IntraProcessTopics:
         if self._depth == 0:
             self._drain()
 
+    def defer(self, action: Callable[[], None]) -> None:
+        """Run ``action`` (a deferred publication, module docstring) once the running callback
+        and the hand-overs it led to are done, after those deferred before it; at once outside
+        a callback or on another thread."""
+        if self._depth == 0 or threading.get_ident() != self._thread:
+            action()
+            return
+        self._deferred.append(action)
+
     def _drain(self) -> None:
-        pending = self._pending
-        while pending:
-            receive, data = pending.popleft()
-            self.delivered += 1
+        """Every queued hand-over, then every deferred publication (and what they queue).
+        A reader that raises does not cost the others theirs: the first error is raised
+        once the queues are empty."""
+        pending, deferred = self._pending, self._deferred
+        error: BaseException | None = None
+        while pending or deferred:
+            if pending:
+                receive, data = pending.popleft()
+                self.delivered += 1
+                call = receive, (data,)
+            else:
+                call = deferred.popleft(), ()
             self._depth += 1
             try:
-                receive(data)
+                call[0](*call[1])
+            except Exception as raised:     # noqa: BLE001 - raised below, after the rest
+                error = error or raised
             finally:
                 self._depth -= 1
+        if error is not None:
+            raise error

@@ -28,7 +28,11 @@ def become_realtime(priority: int, thread_prefix: str = "") -> bool:
     Taken as a refusal, it once left the rig emulator wholly at normal priority under a loop
     at SCHED_FIFO, starved for 0.4 s: every drive's heartbeat lost.
 
-    The interpreter's switch interval becomes :data:`REALTIME_SWITCH_INTERVAL` as well."""
+    For the whole process (``thread_prefix`` empty) the interpreter's switch interval becomes
+    :data:`REALTIME_SWITCH_INTERVAL` as well, granted or not: the GIL's hand-over matters at
+    any priority."""
+    if not thread_prefix:
+        sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
     try:
         for thread in os.listdir("/proc/self/task"):
             if thread_prefix and not _thread_name(thread).startswith(thread_prefix):
@@ -41,7 +45,6 @@ def become_realtime(priority: int, thread_prefix: str = "") -> bool:
         print(f"real-time priority {priority} not granted ({error}); running at normal priority",
               file=sys.stderr, flush=True)
         return False
-    sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
     return True
 
 

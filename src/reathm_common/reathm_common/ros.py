@@ -196,20 +196,29 @@ def create_wire_subscription(node: Node, message_type: type, topic: str,
         callback(message)
     local = _intra_process_topics
     if local is not None and intra_process:
-        receive = local.subscribe(node.resolve_topic_name(topic), receive)
+        depth = qos.depth if qos.history == HistoryPolicy.KEEP_LAST else 0
+        receive = local.subscribe(node.resolve_topic_name(topic), receive, depth)
     return node.create_subscription(message_type, topic, receive, qos, raw=True)
 
 
 class _IntraProcessPublisher:
     """An rclpy publisher of CDR bytes whose publications also reach the readers composed in
-    its process directly (:mod:`reathm_common.intra_process`)."""
+    its process directly (:mod:`reathm_common.intra_process`); ``deferred``: they go out
+    once the running callback's hand-overs are done (a log topic)."""
 
-    def __init__(self, publisher, topics: IntraProcessTopics):
+    def __init__(self, publisher, topics: IntraProcessTopics, deferred: bool):
         self._publisher = publisher
         self._topics = topics
         self._topic = publisher.topic_name
+        self._deferred = deferred
 
     def publish(self, data: bytes) -> None:
+        if self._deferred:
+            self._topics.defer(lambda: self._publish_now(data))
+        else:
+            self._publish_now(data)
+
+    def _publish_now(self, data: bytes) -> None:
         self._publisher.publish(data)
         self._topics.published(self._topic, data)
 
@@ -218,13 +227,16 @@ class _IntraProcessPublisher:
 
 
 def create_wire_publisher(node: Node, message_type: type, topic: str,
-                          qos: QoSProfile = LOOP_QOS):
+                          qos: QoSProfile = LOOP_QOS, deferred: bool = False):
     """A loop publisher of CDR bytes (:mod:`reathm_common.wire`): rclpy's own, or, in a
     process run with intra-process delivery (:func:`run_nodes`), one whose publications
-    also go directly to the readers of :func:`create_wire_subscription` composed with it."""
+    also go directly to the readers of :func:`create_wire_subscription` composed with it.
+    ``deferred``: a topic no reader in the loop waits for (a log: a status, a controller's
+    state), whose publications there wait until the hand-overs of the running callback are
+    done, so that the next hop of the loop does not wait for them."""
     publisher = node.create_publisher(message_type, topic, qos)
     local = _intra_process_topics
-    return publisher if local is None else _IntraProcessPublisher(publisher, local)
+    return publisher if local is None else _IntraProcessPublisher(publisher, local, deferred)
 
 
 #: The intra-process topics of this process while :func:`run_nodes` runs nodes with
@@ -316,9 +328,9 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
     its nodes. ``names`` (one per maker) name the node a configuration error came from.
 
     Their messages go through DDS; with ``intra_process`` the loop's byte topics published by
-    one of them also reach the others directly, at the end of the publishing callback
-    (:mod:`reathm_common.intra_process`, rclcpp's ``use_intra_process_comms``), and still go
-    out on DDS for every reader elsewhere."""
+    one of them also reach the others directly, at the end of the publishing subscription
+    callback (:mod:`reathm_common.intra_process`, rclcpp's ``use_intra_process_comms``), and
+    still go out on DDS for every reader elsewhere."""
     global _intra_process_topics
     try:
         rclpy.init(args=args if args is not None else sys.argv)

@@ -44,7 +44,7 @@ class ForceAllocationNode(Node):
         self._diagnostics = Diagnostics(self, "force allocation")
         self._forces_publisher = create_wire_publisher(self, CableForces, "cables/target")
         self._status_publisher = create_wire_publisher(self, AllocationStatus,
-                                                       "allocation/status")
+                                                       "allocation/status", deferred=True)
         self._cable_names = tuple(self._rig.cable_names)
         self._timing = HopTiming()
         self._diagnostics.add_values_source("hop_", self._timing.summary)

@@ -70,7 +70,7 @@ class WinchControllerNode(Node):
         self._command_publisher = create_wire_publisher(self, WinchCommand,
                                                         f"{prefix}/command")
         self._state_publisher = create_wire_publisher(self, WinchControllerState,
-                                                      f"{prefix}/controller")
+                                                      f"{prefix}/controller", deferred=True)
         self._diagnostics.add_values_source("hop_", self._timing.summary)
         create_wire_subscription(self, WinchState, f"{prefix}/state", wire.decode_winch_state,
                                  self._on_state, self._on_malformed)

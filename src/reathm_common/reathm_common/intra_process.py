@@ -30,9 +30,11 @@ process (``run_nodes(..., intra_process=True)``). The rules:
 Typical use (what the glue does)::
 
     topics = IntraProcessTopics()
-    on_dds = topics.subscribe("/reathm/cables/target", receive)   # the DDS callback
-    ...                                    # inside a callback run through topics.dispatch:
-    dds_publisher.publish(data); topics.published("/reathm/cables/target", data)
+    # the reader: its DDS subscription (depth 10) runs on_dds
+    on_dds = topics.subscribe("/reathm/cables/target", receive, queue_depth=10)
+    # the publisher, in a callback that on_dds (or topics.dispatch) runs:
+    dds_publisher.publish(data)
+    topics.published("/reathm/cables/target", data)   # receive(data) when the callback ends
 """
 from __future__ import annotations
 

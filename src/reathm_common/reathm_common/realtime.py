@@ -11,9 +11,11 @@ __all__ = ["REALTIME_PRIORITY_VARIABLE", "REALTIME_SWITCH_INTERVAL", "become_rea
 REALTIME_PRIORITY_VARIABLE = "REATHM_REALTIME_PRIORITY"
 #: s, the interpreter's thread switch interval in a real-time process: a thread that waits for
 #: the GIL (a CAN reader with a SYNC in its socket) asks the running one to let go after this
-#: long. CPython's default, 5 ms, is the loop's whole period: a physics step catching up held
-#: the rig emulator's CAN reader back for as long, two SYNCs were then read in one go and
-#: answered with time stamps 0.2 ms apart (the bridge: "sampled twice in one SYNC interval").
+#: long. CPython's default, 5 ms, is the loop's whole period: bench/gil_handoff.py measured a
+#: reader beside 3 ms bursts of Python waiting 3.1 ms (p99) at 5 ms and 0.4 ms at this value.
+#: The rig emulator (physics, QTM server and drives in one interpreter) is such a process; its
+#: bridge's "sampled twice in one SYNC interval" warnings fell from 74 to 18-22 per run with
+#: it, a noisy figure of three runs.
 REALTIME_SWITCH_INTERVAL = 2e-4
 
 

@@ -46,10 +46,19 @@ WINCHES = ("winch_1", "winch_2", "winch_3", "winch_4")
 FORCE_MIN, FORCE_MAX = 1.0, 50.0            # N, rig.force_min / force_max
 TARGET_TIMEOUT = 0.5                        # s, winch_controller.safety.target_timeout
 ERROR = 2
-#: The winch controllers' safe-pretension reasons that say the loop's timing was not kept
-#: (an input too old), or that it has not started yet.
-TIMING_REASONS = ("stale", "recovering", "until winch state and f_c arrive",
-                  "no winch state yet", "non-finite target force")
+#: The winch controllers' safe-pretension reasons that say the loop's timing was not kept (an
+#: input too old, the recovery time after one) ...
+TIMING_REASONS = ("stale", "recovering")
+#: ... and those of a loop not started yet, taken as timing only before it first closed (a
+#: non-finite f_c after that would be a fault).
+START_REASONS = ("until winch state and f_c arrive", "no winch state yet",
+                 "non-finite target force")
+
+
+def _only(message: str, reasons: tuple[str, ...]) -> bool:
+    """Every reason a controller gave ("safe pretension: A; B") is one of ``reasons``."""
+    given = message.removeprefix("safe pretension:").split(";")
+    return all(any(reason in part for reason in reasons) for part in given)
 
 
 def free_port() -> int:
@@ -77,7 +86,9 @@ def test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive(tmp_
         bridge_errors: list[str] = []
         bus_values: dict[str, str] = {}
         controller_reasons: set[str] = set()
+        start_reasons: set[str] = set()       # those seen before the loop first closed
         closed_once = [False]
+        ever_closed = [False]
         for name in WINCHES:
             node.create_subscription(WinchCommand, f"/reathm/winch/{name}/command",
                                      lambda m, n=name: latest.__setitem__(n, m), LOOP_QOS)
@@ -94,13 +105,15 @@ def test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive(tmp_
                         bus_values.update({v.key: v.value for v in status.values})
                 elif (status.name.startswith("winch_controller")
                       and status.message.startswith("safe pretension")):
-                    controller_reasons.add(status.message)
+                    (controller_reasons if ever_closed[0] else start_reasons).add(
+                        status.message)
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
 
         def all_following() -> bool:
             following = (len(latest) == len(WINCHES)
                          and not any(command.safe_mode for command in latest.values()))
             closed_once[0] = closed_once[0] or following
+            ever_closed[0] = ever_closed[0] or following
             return following
 
         def all_safe() -> bool:
@@ -126,18 +139,20 @@ def test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive(tmp_
             try:
                 probe.spin_until(held, timeout, what)
             except AssertionError as error:
-                timing_only = controller_reasons and all(
-                    any(reason in message for reason in TIMING_REASONS)
-                    for message in controller_reasons)
+                timing_only = (all(_only(message, TIMING_REASONS)
+                                   for message in controller_reasons)
+                               and all(_only(message, TIMING_REASONS + START_REASONS)
+                                       for message in start_reasons))
                 if closed_once[0] and timing_only:
                     speed = min(timeit.repeat("sum(range(1000))", number=2000, repeat=3))
                     pytest.xfail(f"the rehearsal closed its loop but did not keep its timing "
                                  f"on this machine ({what}): the controllers held safe "
-                                 f"pretension for {sorted(controller_reasons)}; "
+                                 f"pretension for {sorted(controller_reasons | start_reasons)}; "
                                  f"sum(range(1000)) {speed / 2000 * 1e6:.1f} us")
                 raise AssertionError(f"{error}; the loop closed at least once: "
                                      f"{closed_once[0]}; the controllers' safe-pretension "
-                                     f"reasons: {sorted(controller_reasons)}") from error
+                                     f"reasons: {sorted(start_reasons)} before it first "
+                                     f"closed, {sorted(controller_reasons)} after") from error
 
         follow_for(3.0, 90, "the loop closed: every winch following commands for 3 s")
 

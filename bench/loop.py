@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from reathm_bringup.bagdata import RunRecord, read_run
+from reathm_bringup.bagdata import RunRecord, last_values, read_run
 from reathm_bringup.graph import load_graph
 from reathm_bringup.launch import GraphProcesses, graph_environment, resolve_executable
 from reathm_bringup.report import summarise_run
@@ -159,7 +159,20 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
             "processing_p99_ms": drive["p99_ms"] - mocap_delay * 1e3,
             "safe_pretension_episodes": safe_pretension_episodes(
                 record, summary.get("release_time"), end),
-            "safe_pretension_reasons": safe_pretension_reasons(record)}
+            "safe_pretension_reasons": safe_pretension_reasons(record),
+            "pose_lateness": pose_lateness(record)}
+
+
+def pose_lateness(record: RunRecord) -> dict:
+    """How late the simulator sent each pose after its instant (acquisition + mocap delay),
+    median and p99 over the run's last minute, from basin_sim's last /diagnostics values:
+    the part of the processing figure that is the simulator's, before the first hop."""
+    found = last_values(record, "basin_sim", "pose_lateness_median_ms")
+    if not found:
+        return {}
+    values = found[-1]
+    return {"median_ms": float(values["pose_lateness_median_ms"]),
+            "p99_ms": float(values["pose_lateness_p99_ms"])}
 
 
 def safe_pretension_reasons(record: RunRecord) -> dict[str, int]:
@@ -333,6 +346,10 @@ def main() -> int:
         print(f"safe-pretension episodes, one process per node: "
               f"{sum(separate['safe_pretension_episodes'].values())} "
               f"{_nonzero(separate['safe_pretension_episodes'])}")
+    lateness = graph["pose_lateness"]
+    if lateness:
+        print(f"the simulator's pose out after its instant: median {lateness['median_ms']:.3f} "
+              f"ms, p99 {lateness['p99_ms']:.3f} ms")
     print_hops(graph["hops"])
     print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, "
           f"p99 {drive['p99_ms']:.2f} ms "
@@ -359,6 +376,7 @@ def main() -> int:
         "processing_per_hop_vs_baseline_half_trip": processing / 5 / (baseline["median_ms"] / 2),
         "room_to_spare_period_over_processing": 5.0 / processing,
         "hops": graph["hops"],
+        "simulator_pose_lateness": graph["pose_lateness"],
         "allocation": summary.get("allocation"),
         "cpu_percent_of_one_core": shares,
         "graph_cpu_percent_of_machine": total,

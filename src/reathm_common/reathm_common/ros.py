@@ -166,7 +166,8 @@ def now_seconds(node: Node) -> float:
 def create_grid_timer(node: Node, period: float, epoch: float, callback: Callable[[], None],
                       margin: float = 2e-4):
     """A timer of ``period`` whose ticks come ``margin`` after the instants epoch + k period
-    (ROS time): it waits at start-up for that phase, since an rclpy timer ticks a whole period
+    (ROS time; a negative margin: before them, for a callback that prepares the instant's
+    sample and sends it at the instant itself): it waits at start-up for that phase, since an rclpy timer ticks a whole period
     after it is made. A simulator that publishes the samples of that grid at its ticks holds
     each back by the phase otherwise: 0 to 5 ms more pose delay at 200 Hz, different in every
     run (seen: 4 ms)."""

@@ -16,6 +16,7 @@ all when it names none (reathm_msgs/srv/Tare).
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -35,6 +36,13 @@ from reathm_sim.basin import BasinSimulation
 from reathm_sim.config import basin_config_from_params
 from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_from_params
 from reathm_sim.nodes.sequence import follow_sequence
+from reathm_sim.sample_grid import SampleGrid
+
+#: How long before each sample instant the simulator's timer ticks, in periods (1.5 ms at
+#: 200 Hz): the physics of the last period (bench/basin.py: 0.4-0.8 ms per 5 ms at 4 winches,
+#: on this VM's two speeds) and the timer's latency (about 0.3 ms) fit in it; a command that
+#: arrives in it (more than 3.5 ms after its pose) waits for the tick to end.
+TICK_LEAD = 0.3
 
 
 class BasinSimNode(Node):
@@ -78,13 +86,15 @@ class BasinSimNode(Node):
                                      wire.decode_cable_forces, self._on_target_forces,
                                      self._on_malformed)
         self.create_service(Tare, "~/tare", self._on_tare)
-        self._sample_period = 1.0 / config.publish_rate
-        self._samples = 0
-        self._next_sample = 0.0
-        create_grid_timer(self, self._sample_period, self._epoch, self._on_tick)
+        period = 1.0 / config.publish_rate
+        self._grid = SampleGrid(self._sim, period, TICK_LEAD * period, self._sim_time,
+                                time.sleep)
+        create_grid_timer(self, period, self._epoch, self._on_tick, margin=-self._grid.lead)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
-        self.create_timer(1.0, self._report_command_ages)
+        # The pose's publication after its instant, the last minute of samples
+        self._pose_lateness = np.zeros(60 * int(config.publish_rate))
+        self.create_timer(1.0, self._report_timing)
         self._diagnostics.report(OK, "holding the platform until the loop is closed",
                                  {"phase": Phase.HOLDING.value})
 
@@ -128,7 +138,9 @@ class BasinSimNode(Node):
         for index in range(self._rig.cable_count):
             self._sequencer.on_command(index, time, False)
 
-    def _report_command_ages(self) -> None:
+    def _report_timing(self) -> None:
+        """Once a second, over the last minute: the commands' ages at the drive (pose
+        acquisition -> theta_c here) and how late each pose went out after its instant."""
         count = min(self._command_age_count, self._command_ages.size)
         if count:
             ages = self._command_ages[:count] * 1e3
@@ -136,6 +148,12 @@ class BasinSimNode(Node):
                 "command_age_at_drive_median_ms": f"{np.median(ages):.3f}",
                 "command_age_at_drive_p99_ms": f"{np.percentile(ages, 99):.3f}",
                 "command_age_samples": count})
+        count = min(self._grid.samples, self._pose_lateness.size)
+        if count:
+            lateness = self._pose_lateness[:count] * 1e3
+            self._diagnostics.update_values({
+                "pose_lateness_median_ms": f"{np.median(lateness):.3f}",
+                "pose_lateness_p99_ms": f"{np.percentile(lateness, 99):.3f}"})
 
     def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
         try:
@@ -148,20 +166,20 @@ class BasinSimNode(Node):
         return response
 
     def _on_tick(self) -> None:
-        """Integrate up to now and publish every sample instant of the 200 Hz grid passed
-        since the last tick (a late tick publishes its samples in a burst, each with its own
-        stamp, as a buffered DAQ would): the winch states keep a uniform sample period."""
-        if self.finished:
-            return
-        now = self._sim_time()
-        while not self.finished and self._next_sample <= now:
-            # The motion capture's samples due now were acquired a delay ago: out first, the
-            # physics of the last period (the winch states of this instant) after.
-            self._publish_poses(self._sim.pop_pose_samples(until=self._next_sample))
-            self._publish_sample(self._sim.advance_to(self._next_sample))
-            self._samples += 1
-            self._next_sample = self._samples * self._sample_period
-        self._sim.advance_to(now)
+        """Send the samples of every instant of the 200 Hz grid due by the next tick's lead,
+        each at its instant (reathm_sim.sample_grid): the pose first, the winch states of the
+        instant when the physics is there. The grid's ticks come TICK_LEAD before the
+        instants, so neither the timer's latency nor the physics delays the pose (they did by
+        0.5-0.7 ms, before the loop's first hop), and the commands that come back after it
+        find the simulator idle."""
+        for instant in self._grid.due_instants():
+            if self.finished:
+                return
+            self._publish_poses(self._sim.pop_pose_samples(until=instant))
+            self._pose_lateness[self._grid.samples % self._pose_lateness.size] = (
+                self._sim_time() - instant)
+            self._publish_sample(self._sim.advance_to(instant))
+        self._sim.advance_to(self._sim_time())
 
     def _publish_poses(self, samples) -> None:
         for sample in samples:

@@ -396,12 +396,14 @@ class ForceAllocator:
         cables = self.cable_parameters(forces.shape[0])
         below = forces - cables.force_min
         above = cables.force_max - forces
-        if np.any(below <= 0.0) or np.any(above <= 0.0):
+        if not (below.min() > 0.0 and above.min() > 0.0):
             return math.inf
         deviation = forces - cables.force_preferred
-        return float(np.sum(0.5 * cables.quadratic * deviation ** 2
-                            - cables.barrier_min * np.log(below)
-                            - cables.barrier_max * np.log(above)))
+        # Dot products, not a sum of an array of terms: the status of every solve carries
+        # g(f), and these few elementwise calls cost a third of what they did.
+        return float(0.5 * deviation.dot(cables.quadratic * deviation)
+                     - cables.barrier_min.dot(np.log(below))
+                     - cables.barrier_max.dot(np.log(above)))
 
     def cable_cost_gradient(self, forces: np.ndarray) -> np.ndarray:
         """grad g(f), shape (n,)."""

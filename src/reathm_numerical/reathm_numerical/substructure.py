@@ -80,6 +80,8 @@ VELOCITY_GAP_SAMPLES = 5
 #: The most poses the velocity estimate may fit (a 0.5 s window at 200 Hz).
 MAX_RATE_WINDOW = 100
 
+_FULL_TURN = 2.0 * math.pi
+
 
 @runtime_checkable
 class SubstructureModel(Protocol):
@@ -220,12 +222,18 @@ class PoseRateEstimator:
         else:
             times, poses = self._times, self._poses
         relative = poses - pose
-        for index in (3, 4, 5):
-            relative[:, index] = [wrap_angle(float(value)) for value in relative[:, index]]
-        offsets = times - times.mean()
-        mean = relative.mean(axis=0)
+        # The angles wrapped to [-pi, pi) as wrap_angle does (numpy's remainder is fmod, then
+        # + 2 pi below 0), and the means as numpy's mean (a sum over the count), on whole
+        # arrays: per element in Python they cost 2/3 of the numerical node's pose.
+        angles = relative[:, 3:]
+        np.remainder(angles + math.pi, _FULL_TURN, out=angles)
+        angles -= math.pi
+        count = times.shape[0]
+        mean_time = times.sum() / count
+        offsets = times - mean_time
+        mean = relative.sum(axis=0) / count
         rate = offsets.dot(relative - mean) / offsets.dot(offsets)
-        fitted = pose + mean + rate * (time - times.mean())
+        fitted = pose + mean + rate * (time - mean_time)
         if self._count == 2:
             fitted = pose.copy()          # the line through two poses ends at the newest
         for index in (3, 4, 5):

@@ -92,6 +92,9 @@ def baseline_round_trip(seconds: float) -> dict:
         echo.terminate()
         echo.wait(10)
     trips = np.array(json.loads(out.stdout.strip().splitlines()[-1])) * 1e3
+    if not trips.size:
+        raise SystemExit(f"the baseline ping-pong got no reply in its {seconds:g} s (the two "
+                         f"processes found each other later): give --baseline more seconds")
     return {"samples": int(trips.size), "median_ms": float(np.median(trips)),
             "p99_ms": float(np.percentile(trips, 99))}
 

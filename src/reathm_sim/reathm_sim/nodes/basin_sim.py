@@ -38,11 +38,10 @@ from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_fr
 from reathm_sim.nodes.sequence import follow_sequence
 from reathm_sim.sample_grid import SampleGrid
 
-#: How long before each sample instant the simulator's timer ticks, in periods (1.5 ms at
-#: 200 Hz): the physics of the last period (bench/basin.py: 0.4-0.8 ms per 5 ms at 4 winches,
-#: on this VM's two speeds) and the timer's latency (about 0.3 ms) fit in it; a command that
-#: arrives in it (more than 3.5 ms after its pose) waits for the tick to end.
-TICK_LEAD = 0.3
+#: How long before each sample instant the simulator's timer ticks, in periods (0.5 ms at
+#: 200 Hz): above the timer's usual latency (about 0.3 ms on the test VM), and short, since a
+#: command that arrives while the tick waits for its instant is taken after it.
+TICK_LEAD = 0.1
 
 
 class BasinSimNode(Node):
@@ -87,8 +86,7 @@ class BasinSimNode(Node):
                                      self._on_malformed)
         self.create_service(Tare, "~/tare", self._on_tare)
         period = 1.0 / config.publish_rate
-        self._grid = SampleGrid(self._sim, period, TICK_LEAD * period, self._sim_time,
-                                time.sleep)
+        self._grid = SampleGrid(period, TICK_LEAD * period, self._sim_time, time.sleep)
         create_grid_timer(self, period, self._epoch, self._on_tick, margin=-self._grid.lead)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
@@ -167,11 +165,9 @@ class BasinSimNode(Node):
 
     def _on_tick(self) -> None:
         """Send the samples of every instant of the 200 Hz grid due by the next tick's lead,
-        each at its instant (reathm_sim.sample_grid): the pose first, the winch states of the
-        instant when the physics is there. The grid's ticks come TICK_LEAD before the
-        instants, so neither the timer's latency nor the physics delays the pose (they did by
-        0.5-0.7 ms, before the loop's first hop), and the commands that come back after it
-        find the simulator idle."""
+        each at its instant (reathm_sim.sample_grid): the motion capture's pose first (it was
+        acquired a delay ago), then the physics of the last period and the winch states of
+        the instant."""
         for instant in self._grid.due_instants():
             if self.finished:
                 return

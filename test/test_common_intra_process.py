@@ -170,3 +170,31 @@ def test_outside_a_callback_or_on_another_thread_a_deferred_publication_goes_at_
     thread.start()
     thread.join()
     assert log.events == [("timer", None), ("device", None)]
+
+
+def test_a_handed_over_publication_is_written_to_dds_after_its_hand_overs():
+    """w_ref's and f_c's next hops are in the process: their DDS copies (for the recorder)
+    wait for the local chain; a topic nobody here reads (theta_c) is written at once."""
+    topics, log = IntraProcessTopics(), Log()
+
+    def write(name):
+        return lambda data: log.events.append(("dds " + name, data))
+
+    def controller(data):
+        log.events.append(("controller", data))
+        topics.publish(COMMAND, b"theta", write("theta"))
+    topics.subscribe(TARGET, controller, DEPTH)
+    topics.dispatch(lambda data: topics.publish(TARGET, b"f_c", write("f_c")), b"w_ref")
+    assert log.events == [("controller", b"f_c"), ("dds theta", b"theta"),
+                          ("dds f_c", b"f_c")]
+
+
+def test_outside_a_callback_or_without_local_readers_a_publication_is_written_at_once():
+    topics, log = IntraProcessTopics(), Log()
+    topics.subscribe(TARGET, log.reader("controller"), DEPTH)
+    topics.publish(TARGET, b"f_c", lambda data: log.events.append(("dds", data)))   # a timer's
+    assert log.events == [("dds", b"f_c"), ("controller", b"f_c")]
+    log.events.clear()
+    topics.dispatch(lambda data: topics.publish(
+        COMMAND, b"theta", lambda sent: log.events.append(("dds", sent))), b"f_c")
+    assert log.events == [("dds", b"theta")]

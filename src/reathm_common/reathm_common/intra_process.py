@@ -26,15 +26,19 @@ process (``run_nodes(..., intra_process=True)``). The rules:
 * A publication no reader in the loop waits for (a log topic: the allocation's status, a
   controller's state) can be deferred (:meth:`defer`): it goes out once the running callback
   and every hand-over it led to are done, so that the loop's next hop does not wait for it.
+* :meth:`publish` does both for a loop topic: a publication handed over to local readers
+  (w_ref to the allocation, f_c to the controllers) has its next hop here, so its DDS copy,
+  for the readers outside (the recorder), is written once the hand-overs are done, as a
+  deferred one; without local readers, or outside a callback, it is written at once.
 
 Typical use (what the glue does)::
 
     topics = IntraProcessTopics()
     # the reader: its DDS subscription (depth 10) runs on_dds
     on_dds = topics.subscribe("/reathm/cables/target", receive, queue_depth=10)
-    # the publisher, in a callback that on_dds (or topics.dispatch) runs:
-    dds_publisher.publish(data)
-    topics.published("/reathm/cables/target", data)   # receive(data) when the callback ends
+    # the publisher, in a callback that on_dds (or topics.dispatch) runs: receive(data) when
+    # the callback ends, then dds_publisher.publish(data)
+    topics.publish("/reathm/cables/target", data, dds_publisher.publish)
 """
 from __future__ import annotations
 
@@ -117,6 +121,18 @@ class IntraProcessTopics:
         self._pending.extend((receive, data) for receive in readers)
         if self._depth == 0:
             self._drain()
+
+    def publish(self, topic: str, data: bytes, write: Receive) -> None:
+        """Publish ``data`` on ``topic`` (module docstring): hand it to the local readers, and
+        ``write`` it to DDS (the rclpy publisher) after those hand-overs when there are any
+        and a callback runs on this thread, else at once."""
+        if self._readers.get(topic) and self._depth > 0 \
+                and threading.get_ident() == self._thread:
+            self.published(topic, data)
+            self._deferred.append(lambda: write(data))
+            return
+        write(data)
+        self.published(topic, data)
 
     def defer(self, action: Callable[[], None]) -> None:
         """Run ``action`` (a deferred publication, module docstring) once the running callback

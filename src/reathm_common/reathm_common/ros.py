@@ -220,8 +220,7 @@ class _IntraProcessPublisher:
             self._publish_now(data)
 
     def _publish_now(self, data: bytes) -> None:
-        self._publisher.publish(data)
-        self._topics.published(self._topic, data)
+        self._topics.publish(self._topic, data, self._publisher.publish)
 
     def __getattr__(self, name: str):   # topic_name, get_subscription_count, ...
         return getattr(self._publisher, name)

@@ -219,10 +219,33 @@ class _IntraProcessPublisher:
         else:
             self._publish_now(data)
 
+    def publish_encoded(self, encode: Callable[[], bytes]) -> None:
+        """Publish what ``encode()`` returns; a deferred publisher encodes it when it goes
+        out too, so the loop's next hop waits for neither."""
+        if self._deferred:
+            self._topics.defer(lambda: self._publish_now(encode()))
+        else:
+            self._publish_now(encode())
+
     def _publish_now(self, data: bytes) -> None:
         self._topics.publish(self._topic, data, self._publisher.publish)
 
     def __getattr__(self, name: str):   # topic_name, get_subscription_count, ...
+        return getattr(self._publisher, name)
+
+
+class _LogPublisher:
+    """A deferred publisher in a process without intra-process delivery: rclpy's, which
+    publishes at once, with :meth:`_IntraProcessPublisher.publish_encoded` too."""
+
+    def __init__(self, publisher):
+        self._publisher = publisher
+        self.publish = publisher.publish
+
+    def publish_encoded(self, encode: Callable[[], bytes]) -> None:
+        self._publisher.publish(encode())
+
+    def __getattr__(self, name: str):
         return getattr(self._publisher, name)
 
 
@@ -233,10 +256,13 @@ def create_wire_publisher(node: Node, message_type: type, topic: str,
     also go directly to the readers of :func:`create_wire_subscription` composed with it.
     ``deferred``: a topic no reader in the loop waits for (a log: a status, a controller's
     state), whose publications there wait until the hand-overs of the running callback are
-    done, so that the next hop of the loop does not wait for them."""
+    done, so that the next hop of the loop does not wait for them; its ``publish_encoded(
+    encode)`` defers the encoding too."""
     publisher = node.create_publisher(message_type, topic, qos)
     local = _intra_process_topics
-    return publisher if local is None else _IntraProcessPublisher(publisher, local, deferred)
+    if local is not None:
+        return _IntraProcessPublisher(publisher, local, deferred)
+    return _LogPublisher(publisher) if deferred else publisher
 
 
 #: The intra-process topics of this process while :func:`run_nodes` runs nodes with

@@ -91,7 +91,7 @@ class ForceAllocationNode(Node):
         self._forces_publisher.publish(wire.encode_cable_forces(
             message.header, self._cable_names, solution.forces.tolist()))
         self._timing.published()
-        self._status_publisher.publish(wire.encode_allocation_status(
+        self._status_publisher.publish_encoded(lambda: wire.encode_allocation_status(
             message.header, feasible=bool(solution.feasible),
             slack_active=bool(solution.slack_active), converged=bool(solution.converged),
             fallback=not solution.converged, iterations=int(solution.iterations),

@@ -149,7 +149,7 @@ class WinchControllerNode(Node):
                 bool(output.safe_mode)))
             if timed:
                 self._timing.published()
-        self._state_publisher.publish(wire.encode_winch_controller_state(
+        self._state_publisher.publish_encoded(lambda: wire.encode_winch_controller_state(
             header, output.controller, float(output.target_force),
             float(output.measured_force), float(output.force_error),
             float(output.shaft_angle_command), float(output.spring_stiffness),

@@ -175,7 +175,11 @@ def pose_lateness(record: RunRecord) -> dict:
         return {}
     values = found[-1]
     return {"median_ms": float(values["pose_lateness_median_ms"]),
-            "p99_ms": float(values["pose_lateness_p99_ms"])}
+            "p99_ms": float(values["pose_lateness_p99_ms"]),
+            # the timer's first ticks, median lateness per judgement (made again after
+            # each but the last: reathm_common.grid_phase)
+            "tick_phase_ms": [float(value) for value in
+                              values.get("tick_phase_lateness_ms", "").split()]}
 
 
 def safe_pretension_reasons(record: RunRecord) -> dict[str, int]:
@@ -352,7 +356,8 @@ def main() -> int:
     lateness = graph["pose_lateness"]
     if lateness:
         print(f"the simulator's pose out after its instant: median {lateness['median_ms']:.3f} "
-              f"ms, p99 {lateness['p99_ms']:.3f} ms")
+              f"ms, p99 {lateness['p99_ms']:.3f} ms (its timer's first ticks, median lateness "
+              f"of the tick: {lateness['tick_phase_ms']} ms)")
     print_hops(graph["hops"])
     print(f"pose -> theta_c at the drive: median {drive['median_ms']:.2f} ms, "
           f"p99 {drive['p99_ms']:.2f} ms "

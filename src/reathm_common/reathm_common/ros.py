@@ -31,6 +31,7 @@ from reathm_common.hop_timing import HopTiming
 from reathm_common.intra_process import IntraProcessTopics
 from reathm_common.known_keys import check_known_keys
 from reathm_common.params import KeyRecorder, ParameterError, ParameterSpec
+from reathm_common.grid_phase import GridPhaseCheck
 from reathm_common.realtime import REALTIME_PRIORITY_VARIABLE, become_realtime
 from reathm_common.rotations import euler_from_quaternion, quaternion_from_euler
 
@@ -163,16 +164,44 @@ def now_seconds(node: Node) -> float:
     return clock.now().nanoseconds * 1e-9
 
 
+class GridTimer:
+    """The rclpy timer of :func:`create_grid_timer` and the check of its phase."""
+
+    def __init__(self, node: Node, period: float, epoch: float, callback: Callable[[], None],
+                 margin: float, tolerance: float):
+        self._node = node
+        self._period = period
+        self._epoch = epoch
+        self._margin = margin
+        self._callback = callback
+        #: The first ticks' judgement (reathm_common.grid_phase).
+        self.phase = GridPhaseCheck(period, epoch, margin, tolerance)
+        self.timer = self._make()
+
+    def _make(self):
+        time.sleep((self._epoch + self._margin - now_seconds(self._node)) % self._period)
+        return self._node.create_timer(self._period, self._tick)
+
+    def _tick(self) -> None:
+        if self.phase.tick(now_seconds(self._node)):
+            self.timer.cancel()             # off its grid: made again, on it (then ticking)
+            self.timer = self._make()
+        self._callback()
+
+
 def create_grid_timer(node: Node, period: float, epoch: float, callback: Callable[[], None],
-                      margin: float = 2e-4):
+                      margin: float = 2e-4, tolerance: float | None = None) -> GridTimer:
     """A timer of ``period`` whose ticks come ``margin`` after the instants epoch + k period
     (ROS time; a negative margin: before them, for a callback that prepares the instant's
-    sample and sends it at the instant itself): it waits at start-up for that phase, since an rclpy timer ticks a whole period
-    after it is made. A simulator that publishes the samples of that grid at its ticks holds
-    each back by the phase otherwise: 0 to 5 ms more pose delay at 200 Hz, different in every
-    run (seen: 4 ms)."""
-    time.sleep((epoch + margin - now_seconds(node)) % period)
-    return node.create_timer(period, callback)
+    sample and sends it at the instant itself): it waits at start-up for that phase, since an
+    rclpy timer ticks a whole period after it is made. A simulator that publishes the samples
+    of that grid at its ticks holds each back by the phase otherwise: 0 to 5 ms more pose
+    delay at 200 Hz, different in every run (seen: 4 ms). Its first ticks are judged
+    (:class:`reathm_common.grid_phase.GridPhaseCheck`): a timer whose median tick comes more
+    than ``tolerance`` (default a tenth of the period) off its instant, its process preempted
+    while it was made, is made again, up to three times, at the phase."""
+    tolerance = period / 10.0 if tolerance is None else tolerance
+    return GridTimer(node, period, epoch, callback, margin, tolerance)
 
 
 def create_wire_subscription(node: Node, message_type: type, topic: str,

@@ -5,14 +5,15 @@ tick waits for the instant and hands it to the caller, who sends the instant's s
 motion capture's pose first (acquired a delay before, it is at hand), then the physics up to
 the instant and the winch states of it. So the timer's latency, as long as it is below the
 lead, does not hold the pose back (an rclpy timer's tick comes about 0.3 ms late on the test
-VM, and the pose reached the numerical node 0.65 ms after its instant). A tick that comes
+VM: ticking 0.2 ms after the instant, the simulator's pose reached the numerical node 0.65 ms
+after it, and 0.25 ms after it this way, bench/loop.py). A tick that comes
 late hands over every instant it missed at once, in order (a buffered DAQ's burst, each
 sample with its own stamp), so the grid stays uniform.
 
 The lead is short: the simulator runs one thread, and a command that arrives while its tick
 waits is taken after it (a tick that integrated the physics first, 1.5 ms before the instant,
-so held the late commands of the tail up by up to 1.5 ms: the loop's p99 went from 4.2 to
-6.1 ms in an A/B on the test VM).
+held the late commands of the tail up by as much: in three runs alternating with the tree
+before it on the test VM the loop's p99 was 5.7-6.1 ms against 3.8-4.5 ms).
 """
 from __future__ import annotations
 

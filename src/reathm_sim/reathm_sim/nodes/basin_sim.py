@@ -87,7 +87,8 @@ class BasinSimNode(Node):
         self.create_service(Tare, "~/tare", self._on_tare)
         period = 1.0 / config.publish_rate
         self._grid = SampleGrid(period, TICK_LEAD * period, self._sim_time, time.sleep)
-        create_grid_timer(self, period, self._epoch, self._on_tick, margin=-self._grid.lead)
+        self._timer = create_grid_timer(self, period, self._epoch, self._on_tick,
+                                        margin=-self._grid.lead, tolerance=self._grid.lead)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
         # The pose's publication after its instant, the last minute of samples
@@ -151,7 +152,11 @@ class BasinSimNode(Node):
             lateness = self._pose_lateness[:count] * 1e3
             self._diagnostics.update_values({
                 "pose_lateness_median_ms": f"{np.median(lateness):.3f}",
-                "pose_lateness_p99_ms": f"{np.percentile(lateness, 99):.3f}"})
+                "pose_lateness_p99_ms": f"{np.percentile(lateness, 99):.3f}",
+                # the timer's first ticks, median lateness of each judgement (made again
+                # after each but the last)
+                "tick_phase_lateness_ms": " ".join(f"{value * 1e3:.3f}"
+                                                   for value in self._timer.phase.judged)})
 
     def _on_tare(self, request: Tare.Request, response: Tare.Response) -> Tare.Response:
         try:

@@ -168,7 +168,7 @@ def run_graph(graph: Path, duration: float, workdir: Path, composed: bool = True
 
 def pose_lateness(record: RunRecord) -> dict:
     """How late the simulator sent each pose after its instant (acquisition + mocap delay),
-    median and p99 over the run's last minute, from basin_sim's last /diagnostics values:
+    median and p99 over the last minute since release, from basin_sim's last /diagnostics values:
     the part of the processing figure that is the simulator's, before the first hop."""
     found = last_values(record, "basin_sim", "pose_lateness_median_ms")
     if not found:
@@ -177,7 +177,7 @@ def pose_lateness(record: RunRecord) -> dict:
     return {"median_ms": float(values["pose_lateness_median_ms"]),
             "p99_ms": float(values["pose_lateness_p99_ms"]),
             # the timer's first ticks, median lateness per judgement (made again after
-            # each but the last: reathm_common.grid_phase)
+            # each one off phase: reathm_common.grid_phase)
             "tick_phase_ms": [float(value) for value in
                               values.get("tick_phase_lateness_ms", "").split()]}
 

@@ -15,7 +15,7 @@ from reathm_bringup.bagdata import DiagnosticRecord, RunRecord, Series, read_run
 from reathm_bringup.graph import load_graph
 from reathm_bringup.inprocess import run_in_process
 from reathm_bringup.load_errors import (
-    SOURCE_NAMES, load_error_sources, match_stamps, targets_in_effect,
+    SOURCE_NAMES, load_error_sources, match_stamps, target_receipts, targets_in_effect,
 )
 from reathm_bringup.report import headline, summarise_run, write_report
 from reathm_common.rig import rig_from_params
@@ -310,3 +310,22 @@ def test_a_run_without_the_true_pose_says_so_in_the_report():
     assert "/reathm/sim/pose" in section["error"]
     assert any(line.startswith("load errors (thesis Table 2.1): not available")
                for line in headline(summarise_run(record)))
+
+
+def test_a_target_counts_from_the_first_theta_c_that_carries_its_stamp_when_earlier():
+    """A composed control process writes f_c's DDS copy after its controllers had it: the
+    first theta_c of that stamp tells when (a safe-pretension one does not), and the
+    receipts keep the order received."""
+    stamps = np.array([0.000, 0.005, 0.010])
+    targets = Series(log_time=np.array([0.0112, 0.0162, 0.0212]), stamp=stamps, values={})
+    command = Series(log_time=np.array([0.0108, 0.0170, 0.0150]),
+                     stamp=np.array([0.000, 0.005, 0.010]),
+                     values={"safe_mode": np.array([False, False, True])})
+    later = Series(log_time=np.array([0.0111, 0.0159]), stamp=np.array([0.000, 0.005]),
+                   values={"safe_mode": np.array([False, False])})
+    record = RunRecord(parameters={}, topics={
+        "/reathm/cables/target": targets, "/reathm/winch/winch_1/command": command,
+        "/reathm/winch/winch_2/command": later})
+    np.testing.assert_allclose(target_receipts(record, targets), [0.0108, 0.0159, 0.0212])
+    bare = RunRecord(parameters={}, topics={"/reathm/cables/target": targets})
+    np.testing.assert_allclose(target_receipts(bare, targets), targets.log_time)

@@ -56,3 +56,13 @@ def test_the_timer_is_made_again_at_most_attempts_times():
 def test_a_bad_period_or_tolerance_is_refused(period, tolerance):
     with pytest.raises(ValueError, match="period|tolerance"):
         GridPhaseCheck(period, EPOCH, MARGIN, tolerance)
+
+
+def test_ticks_just_before_their_instants_are_a_slip_of_nearly_a_period():
+    """An rcl timer does not tick early: a median 0.4 ms before the instant is a 4.6 ms slip,
+    whose ticks would hand over nothing until the next period; a few microseconds of clock
+    reading are not."""
+    phase = check()
+    assert [phase.tick(now) for now in ticks(-0.4e-3, 5)][-1] is True
+    phase = check()
+    assert not any(phase.tick(now) for now in ticks(-0.02e-3, 5)) and phase.done

@@ -1,6 +1,7 @@
-"""reathm_common.ros.create_grid_timer on a real rclpy node: a timer whose process was held
-up while it was made (here: 1.5 ms more after the wait for its phase) is made again, on its
-grid, from its first ticks (reathm_common.grid_phase)."""
+"""reathm_common.ros.create_grid_timer on a real rclpy node and the executor the nodes run
+(EventsExecutor): a timer whose process was held up while it was made (here: 1.5 ms more
+after the wait for its phase) is made again, on its grid, from its first ticks
+(reathm_common.grid_phase), from inside its own callback."""
 from __future__ import annotations
 
 import time
@@ -10,6 +11,7 @@ from conftest import require_ros
 require_ros()
 
 from graph_support import DdsProbe  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
 
 from reathm_common.ros import GridTimer, now_seconds  # noqa: E402
 
@@ -37,8 +39,13 @@ def test_a_timer_made_off_its_grid_is_made_again_on_it(domain_id):
         ticks = []
         timer = SlippedOnce(probe.node, PERIOD, now_seconds(probe.node),
                             lambda: ticks.append(now_seconds(probe.node)), -LEAD, LEAD)
-        probe.spin_until(lambda: timer.phase.done or len(ticks) > 400, 30.0,
-                         "the grid timer's phase judgements")
+        executor = EventsExecutor(context=probe.context)
+        executor.add_node(probe.node)
+        deadline = time.monotonic() + 30.0
+        while not (timer.phase.done or len(ticks) > 400):
+            assert time.monotonic() < deadline, "timed out waiting for the phase judgements"
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
         first, *later = timer.phase.judged
         assert first > SLIP - 0.1e-3, timer.phase.judged        # the slip was seen
         assert timer.made >= 2                                  # and the timer made again

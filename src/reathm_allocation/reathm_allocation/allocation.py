@@ -391,12 +391,12 @@ class ForceAllocator:
         return weights
 
     def cable_cost(self, forces: np.ndarray) -> float:
-        """g(f) of J-2 eq. (5); +inf outside the open bounds."""
+        """g(f) of J-2 eq. (5); +inf outside the open bounds (and for a NaN force)."""
         forces = np.asarray(forces, dtype=float)
         cables = self.cable_parameters(forces.shape[0])
         below = forces - cables.force_min
         above = cables.force_max - forces
-        if not (below.min() > 0.0 and above.min() > 0.0):
+        if not ((below > 0.0).all() and (above > 0.0).all()):
             return math.inf
         deviation = forces - cables.force_preferred
         # Dot products, not a sum of an array of terms: the status of every solve carries

@@ -36,7 +36,9 @@ to the total load error w - w_I. The definitions, made exact:
   received by t, by the bag's log (receive) time; a receipt within :data:`TIME_TOLERANCE` of
   t counts as received by t (the bag's clocks are integer nanoseconds read as float seconds).
   Over DDS the recorder's receipt stands for the winch controllers' (or, with ideal
-  actuators, the simulator's).
+  actuators, the simulator's); where a theta_c carrying its stamp was received earlier, that
+  receipt does (:func:`target_receipts`: a control process that hands f_c to its controllers
+  directly writes f_c's DDS copy after they had it).
 * **w_ref(t)** is the /reathm/load/reference with the same stamp as that f_c (the pose
   acquisition time of the chain), in the controlled DOFs.
 * **W_hat f_c** = w_ref + the allocation's own residual: ``AllocationStatus.load_error``
@@ -141,6 +143,25 @@ def targets_in_effect(sample_times: np.ndarray, receive_times: np.ndarray,
         raise ValueError("receive_times must be non-decreasing (the order received)")
     return np.searchsorted(receive_times, np.asarray(sample_times, dtype=float) + tolerance,
                            side="right") - 1
+
+
+def target_receipts(record: RunRecord, targets: Series) -> np.ndarray:
+    """When each f_c of ``targets`` reached the winch controllers, as the bag shows it: its
+    own receipt, or the first receipt of a theta_c (not a safe-pretension one) carrying its
+    stamp where that came earlier. A control process that hands f_c to its controllers
+    directly writes f_c's DDS copy after they had it and published theta_c (docs/
+    ARCHITECTURE.md, "Processes"). Each receipt is no later than the next one's, so they keep
+    the order received."""
+    receipts = np.array(targets.log_time, dtype=float)
+    for topic in sorted(record.topics):
+        if not (topic.startswith("/reathm/winch/") and topic.endswith("/command")):
+            continue
+        commands = record.series(topic)
+        normal = ~commands.values["safe_mode"].astype(bool)
+        index = match_stamps(commands.stamp[normal], targets.stamp)
+        found = index >= 0
+        receipts[found] = np.minimum(receipts[found], commands.log_time[normal][index[found]])
+    return np.minimum.accumulate(receipts[::-1])[::-1]
 
 
 @dataclass(frozen=True)
@@ -340,7 +361,7 @@ def load_error_sources(record: RunRecord) -> LoadErrorSources:
         released = times >= release - TIME_TOLERANCE
         before_release = int(np.count_nonzero(~released))
         keep &= released
-    target_index = targets_in_effect(times, targets.log_time)
+    target_index = targets_in_effect(times, target_receipts(record, targets))
     has_target = target_index >= 0
     before_first_target = int(np.count_nonzero(keep & ~has_target))
     keep &= has_target

@@ -6,7 +6,9 @@ timer meant to tick at epoch + margin + k period is made at that phase
 and the timer's making (a busy start-up, before its real-time priority is set) keeps the slip
 for the whole run: the simulator's ticks came 0.9 ms late at 8 winches in one of two runs, and
 each pose with them. The first ticks tell: their median offset from the grid, beyond the
-timer's own latency, asks for the timer to be made again.
+timer's own latency, asks for the timer to be made again. An rcl timer does not tick early, so
+a median before the grid instant (beyond a clock reading's allowance) is a slip of nearly a
+whole period, and asks the same.
 
 ROS-free; the clock readings are the caller's.
 """
@@ -15,7 +17,11 @@ from __future__ import annotations
 import math
 import statistics
 
-__all__ = ["GridPhaseCheck"]
+__all__ = ["GridPhaseCheck", "EARLY_ALLOWANCE"]
+
+#: How far before its grid instant a tick on phase may read the clock, s (the timer and the
+#: reading are on the same clock, a few microseconds apart).
+EARLY_ALLOWANCE = 1e-4
 
 
 class GridPhaseCheck:
@@ -24,7 +30,8 @@ class GridPhaseCheck:
     Args:
         period: the timer's period, s.
         epoch, margin: the grid (s, on the clock of the readings).
-        tolerance: the median lateness of a timer on phase (its latency) may reach this, s.
+        tolerance: the median lateness of a timer on phase (its latency) may reach this, s;
+            one earlier than ``EARLY_ALLOWANCE`` before the instant is off phase.
         samples: ticks per judgement.
         attempts: judgements that may ask for a new timer; after those (or the first on
             phase) the check is done.
@@ -68,7 +75,7 @@ class GridPhaseCheck:
         median = statistics.median(self._lateness)
         self._lateness.clear()
         self.judged.append(median)
-        if abs(median) <= self._tolerance:
+        if -EARLY_ALLOWANCE <= median <= self._tolerance:
             self._attempts = 0
             return False
         self._attempts -= 1

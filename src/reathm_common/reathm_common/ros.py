@@ -198,8 +198,10 @@ def create_grid_timer(node: Node, period: float, epoch: float, callback: Callabl
     of that grid at its ticks holds each back by the phase otherwise: 0 to 5 ms more pose
     delay at 200 Hz, different in every run (seen: 4 ms). Its first ticks are judged
     (:class:`reathm_common.grid_phase.GridPhaseCheck`): a timer whose median tick comes more
-    than ``tolerance`` (default a tenth of the period) off its instant, its process preempted
-    while it was made, is made again, up to three times, at the phase."""
+    than ``tolerance`` (default a tenth of the period) after epoch + margin + k period, or
+    before it, its process preempted while it was made, is made again at the phase, up to
+    three times: its callback then waits for the phase once (up to a period), and the old
+    timer stays cancelled (an rclpy timer is not destroyed from its own callback)."""
     tolerance = period / 10.0 if tolerance is None else tolerance
     return GridTimer(node, period, epoch, callback, margin, tolerance)
 

@@ -38,10 +38,10 @@ from reathm_sim.experiment import ExperimentSequencer, Phase, experiment_plan_fr
 from reathm_sim.nodes.sequence import follow_sequence
 from reathm_sim.sample_grid import SampleGrid
 
-#: How long before each sample instant the simulator's timer ticks, in periods (0.5 ms at
-#: 200 Hz): above the timer's usual latency (about 0.3 ms on the test VM), and short, since a
-#: command that arrives while the tick waits for its instant is taken after it.
-TICK_LEAD = 0.1
+#: How long before each sample instant the simulator's timer ticks, s (a quarter of the
+#: period at most): above the timer's usual latency (about 0.3 ms on the test VM), and
+#: short, since a command that arrives while the tick waits for its instant is taken after it.
+TICK_LEAD = 5e-4
 
 
 class BasinSimNode(Node):
@@ -86,13 +86,15 @@ class BasinSimNode(Node):
                                      self._on_malformed)
         self.create_service(Tare, "~/tare", self._on_tare)
         period = 1.0 / config.publish_rate
-        self._grid = SampleGrid(period, TICK_LEAD * period, self._sim_time, time.sleep)
+        self._grid = SampleGrid(period, min(TICK_LEAD, period / 4.0), self._sim_time,
+                                time.sleep)
         self._timer = create_grid_timer(self, period, self._epoch, self._on_tick,
                                         margin=-self._grid.lead, tolerance=self._grid.lead)
         self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
         self._command_age_count = 0
-        # The pose's publication after its instant, the last minute of samples
+        # The pose's publication after its instant, the last minute of samples since release
         self._pose_lateness = np.zeros(60 * int(config.publish_rate))
+        self._pose_count = 0
         self.create_timer(1.0, self._report_timing)
         self._diagnostics.report(OK, "holding the platform until the loop is closed",
                                  {"phase": Phase.HOLDING.value})
@@ -147,14 +149,14 @@ class BasinSimNode(Node):
                 "command_age_at_drive_median_ms": f"{np.median(ages):.3f}",
                 "command_age_at_drive_p99_ms": f"{np.percentile(ages, 99):.3f}",
                 "command_age_samples": count})
-        count = min(self._grid.samples, self._pose_lateness.size)
+        count = min(self._pose_count, self._pose_lateness.size)
         if count:
             lateness = self._pose_lateness[:count] * 1e3
             self._diagnostics.update_values({
                 "pose_lateness_median_ms": f"{np.median(lateness):.3f}",
                 "pose_lateness_p99_ms": f"{np.percentile(lateness, 99):.3f}",
-                # the timer's first ticks, median lateness of each judgement (made again
-                # after each but the last)
+                # the timer's first ticks, median lateness of each judgement (the timer
+                # was made again after each one off phase)
                 "tick_phase_lateness_ms": " ".join(f"{value * 1e3:.3f}"
                                                    for value in self._timer.phase.judged)})
 
@@ -177,10 +179,13 @@ class BasinSimNode(Node):
             if self.finished:
                 return
             self._publish_poses(self._sim.pop_pose_samples(until=instant))
-            self._pose_lateness[self._grid.samples % self._pose_lateness.size] = (
-                self._sim_time() - instant)
+            if self._sim.released:      # the loop's, not the start-up's catching up
+                self._pose_lateness[self._pose_count % self._pose_lateness.size] = (
+                    self._sim_time() - instant)
+                self._pose_count += 1
             self._publish_sample(self._sim.advance_to(instant))
-        self._sim.advance_to(self._sim_time())
+        # the physics up to now, never past the next instant (its pose goes out first)
+        self._sim.advance_to(min(self._sim_time(), self._grid.next_instant))
 
     def _publish_poses(self, samples) -> None:
         for sample in samples:

@@ -164,8 +164,12 @@ def test_rehearsal_closes_the_loop_and_rides_out_a_lost_qtm_and_a_cut_drive(tmp_
         closed_once[0] = False        # an XFAIL below needs the loop closed after the reconnect
         follow_for(2.0, 30, "the loop closed again after QTM came back")
 
+        # Only what the bridge reports after the cut counts (a stall of the machine at
+        # start-up once had it report every drive, winch_2 among them, long before).
+        errors_before_cut = len(bridge_errors)
         call("drive_link/winch_2", False)
-        probe.spin_until(lambda: any("winch_2" in error for error in bridge_errors), 5,
+        probe.spin_until(lambda: any("winch_2" in error
+                                     for error in bridge_errors[errors_before_cut:]), 5,
                          "the bridge reporting the lost winch_2 drive")
         # The bridge holds every drive at safe pretension (the controllers of the other
         # winches still see their states and need not know).

@@ -183,7 +183,7 @@ class GridTimer:
         return self._node.create_timer(self._period, self._tick)
 
     def _tick(self) -> None:
-        if self.phase.tick(now_seconds(self._node)):
+        if not self.phase.done and self.phase.tick(now_seconds(self._node)):
             self.timer.cancel()             # off its grid: made again, on it (then ticking)
             self.timer = self._make()
         self._callback()

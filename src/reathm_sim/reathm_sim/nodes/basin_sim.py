@@ -44,6 +44,28 @@ from reathm_sim.sample_grid import SampleGrid
 TICK_LEAD = 5e-4
 
 
+class _RecentTimes:
+    """The last ``size`` durations (s), for their median and 99th percentile on /diagnostics."""
+
+    def __init__(self, size: int):
+        self._values = np.zeros(size)
+        self.count = 0          # added so far
+
+    @property
+    def kept(self) -> int:
+        return min(self.count, self._values.size)
+
+    def add(self, seconds: float) -> None:
+        self._values[self.count % self._values.size] = seconds
+        self.count += 1
+
+    def values(self, prefix: str) -> dict[str, str]:
+        """``<prefix>_median_ms`` and ``<prefix>_p99_ms`` (at least one added)."""
+        kept = self._values[:self.kept] * 1e3
+        return {f"{prefix}_median_ms": f"{np.median(kept):.3f}",
+                f"{prefix}_p99_ms": f"{np.percentile(kept, 99):.3f}"}
+
+
 class BasinSimNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__("basin_sim", automatically_declare_parameters_from_overrides=True,
@@ -90,11 +112,10 @@ class BasinSimNode(Node):
                                 time.sleep)
         self._timer = create_grid_timer(self, period, self._epoch, self._on_tick,
                                         margin=-self._grid.lead, tolerance=self._grid.lead)
-        self._command_ages = np.zeros(60 * int(config.publish_rate) * self._rig.cable_count)
-        self._command_age_count = 0
-        # The pose's publication after its instant, the last minute of samples since release
-        self._pose_lateness = np.zeros(60 * int(config.publish_rate))
-        self._pose_count = 0
+        # The last minute: the commands' ages at the drive, each pose's publication after its
+        # instant (since release)
+        self._command_ages = _RecentTimes(60 * int(config.publish_rate) * self._rig.cable_count)
+        self._pose_lateness = _RecentTimes(60 * int(config.publish_rate))
         self.create_timer(1.0, self._report_timing)
         self._diagnostics.report(OK, "holding the platform until the loop is closed",
                                  {"phase": Phase.HOLDING.value})
@@ -110,9 +131,7 @@ class BasinSimNode(Node):
         now = now_seconds(self)
         time = now - self._epoch
         if not message.safe_mode:  # the age at the drive: pose acquisition -> theta_c here
-            self._command_ages[self._command_age_count % self._command_ages.size] = (
-                now - stamp_to_seconds(message.header.stamp))
-            self._command_age_count += 1
+            self._command_ages.add(now - stamp_to_seconds(message.header.stamp))
         try:
             self._sim.command(index, max(time, self._sim.time), message.shaft_angle)
         except ValueError as error:
@@ -142,19 +161,13 @@ class BasinSimNode(Node):
     def _report_timing(self) -> None:
         """Once a second, over the last minute: the commands' ages at the drive (pose
         acquisition -> theta_c here) and how late each pose went out after its instant."""
-        count = min(self._command_age_count, self._command_ages.size)
-        if count:
-            ages = self._command_ages[:count] * 1e3
+        if self._command_ages.count:
             self._diagnostics.update_values({
-                "command_age_at_drive_median_ms": f"{np.median(ages):.3f}",
-                "command_age_at_drive_p99_ms": f"{np.percentile(ages, 99):.3f}",
-                "command_age_samples": count})
-        count = min(self._pose_count, self._pose_lateness.size)
-        if count:
-            lateness = self._pose_lateness[:count] * 1e3
+                **self._command_ages.values("command_age_at_drive"),
+                "command_age_samples": self._command_ages.kept})
+        if self._pose_lateness.count:
             self._diagnostics.update_values({
-                "pose_lateness_median_ms": f"{np.median(lateness):.3f}",
-                "pose_lateness_p99_ms": f"{np.percentile(lateness, 99):.3f}",
+                **self._pose_lateness.values("pose_lateness"),
                 # the timer's first ticks, median lateness of each judgement (the timer
                 # was made again after each one off phase)
                 "tick_phase_lateness_ms": " ".join(f"{value * 1e3:.3f}"
@@ -180,9 +193,7 @@ class BasinSimNode(Node):
                 return
             self._publish_poses(self._sim.pop_pose_samples(until=instant))
             if self._sim.released:      # the loop's, not the start-up's catching up
-                self._pose_lateness[self._pose_count % self._pose_lateness.size] = (
-                    self._sim_time() - instant)
-                self._pose_count += 1
+                self._pose_lateness.add(self._sim_time() - instant)
             self._publish_sample(self._sim.advance_to(instant))
         # the physics up to now, never past the next instant (its pose goes out first)
         self._sim.advance_to(min(self._sim_time(), self._grid.next_instant))

@@ -20,7 +20,9 @@ Solver: Newton's method on the KKT conditions (J-2 eq. (A1))
 started from a strictly interior point (warm start: the previous solution; cold: f_pref). The
 Hessian of (5) (and of the slack cost) is diagonal, H = diag(h), so each Newton step is a
 Schur-complement solve of the m x m system (W H^-1 W^T [+ H_s^-1]) lambda+ = ... by Cholesky
-(LAPACK dposv), and df = -H^-1 (grad g + W^T lambda+).
+(LAPACK dposv), and df = -H^-1 (grad g + W^T lambda+). The slacked version works on
+z = [f; s] with [W I] z = w_ref and the diagonal Hessian [h; h_s] (_SlackedWorkspace), so that
+forces and slacks go through the same numpy calls.
 
 Step length. g / min(c1, c2) is self-concordant (a quadratic plus log barriers with weights
 >= 1), so with the scaled Newton decrement delta = sqrt(df^T H df / min(c1, c2)):
@@ -30,9 +32,13 @@ Step length. g / min(c1, c2) is self-concordant (a quadratic plus log barriers w
 * otherwise: the step is cut to keep f at most 99 % of the way to either bound
   (fraction-to-boundary) and then halved until the KKT residual norm decreases (backtracking,
   as in the infeasible-start Newton method).
-* the slacked version always line-searches (its slack cost is not self-concordant), first from
-  the warm start as above, then, if that is slow (a new infeasible w_ref), on the constraint
-  with Armijo backtracking on the objective (ForceAllocator._solve_slacked).
+* the slacked version line-searches every step (its slack cost is not self-concordant), first
+  from the warm start as above, then, if that is slow (a new infeasible w_ref), on the
+  constraint with Armijo backtracking on the objective (ForceAllocator._solve_slacked). The
+  exception is the last step: one whose decrement already passes the convergence test below
+  is taken in full without evaluating the point it reaches (in phase 1 when it also stays
+  within the fraction to boundary, which a scaled decrement <= 1/2 guarantees by the same
+  Dikin argument: the barriers are part of h).
 Every iterate is therefore strictly inside the bounds. Convergence: after a full step with
 decrement delta, the decrement at the new point is at most (delta / (1 - delta))^2 (quadratic
 convergence of Newton's method on self-concordant functions, which holds for the infeasible
@@ -271,6 +277,148 @@ class _CableParameters:
         return combined[0], combined[1]
 
 
+class _SlackedWorkspace:
+    """The slacked problem in the augmented variables z = [f; s] (n + m entries):
+
+        min g(f) + sigma(s)  s.t.  [W I] z = w_ref,
+
+    sigma(s) = sum_j kappa_j (q s_j^2 + c (sqrt(eps + s_j^2) - sqrt(eps))). Its Hessian is
+    diagonal, [h; h_s], so a Newton step on its KKT conditions (J-2 eq. (A1) with slack) is one
+    Schur-complement solve of [W I] diag(1/[h; h_s]) [W I]^T = W H^-1 W^T + H_s^-1 (m x m,
+    dposv), with the force and slack parts of every vector handled by the same calls.
+
+    ``gaps`` are [f - f_min; f_max - f] of the force columns and 1 in the slack columns (shape
+    (2, n + m)), so that the bound checks, the barrier terms and the fraction to boundary run
+    over z as a whole (the slack columns have zero barrier weight and zero reach).
+
+    ``evaluate`` computes gradient and Hessian diagonal with eight elementwise ufuncs and one
+    (2 x 9) @ (9 x (n + m)) product over the stacked rows
+    [c1/gap_min, c2/gap_max, c1/gap_min^2, c2/gap_max^2, Q z, -q f0, Q, kappa c/r^3,
+    kappa c s/r] (q = 2/alpha^2, Q = [q; 2 kappa q], r = sqrt(eps + s^2); rows 7 and 8 are zero
+    in the force columns, rows 0-3 and 5 in the slack columns); row 7 enters the Hessian with
+    the factor eps.
+
+    ``full_step_decrement_sq``: a step of Newton decrement^2 at most this is inside the fraction
+    to boundary. Each gap's barrier c / gap^2 is part of h, so (df_i / gap_i)^2 <= df^T H df /
+    min(c1, c2) <= decrement^2 / min(c1, c2): a scaled decrement <= 1/2 moves no force more than
+    half its gap towards a bound (the fraction to boundary is 0.99).
+
+    One instance per allocator, n and m; its buffers are scratch (one allocator per thread).
+    """
+
+    __slots__ = ("count", "augmented", "augmented_T", "root_smoothing", "full_step_decrement_sq",
+                 "_force_columns", "_scaled", "_bound_sign", "_bound_offset", "_reach_sign",
+                 "_barrier_weights", "_stack", "_stack_barrier", "_stack_barrier_curvature",
+                 "_stack_quadratic", "_stack_slack_curvature", "_stack_slack_gradient",
+                 "_combine", "_quadratic", "_linear", "_root", "_root_smoothing",
+                 "_linear_over_root", "_force_preferred", "_half_quadratic", "_slack_quadratic",
+                 "_smoothing")
+
+    def __init__(self, allocator: "ForceAllocator", cables: _CableParameters, dof_count: int):
+        count = cables.count
+        size = count + dof_count
+        kappa = allocator.slack_weights(dof_count)
+        self.count = count
+        self.augmented = np.zeros((dof_count, size))                   # [W I]
+        self.augmented[:, count:] = np.eye(dof_count)
+        self.augmented_T = self.augmented.T
+        self._force_columns = self.augmented[:, :count]
+        self._scaled = np.empty_like(self.augmented)
+        # gaps = z * bound_sign + bound_offset: [f - f_min; f_max - f | 1, 1]
+        self._bound_sign = np.zeros((2, size))
+        self._bound_sign[:, :count] = cables._bound_sign
+        self._bound_offset = np.ones((2, size))
+        self._bound_offset[:, :count] = cables._bound_offset
+        self._reach_sign = -self._bound_sign
+        self._barrier_weights = np.zeros((2, size))
+        self._barrier_weights[:, :count] = cables._barrier_weights
+        self._smoothing = allocator.slack_smoothing
+        self.root_smoothing = math.sqrt(self._smoothing)
+        self._root_smoothing = np.full(dof_count, self.root_smoothing)
+        self.full_step_decrement_sq = 0.25 * cables.barrier_floor
+        self._slack_quadratic = allocator.slack_quadratic * kappa
+        self._linear = allocator.slack_linear * kappa
+        self._quadratic = np.concatenate((cables.quadratic, 2.0 * self._slack_quadratic))
+        self._root = np.empty(dof_count)
+        self._linear_over_root = np.empty(dof_count)
+        self._stack = np.zeros((9, size))
+        self._stack[5, :count] = -cables.quadratic * cables.force_preferred
+        self._stack[6] = self._quadratic
+        self._stack_barrier = self._stack[0:2]
+        self._stack_barrier_curvature = self._stack[2:4]
+        self._stack_quadratic = self._stack[4]
+        self._stack_slack_curvature = self._stack[7, count:]
+        self._stack_slack_gradient = self._stack[8, count:]
+        self._combine = np.array([[-1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0],
+                                  [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, self._smoothing, 0.0]])
+        self._force_preferred = cables.force_preferred
+        self._half_quadratic = 0.5 * cables.quadratic
+
+    def load(self, W: np.ndarray) -> None:
+        """[W I] for this solve's W (shape (m, n))."""
+        self._force_columns[...] = W
+
+    def gaps(self, point: np.ndarray) -> np.ndarray:
+        """[f - f_min; f_max - f] of z = [f; s] in the force columns, 1 in the slack columns,
+        shape (2, n + m)."""
+        gaps = point * self._bound_sign
+        gaps += self._bound_offset
+        return gaps
+
+    def step_to_boundary(self, step: np.ndarray, gaps: np.ndarray) -> float:
+        """_step_to_boundary for a step dz = [df; ds] (the slack is unbounded)."""
+        reach = float((step * self._reach_sign / gaps).max())
+        return 1.0 if reach <= _FRACTION_TO_BOUNDARY else _FRACTION_TO_BOUNDARY / reach
+
+    def evaluate(self, point: np.ndarray, gaps: np.ndarray):
+        """(gradient, hessian diagonal) of g(f) + sigma(s), each shape (n + m,), at z = [f; s]
+        with gaps = self.gaps(z) > 0."""
+        np.divide(self._barrier_weights, gaps, self._stack_barrier)
+        np.divide(self._stack_barrier, gaps, self._stack_barrier_curvature)
+        np.multiply(self._quadratic, point, self._stack_quadratic)
+        slack = point[self.count:]
+        root = np.hypot(slack, self._root_smoothing, self._root)        # sqrt(eps + s^2)
+        linear_over_root = np.divide(self._linear, root, self._linear_over_root)
+        np.multiply(linear_over_root, slack, self._stack_slack_gradient)
+        np.divide(linear_over_root, root, linear_over_root)
+        np.divide(linear_over_root, root, self._stack_slack_curvature)
+        combined = self._combine.dot(self._stack)
+        return combined[0], combined[1]
+
+    def objective(self, point: np.ndarray, gaps: np.ndarray) -> float:
+        """g(f) + sigma(s) at z = [f; s] with gaps = self.gaps(z) > 0."""
+        deviation = point[:self.count] - self._force_preferred
+        slack = point[self.count:]
+        return float(deviation.dot(self._half_quadratic * deviation)
+                     - np.log(gaps).ravel().dot(self._barrier_weights.ravel())
+                     + self._slack_quadratic.dot(slack * slack)
+                     + self._linear.dot(np.sqrt(self._smoothing + slack * slack)
+                                        - self.root_smoothing))
+
+    def newton_step(self, gradient: np.ndarray, hessian: np.ndarray, primal):
+        """(dz, mu = -lambda+, Newton decrement^2 dz^T [H; H_s] dz) of the KKT system
+        [H; H_s] dz + [W I]^T lambda+ = -gradient, [W I] dz = -primal (None: 0), through
+        ([W I] diag(1/[h; h_s]) [W I]^T) mu = [W I] diag(1/[h; h_s]) gradient - primal.
+        Raises _SingularNewtonStep when the Schur complement is not positive definite or the
+        step is not finite."""
+        scaled = np.divide(self.augmented, hessian, self._scaled)
+        rhs = scaled.dot(gradient)
+        if primal is not None:
+            rhs -= primal
+        _, mu, info = dposv(scaled.dot(self.augmented_T), rhs)
+        if info != 0:
+            raise _SingularNewtonStep
+        curvature_step = self.augmented_T.dot(mu)         # [H; H_s] dz = [W I]^T mu - gradient
+        curvature_step -= gradient
+        step = curvature_step / hessian
+        decrement_sq = float(step.dot(curvature_step))
+        # Every term h_i dz_i^2 is >= 0 or NaN: a finite sum means a finite step. Otherwise
+        # the step may still be finite (the sum overflowed) and is then taken, as it comes.
+        if not math.isfinite(decrement_sq) and not np.isfinite(step).all():
+            raise _SingularNewtonStep
+        return step, mu, decrement_sq
+
+
 class ForceAllocator:
     """Force allocation by Newton's method on the KKT system of J-2 eq. (5) (module docstring).
 
@@ -346,6 +494,7 @@ class ForceAllocator:
         self.load_tolerance = float(load_tolerance)
         self._cables: dict[int, _CableParameters] = {}
         self._slack_cache: dict[int, np.ndarray] = {}
+        self._slacked_workspaces: dict[tuple[int, int], _SlackedWorkspace] = {}
         if self._cable_count is not None:
             self._cables[self._cable_count] = _CableParameters(self, self._cable_count)
 
@@ -476,7 +625,7 @@ class ForceAllocator:
         # A sum of squares is finite iff every term is finite and not huge; only then is the
         # elementwise check needed, to tell non-finite input from huge (but finite) input.
         W_flat = W.ravel()
-        magnitude = np.dot(W_flat, W_flat) + np.dot(w_ref, w_ref)
+        magnitude = W_flat.dot(W_flat) + w_ref.dot(w_ref)
         huge = not magnitude < _HUGE_INPUT
         if huge:
             if not np.isfinite(W).all():
@@ -552,7 +701,7 @@ class ForceAllocator:
                 status, decrement_sq, slacked: bool) -> AllocationSolution:
         # Every accepted iterate is strictly inside; the clamp only absorbs rounding.
         forces = np.minimum(np.maximum(forces, cables.interior_min), cables.interior_max)
-        load_error = np.dot(W, forces)
+        load_error = W.dot(forces)
         load_error -= w_ref
         feasible = self._within_tolerance(load_error, W, w_ref, forces)
         # A converged step satisfies its constraint (W f + s = w_ref) to rounding; if it does
@@ -638,8 +787,8 @@ class ForceAllocator:
                 dual = gradient + np.dot(W_T, multipliers)
                 residual_sq = float(dual.dot(dual) + primal.dot(primal))
             multiplier_step = -new_mu - multipliers
-            found = _backtrack(forces, step, cables, _step_to_boundary(step, gaps, cables),
-                               lower_residual)
+            found = _backtrack(forces, step, cables.gaps,
+                               _step_to_boundary(step, gaps, cables), lower_residual)
             if found is None:
                 status = STATUS_STALLED
                 break
@@ -661,109 +810,86 @@ class ForceAllocator:
            the forces pile up at the bounds and the multipliers grow slowly), restart on the
            constraint, s = w_ref - W f, and continue with feasible-start Newton steps
            (W df + ds = 0) backtracked on the objective (Armijo), which always decreases.
-        The slack cost is not self-concordant, so no step is taken without a line search.
+        The slack cost is not self-concordant, so every step is line-searched, except a last
+        one whose decrement already meets the convergence test: it is taken as is (phase 1:
+        if it stays within the fraction to boundary, which the decrement guarantees, see
+        _SlackedWorkspace) without evaluating the point it reaches, which is returned.
+
+        Both phases work on z = [f; s] with [W I] z = w_ref (_SlackedWorkspace): the KKT
+        conditions (J-2 eq. (A1) with slack) grad g(f) + W^T lambda = 0, grad sigma(s) + lambda
+        = 0, W f + s = w_ref are those of one diagonal-Hessian problem in z, solved as the
+        standard version solves its own.
         """
         dof_count = W.shape[0]
-        kappa = self.slack_weights(dof_count)
-        slack_quadratic = self.slack_quadratic * kappa
-        slack_q2 = 2.0 * slack_quadratic
-        slack_c = self.slack_linear * kappa
-        eps = self.slack_smoothing
-        root_eps = math.sqrt(eps)
-        W_T = W.T
-        evaluate = cables.evaluate
-        force_preferred = cables.force_preferred
-        half_quadratic = 0.5 * cables.quadratic
-        barrier_weights = cables._barrier_weights.ravel()
+        count = cables.count
+        workspace = self._slacked_workspace(cables, dof_count)
+        workspace.load(W)
+        augmented = workspace.augmented
+        augmented_T = workspace.augmented_T
+        evaluate = workspace.evaluate
+        newton_step = workspace.newton_step
+        gaps_of = workspace.gaps
         tolerance_sq = _step_decrement_limit(self.tolerance) ** 2 * cables.barrier_floor
+        full_step_sq = workspace.full_step_decrement_sq
         max_iterations = self.max_iterations
-
-        def slack_terms(s):
-            root = np.sqrt(eps + s * s)
-            return (slack_q2 * s + slack_c * s / root,
-                    slack_q2 + slack_c * eps / (root * root * root))
-
-        def objective(f, gaps, s):
-            deviation = f - force_preferred
-            return float(deviation.dot(half_quadratic * deviation)
-                         - np.log(gaps).ravel().dot(barrier_weights)
-                         + slack_quadratic.dot(s * s)
-                         + slack_c.dot(np.sqrt(eps + s * s) - root_eps))
-
-        def newton_step(gradient, hessian, slack_gradient, slack_hessian, primal):
-            """(df, ds, mu = -lambda+, Newton decrement^2); raises _SingularNewtonStep when
-            the Schur complement is not positive definite."""
-            inverse_slack_hessian = 1.0 / slack_hessian
-            scaled = W / hessian
-            schur = np.dot(scaled, W_T)
-            schur.flat[::dof_count + 1] += inverse_slack_hessian
-            rhs = np.dot(scaled, gradient) + inverse_slack_hessian * slack_gradient
-            if primal is not None:
-                rhs -= primal
-            _, mu, info = dposv(schur, rhs)
-            if info != 0:
-                raise _SingularNewtonStep
-            step = (np.dot(W_T, mu) - gradient) / hessian
-            slack_step = (mu - slack_gradient) * inverse_slack_hessian
-            if not (np.isfinite(step).all() and np.isfinite(slack_step).all()):
-                raise _SingularNewtonStep
-            decrement_sq = float(step.dot(hessian * step)
-                                 + slack_step.dot(slack_hessian * slack_step))
-            return step, slack_step, mu, decrement_sq
-
-        gaps = cables.gaps(forces)
-        gradient, hessian = evaluate(forces, gaps)
         decrement_sq = math.inf
         iterations = 0
         status = STATUS_ITERATION_LIMIT
 
+        point = np.concatenate((forces, slack))              # z = [f; s]
+        mu = -multipliers                                     # mu = -lambda (Schur solve's sign)
+        gaps = gaps_of(point)
+
         def lower_residual(t, trial, trial_gaps):
             """The trial's KKT state if its residual norm decreases enough (Armijo), else None."""
-            trial_slack = slack + t * slack_step
-            trial_multipliers = multipliers + t * multiplier_step
-            trial_primal = primal * (1.0 - t)
+            trial_mu = newton_mu if t == 1.0 else mu + t * (newton_mu - mu)
             trial_gradient, trial_hessian = evaluate(trial, trial_gaps)
-            trial_slack_gradient, trial_slack_hessian = slack_terms(trial_slack)
-            trial_dual = trial_gradient + np.dot(W_T, trial_multipliers)
-            trial_slack_dual = trial_slack_gradient + trial_multipliers
-            trial_residual_sq = float(trial_dual.dot(trial_dual)
-                                      + trial_slack_dual.dot(trial_slack_dual)
-                                      + trial_primal.dot(trial_primal))
+            trial_dual = augmented_T.dot(trial_mu)          # [W I]^T lambda = -[W I]^T mu
+            np.subtract(trial_gradient, trial_dual, trial_dual)
+            trial_residual_sq = float(trial_dual.dot(trial_dual))
+            if t == 1.0 or primal is None:
+                trial_primal = None                         # [W I] (z + dz) = w_ref, exactly
+            else:
+                trial_primal = primal * (1.0 - t)
+                trial_residual_sq += float(trial_primal.dot(trial_primal))
             if trial_residual_sq > (1.0 - _ARMIJO * t) ** 2 * residual_sq:
                 return None
-            return (trial_slack, trial_multipliers, trial_primal, trial_gradient, trial_hessian,
-                    trial_slack_gradient, trial_slack_hessian, trial_residual_sq)
+            return trial_mu, trial_primal, trial_gradient, trial_hessian, trial_residual_sq
 
         def lower_objective(t, trial, trial_gaps):
-            """The trial's slack and objective if the objective decreases enough (Armijo)."""
-            trial_slack = slack + t * slack_step
-            trial_value = objective(trial, trial_gaps, trial_slack)
+            """The trial's objective if it decreases enough (Armijo), else None."""
+            trial_value = workspace.objective(trial, trial_gaps)
             if trial_value > value - _ARMIJO * t * decrement_sq:
                 return None
-            return trial_slack, trial_value
+            return trial_value
 
-        # Phase 1: infeasible start, backtracking on the KKT residual.
         try:
-            slack_gradient, slack_hessian = slack_terms(slack)
-            primal = np.dot(W, forces) + slack - w_ref
-            dual = gradient + np.dot(W_T, multipliers)
-            slack_dual = slack_gradient + multipliers
-            residual_sq = float(dual.dot(dual) + slack_dual.dot(slack_dual) + primal.dot(primal))
+            # Phase 1: infeasible start, backtracking on the KKT residual.
+            gradient, hessian = evaluate(point, gaps)
+            primal = augmented.dot(point)                   # W f + s - w_ref; None once zero
+            primal -= w_ref
+            dual = augmented_T.dot(mu)
+            np.subtract(gradient, dual, dual)
+            residual_sq = float(dual.dot(dual) + primal.dot(primal))
             phase_one_limit = min(max_iterations, _SLACK_PHASE_ONE_ITERATIONS)
             while iterations < phase_one_limit:
-                step, slack_step, mu, decrement_sq = newton_step(
-                    gradient, hessian, slack_gradient, slack_hessian, primal)
-                multiplier_step = -mu - multipliers
-                found = _backtrack(forces, step, cables, _step_to_boundary(step, gaps, cables),
-                                   lower_residual)
+                # newton_mu: mu+ of the full Newton step (mu of an accepted step of length t
+                # lies a fraction t of the way there).
+                step, newton_mu, decrement_sq = newton_step(gradient, hessian, primal)
+                t = (1.0 if decrement_sq <= full_step_sq
+                     else workspace.step_to_boundary(step, gaps))
+                if t == 1.0 and decrement_sq <= tolerance_sq:
+                    # Converged: the full step, within the fraction to boundary, is the answer.
+                    iterations += 1
+                    point = point + step
+                    mu = newton_mu
+                    status = STATUS_CONVERGED
+                    break
+                found = _backtrack(point, step, gaps_of, t, lower_residual)
                 if found is None:
                     break
                 iterations += 1
-                t, forces, gaps, (slack, multipliers, primal, gradient, hessian, slack_gradient,
-                                  slack_hessian, residual_sq) = found
-                if t == 1.0 and decrement_sq <= tolerance_sq:
-                    status = STATUS_CONVERGED
-                    break
+                _, point, gaps, (mu, primal, gradient, hessian, residual_sq) = found
 
             if status == STATUS_ITERATION_LIMIT:
                 # Phase 2: on the constraint, Armijo backtracking on the objective. A slack far
@@ -771,40 +897,47 @@ class ForceAllocator:
                 # across s = 0 by the Newton step (the model is poor there) and zig-zag; such a
                 # crossing is cut to land on s = 0, where the model is accurate (a breakpoint rule,
                 # as for l1 terms).
-                slack = w_ref - np.dot(W, forces)
-                slack_gradient, slack_hessian = slack_terms(slack)
-                value = objective(forces, gaps, slack)
-                sharp = _SLACK_SHARP_WIDTHS * root_eps
+                forces = point[:count]
+                point = np.concatenate((forces, w_ref - W.dot(forces)))
+                gradient, hessian = evaluate(point, gaps)
+                value = workspace.objective(point, gaps)
+                sharp = _SLACK_SHARP_WIDTHS * workspace.root_smoothing
                 while iterations < max_iterations:
-                    step, slack_step, mu, decrement_sq = newton_step(
-                        gradient, hessian, slack_gradient, slack_hessian, None)
-                    multipliers = -mu
+                    step, mu, decrement_sq = newton_step(gradient, hessian, None)
                     # Below the objective's rounding the line search cannot judge a step any more;
                     # the full Newton step is then as good as it gets.
                     if decrement_sq <= tolerance_sq or decrement_sq <= 1e-13 * (1.0 + abs(value)):
                         iterations += 1
-                        forces = forces + step
-                        slack = slack + slack_step
+                        point = point + step
                         status = STATUS_CONVERGED
                         break
-                    t = _step_to_boundary(step, gaps, cables)
+                    t = workspace.step_to_boundary(step, gaps)
+                    slack, slack_step = point[count:], step[count:]
                     crossing = (np.abs(slack) > sharp) & (slack * (slack + t * slack_step) < 0.0)
                     if crossing.any():
                         t = float(np.min(-slack[crossing] / slack_step[crossing]))
-                    found = _backtrack(forces, step, cables, t, lower_objective)
+                    found = _backtrack(point, step, gaps_of, t, lower_objective)
                     if found is None:
                         # At the rounding floor of the objective a small decrement is convergence.
                         small = decrement_sq <= _SLACK_STALL_DECREMENT ** 2 * cables.barrier_floor
                         status = STATUS_CONVERGED if small else STATUS_STALLED
                         break
                     iterations += 1
-                    _, forces, gaps, (slack, value) = found
-                    gradient, hessian = evaluate(forces, gaps)
-                    slack_gradient, slack_hessian = slack_terms(slack)
+                    _, point, gaps, value = found
+                    gradient, hessian = evaluate(point, gaps)
         except _SingularNewtonStep:
             status = STATUS_SINGULAR
-        return self._finish(W, w_ref, cables, forces, multipliers, slack, iterations, status,
-                            decrement_sq, True)
+        return self._finish(W, w_ref, cables, point[:count], -mu, point[count:], iterations,
+                            status, decrement_sq, True)
+
+    def _slacked_workspace(self, cables: _CableParameters, dof_count: int) -> "_SlackedWorkspace":
+        """The slacked solve's constants and scratch buffers for n cables and m DOFs."""
+        key = (cables.count, dof_count)
+        workspace = self._slacked_workspaces.get(key)
+        if workspace is None:
+            workspace = _SlackedWorkspace(self, cables, dof_count)
+            self._slacked_workspaces[key] = workspace
+        return workspace
 
 
 class _SingularNewtonStep(Exception):
@@ -819,15 +952,15 @@ def _step_to_boundary(step: np.ndarray, gaps: np.ndarray, cables: _CableParamete
     return 1.0 if reach <= _FRACTION_TO_BOUNDARY else _FRACTION_TO_BOUNDARY / reach
 
 
-def _backtrack(forces: np.ndarray, step: np.ndarray, cables: _CableParameters, t: float,
-               accept: Callable[[float, np.ndarray, np.ndarray], Any]):
-    """Backtracking line search: from the fraction ``t``, halve it until the trial forces
-    f + t df are strictly inside their bounds and ``accept(t, trial, trial_gaps)`` returns
-    the trial's state (not None). Returns (t, trial, trial_gaps, state), or None once t is
-    below _MIN_STEP (the step is stalled)."""
+def _backtrack(start: np.ndarray, step: np.ndarray, gaps_of: Callable[[np.ndarray], np.ndarray],
+               t: float, accept: Callable[[float, np.ndarray, np.ndarray], Any]):
+    """Backtracking line search: from the fraction ``t``, halve it until the trial point
+    start + t step has all gaps ``gaps_of(trial)`` > 0 (forces strictly inside their bounds)
+    and ``accept(t, trial, trial_gaps)`` returns the trial's state (not None). Returns
+    (t, trial, trial_gaps, state), or None once t is below _MIN_STEP (the step is stalled)."""
     while t >= _MIN_STEP:
-        trial = forces + t * step
-        trial_gaps = cables.gaps(trial)
+        trial = start + step if t == 1.0 else start + t * step
+        trial_gaps = gaps_of(trial)
         if trial_gaps.min() > 0.0:
             state = accept(t, trial, trial_gaps)
             if state is not None:

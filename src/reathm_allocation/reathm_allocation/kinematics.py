@@ -282,8 +282,10 @@ class StructureMatrix:
     """W(eta) of eq. 2.4 for one rig, evaluated pose after pose: :func:`structure_matrix`
     with the rig's geometry checked once and, for fixed exit points, the per-pose work in
     plain floats (for n = 4 the array version spends most of its time in the overhead of a
-    dozen numpy calls on 3-vectors). Drum exits (eq. 2.5) take
-    :func:`structure_matrix` itself. Same results as :func:`structure_matrix` to rounding."""
+    dozen numpy calls on 3-vectors). Only the controlled rows are built (for a planar rig,
+    x, y, yaw: u_x, u_y and the yaw moment of r_i^a x u_i), straight into one C-ordered
+    (m, n) array. Drum exits (eq. 2.5) take :func:`structure_matrix` itself. Same results as
+    :func:`structure_matrix` to rounding."""
 
     def __init__(self, exit_points, anchors: np.ndarray,
                  controlled_dofs: Sequence[int] | None = None):
@@ -295,17 +297,28 @@ class StructureMatrix:
             exits = _check_points(exit_points, "exit_points", self._anchors.shape[0])
             self._cables = [(tuple(exit.tolist()), tuple(anchor.tolist()))
                             for exit, anchor in zip(exits, self._anchors)]
+            count = len(self._cables)
+            self._shape = (len(self._rows), count)
+            # Positions of W's entries, row by row, in the list of the six components of
+            # q_1, ..., q_n (column i's component j at 6 i + j).
+            self._entries = [6 * cable + row for row in self._rows for cable in range(count)]
+            # Roll and pitch moments (rows 3, 4) are computed only when controlled.
+            self._tilt_moments = any(row in (3, 4) for row in self._rows)
 
     def __call__(self, pose: Sequence[float]) -> np.ndarray:
         """W(eta), shape (m, n); KinematicsError for a pose that is not 6 finite numbers or
         at which a cable has zero length."""
         if self._drums is not None:
             return structure_matrix(pose, self._drums, self._anchors, self._controlled_dofs)
-        values = _check_pose(pose).tolist()
-        x, y, z = values[0], values[1], values[2]
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_matrix(
-            values[3], values[4], values[5]).tolist()
-        columns = []
+        if type(pose) is not np.ndarray or pose.dtype != np.float64 or pose.shape != (6,):
+            pose = _check_pose(pose)
+        values = pose.tolist()
+        if not all(map(math.isfinite, values)):
+            _check_pose(pose)                         # raises, naming the pose
+        x, y, z, roll, pitch, yaw = values
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(roll, pitch, yaw)
+        tilt_moments = self._tilt_moments
+        components = []                               # q_1, then q_2, ..., 6 entries each
         for index, ((ax, ay, az), (bx, by, bz)) in enumerate(self._cables):
             # r_i^a = R r_i^b, u_i = (p_ai - p - r_i^a) / |...|, q_i = [u_i; r_i^a x u_i]
             lx = r00 * bx + r01 * by + r02 * bz
@@ -316,10 +329,23 @@ class StructureMatrix:
             if length < MINIMUM_CABLE_LENGTH:
                 raise KinematicsError(f"cable(s) [{index}] have zero length at pose {values}")
             ux, uy, uz = sx / length, sy / length, sz / length
-            columns.append((ux, uy, uz, ly * uz - lz * uy, lz * ux - lx * uz,
-                            lx * uy - ly * ux))
-        full = np.array(columns).T
-        return full if self._controlled_dofs is None else full[self._rows, :]
+            if tilt_moments:
+                components += (ux, uy, uz, ly * uz - lz * uy, lz * ux - lx * uz,
+                               lx * uy - ly * ux)
+            else:
+                components += (ux, uy, uz, 0.0, 0.0, lx * uy - ly * ux)
+        return np.array([components[entry] for entry in self._entries]).reshape(self._shape)
+
+
+def _rotation_entries(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """The entries of R(Theta) = R_z(yaw) R_y(pitch) R_x(roll) (eqs. 2.1-2.2) row by row, as
+    floats: :func:`rotation_matrix` without building an array."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
 
 
 def structure_matrix_with_derivatives(pose: np.ndarray, exit_points, anchors: np.ndarray,

@@ -257,8 +257,8 @@ class CanServerBus(can.BusABC):
     every client on it), ``recv`` gives every frame the clients sent. Made by
     :class:`CanTcpServer` (``server.bus``).
 
-    The frames that the receiving thread (a python-can Notifier's, which runs the emulated
-    drives' callbacks) sends while it handles one received frame go out together, in one
+    The frames that the receiving thread (a python-can Notifier's, or the client's reader
+    with :meth:`attach_receiver`, which runs the emulated drives' callbacks) sends while it handles one received frame go out together, in one
     write, when it comes back for the next frame: a SYNC's answers, the TPDOs of every drive,
     leave as one TCP segment, as a CAN adapter batches what it received in one USB or TCP
     packet, instead of one write (and one wake-up of the master's reader) per frame. They are
@@ -281,13 +281,46 @@ class CanServerBus(can.BusABC):
         self._receiving_thread: int | None = None
         self._answers: list[can.Message] = []
         self._answering: float | None = None     # when the frame being handled was received
+        self._receiver: Callable[[can.Message], None] | None = None
+        self._dispatch_lock = threading.Lock()
+        #: The exception a receiver raised (:meth:`attach_receiver`); no frame is handed on
+        #: after it, as a python-can Notifier stops on a listener's exception.
+        self.receiver_failure: BaseException | None = None
         self._closed = False
         super().__init__(channel=f"{type(server).__name__} {server.host}", **kwargs)
         self.channel_info = f"{type(server).__name__} (emulated bus)"
 
+    def attach_receiver(self, receiver: Callable[[can.Message], None]) -> None:
+        """Hand every frame a client sends to ``receiver`` at once, in that client's reader
+        thread, one frame at a time (a lock serialises the clients), instead of queueing it
+        for :meth:`recv`: the thread that handles a frame is then the one that read it, as
+        in a device's own CAN interrupt. What ``receiver`` sends while it handles a frame
+        goes out in one write when it returns, stamped as the answers of a receiving thread
+        are (class docstring). Through a queue and a Notifier, every frame cost two thread
+        wake-ups and a hand-over of the interpreter's lock (1000 frames a second for a
+        200 Hz SYNC and four drives)."""
+        self._receiver = receiver
+
     def deliver(self, message: can.Message) -> None:
-        if not self._closed:
+        if self._closed:
+            return
+        receiver = self._receiver
+        if receiver is None:
             self._received.put(message)
+            return
+        with self._dispatch_lock:
+            if self.receiver_failure is not None or self._closed:
+                return
+            self._receiving_thread = threading.get_ident()
+            self._answering = message.timestamp or None
+            try:
+                receiver(message)
+            except Exception as error:          # noqa: BLE001 - kept, reported by the owner
+                self.receiver_failure = error
+            finally:
+                self.flush()
+                self._receiving_thread = None
+                self._answering = None
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self._closed:

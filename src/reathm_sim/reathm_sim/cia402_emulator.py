@@ -678,7 +678,8 @@ class Cia402DriveEmulator:
 
 
 class EmulatedDriveRack:
-    """Several emulated drives on one python-can bus (one canopen Network, one notifier).
+    """Several emulated drives on one python-can bus (one canopen Network; one notifier, or
+    none on a bus that hands its frames over itself, ``attach_receiver``).
 
     The rack owns ``bus``: :meth:`close` shuts it down.
     """
@@ -691,7 +692,16 @@ class EmulatedDriveRack:
         self.bus = bus
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.05   # bounds how long close() waits for the notifier
-        self.network.connect()
+        attach_receiver = getattr(bus, "attach_receiver", None)
+        if attach_receiver is not None:
+            # A bus that hands its frames over itself (reathm_sim.can_tcp_server.CanServerBus):
+            # canopen's own listener, called in the bus's reader thread, with no Notifier.
+            def hand_over(message: can.Message, listeners=self.network.listeners) -> None:
+                for listener in listeners:
+                    listener.on_message_received(message)
+            attach_receiver(hand_over)
+        else:
+            self.network.connect()
         self.drives: dict[int, Cia402DriveEmulator] = {}
         try:
             for node_id in node_ids:

@@ -8,7 +8,8 @@ One process holds
 * the physics: :class:`reathm_sim.basin.BasinSimulation` (the hybrid barge of eq. 2.6, the J-3
   winch plants of eqs. 1-5 with their clocksprings, load cells of eq. 2.8, the ideal
   unpartitioned twin), stepped on its 1 ms grid against the monotonic clock by a thread of its
-  own (:class:`RigPhysics`), and advanced further on demand by whoever samples it;
+  own (:class:`RigPhysics`, woken at the 200 Hz publication grid), and advanced further on
+  demand by whoever samples it;
 * the emulated QTM RT server (:class:`reathm_sim.qtm_emulator.QtmEmulator`) at the motion
   capture's rate (``sim.mocap.rate``, 200 Hz) on its monotonic schedule: frame k scheduled at
   t_k carries the true pose at acquisition a_k = t_k - ``sim.mocap.delay`` (QTM's processing
@@ -183,13 +184,20 @@ class RigPhysics:
             return samples
 
     def run(self) -> None:
-        """Advance with the clock until :meth:`stop` (the physics thread's body)."""
+        """Advance with the clock until :meth:`stop` (the physics thread's body).
+
+        The thread wakes on the publication grid (``sample_rate``), not on every 1 ms step:
+        a sample is due only there, and a device that needs a later instant between two
+        wake-ups (a SYNC, :meth:`drive_io`) advances the physics to it itself. Waking for
+        each step cost a thousand wake-ups a second, each preempting whichever loop node
+        ran on that core (the rehearsal runs the whole lab on one computer)."""
+        period = self._sample_period
         try:
             while not self._stop.is_set():
                 self.advance(self.now())
-                wait = self.sim.time + self.sim.step - self.now()
+                wait = (math.floor(self.sim.time / period + 1e-9) + 1) * period - self.now()
                 if wait > 0.0:
-                    self._stop.wait(wait)    # the next 1 ms step is due then: a schedule
+                    self._stop.wait(wait)    # the next sample is due then: a schedule
         except BaseException as error:       # noqa: BLE001 - reported by the owner
             self.failure = error
             raise

@@ -109,6 +109,11 @@ class RigEmulatorNode(Node):
             self._diagnostics.report(ERROR, f"physics failed: {emulator.physics.failure!r}")
             self.finished, self.exit_code = True, 1
             return
+        if emulator.can_server.bus.receiver_failure is not None:
+            self._diagnostics.report(ERROR, f"emulated drives failed: "
+                                            f"{emulator.can_server.bus.receiver_failure!r}")
+            self.finished, self.exit_code = True, 1
+            return
         for sample in emulator.physics.pop_samples():
             stamp = emulator.ros_time(sample.time)
             self._true_pose.publish(pose_bytes(sample.pose, stamp))

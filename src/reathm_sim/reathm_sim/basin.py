@@ -301,7 +301,10 @@ class BasinSimulation:
         out on floats for the 1 ms hot path (a test checks the two agree). Returns per cable,
         in rig order, the planar (unit_x, unit_y, length, lever_x, lever_y, length_rate).
         """
-        x, y, psi, u, v, r = (float(value) for value in state)
+        # The RK4 stages pass lists of floats; the committed state is an array.
+        if type(state) is not list:
+            state = state.tolist() if isinstance(state, np.ndarray) else list(map(float, state))
+        x, y, psi, u, v, r = state
         c, s = math.cos(psi), math.sin(psi)
         velocity_x, velocity_y = c * u - s * v, s * u + c * v      # p_dot in {a}
         cables = []

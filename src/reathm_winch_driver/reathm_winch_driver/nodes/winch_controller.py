@@ -30,7 +30,7 @@ from std_msgs.msg import Bool
 from reathm_common import wire
 from reathm_common.params import get_str
 from reathm_common.ros import (
-    ERROR, LATCHED_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
+    ERROR, LATCHED_QOS, LATEST_QOS, OK, WARN, Diagnostics, HopTiming, recorded_parameters,
     check_node_parameters, create_wire_publisher, create_wire_subscription, now_seconds, run_node,
     stamp_to_seconds,
 )
@@ -72,8 +72,12 @@ class WinchControllerNode(Node):
         self._state_publisher = create_wire_publisher(self, WinchControllerState,
                                                       f"{prefix}/controller", deferred=True)
         self._diagnostics.add_values_source("hop_", self._timing.summary)
+        # The newest winch state only (depth 1): in a process that fell behind, a queue of
+        # states would hand the controller states a queue's depth old (ten periods, 50 ms:
+        # "winch state stale" at state_timeout, seen in the rig rehearsal) while fresh ones
+        # wait behind them; the drum history fills a skipped sample by interpolation.
         create_wire_subscription(self, WinchState, f"{prefix}/state", wire.decode_winch_state,
-                                 self._on_state, self._on_malformed)
+                                 self._on_state, self._on_malformed, LATEST_QOS)
         create_wire_subscription(self, CableForces, "cables/target", wire.decode_cable_forces,
                                  self._on_target, self._on_malformed)
         self.create_subscription(Bool, "estop", self._on_estop, LATCHED_QOS)

@@ -85,10 +85,14 @@ class RecorderNode(Node):
                 self._connections[topic] = None
                 continue
             # Best effort takes both best-effort and reliable publishers; the latched e-stop
-            # needs a reliable, transient-local reader to get its last value.
+            # needs a reliable, transient-local reader to get its last value, and
+            # /diagnostics (every node's reliable Diagnostics) a reliable one, so that a node
+            # that ends the run can wait for its last status to be here before it goes
+            # (reathm_common.ros.run_nodes).
             latched = topic == self._estop_topic
+            reliable = latched or topic == "/diagnostics"
             qos = QoSProfile(depth=READER_DEPTH,
-                             reliability=(ReliabilityPolicy.RELIABLE if latched
+                             reliability=(ReliabilityPolicy.RELIABLE if reliable
                                           else ReliabilityPolicy.BEST_EFFORT),
                              durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                          else DurabilityPolicy.VOLATILE))

@@ -45,12 +45,15 @@ def _frame_rates(record) -> list[float]:
             if entry.name.startswith("qtm_client") and "frame_rate_hz" in entry.values]
 
 
-def _run_end(record) -> float | None:
-    """The log time of the rig emulator's end of experiment, None when it did not end."""
+def _run_end(record, summary: Mapping[str, Any]) -> float | None:
+    """The log time of the rig emulator's end of experiment; without it in the bag, the end
+    of the experiment's window in the report (release + experiment.duration); None when the
+    experiment was never released."""
     for entry in record.diagnostics:
         if entry.name.startswith("rig_emulator") and entry.message == "experiment finished":
             return entry.log_time
-    return None
+    window = summary.get("messages_lost", {}).get("window")
+    return float(window[1]) if window else None
 
 
 def _errors(record, end: float | None) -> tuple[list[str], list[str]]:
@@ -82,7 +85,7 @@ def rehearsal_figures(rig_summary: Mapping[str, Any], rig_bag: Path,
     dropped = _last_value(record, "qtm_client", "dropped")
     frames = _last_value(record, "qtm_client", "frames")
     sent = _last_value(record, "rig_emulator", "qtm_frames_sent")
-    faults, after_run = _errors(record, _run_end(record))
+    faults, after_run = _errors(record, _run_end(record, rig_summary))
     safe = {topic: count for topic, count in
             rig_summary.get("safe_mode_commands_during_run", {}).items() if count}
     figures: dict[str, Any] = {

@@ -21,6 +21,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -300,6 +301,12 @@ def create_wire_publisher(node: Node, message_type: type, topic: str,
 #: ``intra_process=True``; None otherwise (every message goes through DDS).
 _intra_process_topics: IntraProcessTopics | None = None
 
+#: s, how long a node that finished its run waits for the readers of its last /diagnostics to
+#: acknowledge them before it is destroyed (:func:`run_nodes`).
+DIAGNOSTICS_FLUSH_TIMEOUT = 1.0
+#: The Diagnostics of the nodes of this process (flushed when a run ends, run_nodes).
+_process_diagnostics: list["Diagnostics"] = []
+
 
 class Diagnostics:
     """Publishes one DiagnosticStatus of this node on /diagnostics: at ``period`` seconds and at
@@ -314,6 +321,12 @@ class Diagnostics:
         self._values: dict[str, str] = {}
         self._sources: list[tuple[str, Callable[[], Mapping[str, Any]]]] = []
         node.create_timer(period, self._publish)
+        _process_diagnostics.append(self)
+
+    def flush(self, timeout: float = DIAGNOSTICS_FLUSH_TIMEOUT) -> bool:
+        """Wait until every reader acknowledged what was published (reliable /diagnostics),
+        at most ``timeout`` s; True if they did."""
+        return self._publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9)))
 
     def add_values_source(self, prefix: str, source: Callable[[], Mapping[str, Any]]) -> None:
         """Values read from ``source`` at every periodic publish, their keys prefixed (e.g. a
@@ -396,6 +409,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
               flush=True)
         return 2
     nodes: list[Node] = []
+    _process_diagnostics.clear()
     executor = EventsExecutor()
     building = None
     # What the imports allocated is collected now, before any node starts a thread with a
@@ -434,6 +448,13 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
         # A callback was still running when SIGTERM/SIGINT shut the context down.
     finally:
         _intra_process_topics = None
+        if rclpy.ok() and any(getattr(node, "finished", False) for node in nodes):
+            # The run is over: its last status ("experiment finished", a failure) reaches the
+            # recorder before the node goes (destroyed at once, the rig emulator's end of
+            # experiment was missing from the bags of the rehearsal).
+            for diagnostics in _process_diagnostics:
+                diagnostics.flush()
+        _process_diagnostics.clear()
         executor.shutdown()
         for node in nodes:
             node.destroy_node()

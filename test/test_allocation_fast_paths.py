@@ -10,7 +10,7 @@ from scipy.optimize import minimize
 
 from reathm_allocation import allocation
 from reathm_allocation.allocation import STATUS_CONVERGED, ForceAllocator, kkt_residual
-from reathm_allocation.kinematics import StructureMatrix, rotation_matrix, structure_matrix
+from reathm_allocation.kinematics import StructureMatrix, structure_matrix
 
 F_MIN, F_MAX = 1.0, 50.0
 DOFS = [0, 1, 5]
@@ -190,7 +190,7 @@ def test_the_certified_last_step_is_taken_without_evaluating_its_point(monkeypat
 
 
 @pytest.mark.parametrize("dofs", [DOFS, [3, 4], [5, 0], None])
-def test_structure_matrix_builds_the_controlled_rows_only_in_a_c_ordered_array(dofs):
+def test_structure_matrix_rows_are_the_general_ones_in_a_c_ordered_array(dofs):
     rng = np.random.default_rng(3)
     exits, anchors = RIGS[8]
     structure = StructureMatrix(exits, anchors, dofs)
@@ -201,11 +201,3 @@ def test_structure_matrix_builds_the_controlled_rows_only_in_a_c_ordered_array(d
         np.testing.assert_allclose(W, structure_matrix(pose, exits, anchors, dofs),
                                    rtol=0, atol=1e-14)
     np.testing.assert_array_equal(structure(list(pose)), structure(pose))
-
-
-def test_rotation_entries_are_those_of_rotation_matrix():
-    from reathm_allocation.kinematics import _rotation_entries
-    rng = np.random.default_rng(9)
-    for roll, pitch, yaw in rng.uniform(-np.pi, np.pi, (20, 3)):
-        np.testing.assert_array_equal(np.reshape(_rotation_entries(roll, pitch, yaw), (3, 3)),
-                                      rotation_matrix(roll, pitch, yaw))

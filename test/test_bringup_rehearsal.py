@@ -18,28 +18,27 @@ def _record(*entries):
 def test_the_run_ends_at_the_emulators_end_of_experiment():
     record = _record((159.0, "rig_emulator: rig emulator", 0, "experiment finished"),
                      (159.5, "canopen_bridge: CAN bus", 2, BROKEN_PIPE))
-    assert _run_end(record, SUMMARY) == 159.0
-    assert _errors(record, _run_end(record, SUMMARY)) == ([], [f"canopen_bridge: CAN bus: "
-                                                               f"{BROKEN_PIPE}"])
+    assert _run_end(record, SUMMARY) == (159.0, "emulator")
+    assert _errors(record, 159.0) == ([], [f"canopen_bridge: CAN bus: {BROKEN_PIPE}"])
 
 
 def test_without_its_end_in_the_bag_the_experiments_window_ends_the_run():
     """The emulator's last status did not reach the bag: the run still ends with the
     experiment (release + duration), so the link breaking after it is no fault of the run."""
     record = _record((160.05, "canopen_bridge: CAN bus", 2, BROKEN_PIPE))
-    assert _run_end(record, SUMMARY) == 160.0
-    faults, after = _errors(record, _run_end(record, SUMMARY))
+    assert _run_end(record, SUMMARY) == (160.0, "window")
+    faults, after = _errors(record, 160.0)
     assert faults == [] and len(after) == 1
 
 
 def test_an_error_during_the_run_stays_a_fault():
     record = _record((130.0, "canopen_bridge: CAN bus", 2, BROKEN_PIPE),
                      (160.05, "canopen_bridge: CAN bus", 2, BROKEN_PIPE))
-    faults, after = _errors(record, _run_end(record, SUMMARY))
+    faults, after = _errors(record, _run_end(record, SUMMARY)[0])
     assert faults == [f"canopen_bridge: CAN bus: {BROKEN_PIPE}"] and after == []
 
 
 def test_a_run_never_released_has_no_end_and_every_error_is_a_fault():
     record = _record((20.0, "rig_emulator: rig emulator", 2, "the loop never closed"))
-    assert _run_end(record, {"messages_lost": {"error": "no release"}}) is None
+    assert _run_end(record, {"messages_lost": {"error": "no release"}}) == (None, "none")
     assert _errors(record, None) == (["rig_emulator: rig emulator: the loop never closed"], [])

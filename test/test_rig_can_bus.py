@@ -153,13 +153,21 @@ class Answerer(can.Listener):
                                           is_extended_id=False))
 
 
-def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
+@pytest.mark.parametrize("handed_over", [False, True], ids=["notifier", "attach_receiver"])
+def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order(handed_over):
     """The frames sent while the server's bus handles one received frame (a SYNC's TPDOs)
     reach the client in one segment, in the order sent, stamped just after that frame was on
     the bus (when real drives answer), not when they were computed; a frame sent from another
-    thread (a heartbeat) goes out on its own at once, stamped then."""
+    thread (a heartbeat) goes out on its own at once, stamped then. The same whether a
+    Notifier takes the frames from the bus or the bus hands them over in its reader thread
+    (CanServerBus.attach_receiver, as the rig emulator's drives take them)."""
     with SocketcandServer() as server, raw_client_in_raw_mode(server) as raw:
-        notifier = can.Notifier(server.bus, [Answerer(server.bus, 8)], timeout=0.05)
+        answerer = Answerer(server.bus, 8)
+        if handed_over:
+            server.bus.attach_receiver(answerer.on_message_received)
+            notifier = None
+        else:
+            notifier = can.Notifier(server.bus, [answerer], timeout=0.05)
         try:
             before = time.time()
             raw.sendall(b"< send 080 0 >")
@@ -176,7 +184,35 @@ def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order():
                                         is_extended_id=False))
             assert raw.recv(4096).startswith(b"< frame 701 ")
         finally:
-            notifier.stop()
+            if notifier is not None:
+                notifier.stop()
+
+
+def test_a_receiver_that_fails_is_kept_and_no_frame_is_handed_over_after_it():
+    """As a python-can Notifier stops on a listener's exception: the exception is kept in
+    ``receiver_failure`` (the rig emulator reports it), what the receiver sent before it goes
+    out, and no later frame reaches the receiver."""
+    handed = []
+
+    def receiver(message: can.Message) -> None:
+        handed.append(message.arbitration_id)
+        server.bus.send(can.Message(arbitration_id=0x181, data=b"\x01", is_extended_id=False))
+        if message.arbitration_id == 0x080:
+            raise RuntimeError("a drive failed")
+
+    with SocketcandServer() as server, raw_client_in_raw_mode(server) as raw:
+        server.bus.attach_receiver(receiver)
+        # The reader takes the lines one after the other: once the tap sees 0x082, the
+        # bus is done with 0x081.
+        after_the_second = threading.Event()
+        server.frame_taps.append(lambda message: message.arbitration_id == 0x082
+                                 and after_the_second.set())
+        raw.sendall(b"< send 080 0 >")
+        assert raw.recv(4096).startswith(b"< frame 181 ")         # sent before the failure
+        assert isinstance(server.bus.receiver_failure, RuntimeError)
+        raw.sendall(b"< send 081 0 >< send 082 0 >")
+        assert after_the_second.wait(WAIT)
+        assert handed == [0x080]
 
 
 def test_bridge_channel_configuration_fails_at_start_up_naming_the_key():

@@ -905,13 +905,16 @@ class ForceAllocator:
                 while iterations < max_iterations:
                     step, mu, decrement_sq = newton_step(gradient, hessian, None)
                     # Below the objective's rounding the line search cannot judge a step any more;
-                    # the full Newton step is then as good as it gets.
-                    if decrement_sq <= tolerance_sq or decrement_sq <= 1e-13 * (1.0 + abs(value)):
+                    # the full Newton step is then as good as it gets, if it stays within the
+                    # fraction to boundary (else it is line-searched as any other).
+                    t = (1.0 if decrement_sq <= full_step_sq
+                         else workspace.step_to_boundary(step, gaps))
+                    if t == 1.0 and (decrement_sq <= tolerance_sq
+                                     or decrement_sq <= 1e-13 * (1.0 + abs(value))):
                         iterations += 1
                         point = point + step
                         status = STATUS_CONVERGED
                         break
-                    t = workspace.step_to_boundary(step, gaps)
                     slack, slack_step = point[count:], step[count:]
                     crossing = (np.abs(slack) > sharp) & (slack * (slack + t * slack_step) < 0.0)
                     if crossing.any():

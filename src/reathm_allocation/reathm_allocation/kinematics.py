@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reathm_common.rotations import rotation_matrix   # R(Theta), eqs. 2.1-2.2 (re-exported)
+from reathm_common.rotations import (   # R(Theta), eqs. 2.1-2.2 (rotation_matrix re-exported)
+    rotation_entries, rotation_matrix,
+)
 
 __all__ = [
     "KinematicsError",
@@ -282,8 +284,8 @@ class StructureMatrix:
     """W(eta) of eq. 2.4 for one rig, evaluated pose after pose: :func:`structure_matrix`
     with the rig's geometry checked once and, for fixed exit points, the per-pose work in
     plain floats (for n = 4 the array version spends most of its time in the overhead of a
-    dozen numpy calls on 3-vectors). Only the controlled rows are built (for a planar rig,
-    x, y, yaw: u_x, u_y and the yaw moment of r_i^a x u_i), straight into one C-ordered
+    dozen numpy calls on 3-vectors). The roll and pitch moments are computed only when those
+    rows are controlled, and the controlled rows are gathered straight into one C-ordered
     (m, n) array. Drum exits (eq. 2.5) take :func:`structure_matrix` itself. Same results as
     :func:`structure_matrix` to rounding."""
 
@@ -316,7 +318,7 @@ class StructureMatrix:
         if not all(map(math.isfinite, values)):
             _check_pose(pose)                         # raises, naming the pose
         x, y, z, roll, pitch, yaw = values
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_entries(roll, pitch, yaw)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(roll, pitch, yaw)
         tilt_moments = self._tilt_moments
         components = []                               # q_1, then q_2, ..., 6 entries each
         for index, ((ax, ay, az), (bx, by, bz)) in enumerate(self._cables):
@@ -335,17 +337,6 @@ class StructureMatrix:
             else:
                 components += (ux, uy, uz, 0.0, 0.0, lx * uy - ly * ux)
         return np.array([components[entry] for entry in self._entries]).reshape(self._shape)
-
-
-def _rotation_entries(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
-    """The entries of R(Theta) = R_z(yaw) R_y(pitch) R_x(roll) (eqs. 2.1-2.2) row by row, as
-    floats: :func:`rotation_matrix` without building an array."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
-            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
-            -sp, cp * sr, cp * cr)
 
 
 def structure_matrix_with_derivatives(pose: np.ndarray, exit_points, anchors: np.ndarray,

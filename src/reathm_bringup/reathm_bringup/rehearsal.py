@@ -45,15 +45,17 @@ def _frame_rates(record) -> list[float]:
             if entry.name.startswith("qtm_client") and "frame_rate_hz" in entry.values]
 
 
-def _run_end(record, summary: Mapping[str, Any]) -> float | None:
-    """The log time of the rig emulator's end of experiment; without it in the bag, the end
-    of the experiment's window in the report (release + experiment.duration); None when the
-    experiment was never released."""
+def _run_end(record, summary: Mapping[str, Any]) -> tuple[float | None, str]:
+    """(end, where it is from): the log time of the rig emulator's end of experiment
+    ("emulator"); without it in the bag, the end of the experiment's window in the report,
+    release + experiment.duration ("window", said in the report: an emulator that never ended
+    its experiment would hide the errors after it); (None, "none") when the experiment was
+    never released."""
     for entry in record.diagnostics:
         if entry.name.startswith("rig_emulator") and entry.message == "experiment finished":
-            return entry.log_time
+            return entry.log_time, "emulator"
     window = summary.get("messages_lost", {}).get("window")
-    return float(window[1]) if window else None
+    return (float(window[1]), "window") if window else (None, "none")
 
 
 def _errors(record, end: float | None) -> tuple[list[str], list[str]]:
@@ -85,7 +87,8 @@ def rehearsal_figures(rig_summary: Mapping[str, Any], rig_bag: Path,
     dropped = _last_value(record, "qtm_client", "dropped")
     frames = _last_value(record, "qtm_client", "frames")
     sent = _last_value(record, "rig_emulator", "qtm_frames_sent")
-    faults, after_run = _errors(record, _run_end(record, rig_summary))
+    run_end, run_end_source = _run_end(record, rig_summary)
+    faults, after_run = _errors(record, run_end)
     safe = {topic: count for topic, count in
             rig_summary.get("safe_mode_commands_during_run", {}).items() if count}
     figures: dict[str, Any] = {
@@ -99,6 +102,7 @@ def rehearsal_figures(rig_summary: Mapping[str, Any], rig_bag: Path,
                 "frames_sent_by_qtm": int(sent) if sent is not None else None},
             "faults": faults,
             "errors_after_run": after_run,
+            "run_end_source": run_end_source,
             "safe_mode_commands_during_run": safe,
             "no_fault": not faults and not safe,
             "latency_qtm_frame_to_rpdo": rig_summary.get("latency", {}).get(
@@ -136,8 +140,12 @@ def headline(figures: Mapping[str, Any]) -> list[str]:
                  f"{frames['frame_rate_hz_min']}), {frames['frames_received']} received of "
                  f"{frames['frames_sent_by_qtm']} sent, {frames['dropped']} dropped")
     safe = rig["safe_mode_commands_during_run"]
+    ended = {"emulator": "the emulator's end of experiment",
+             "window": "release + experiment.duration (the emulator's end is not in the bag)",
+             "none": "never released"}[rig["run_end_source"]]
     lines.append(f"  faults: {'none' if rig['no_fault'] else rig['faults']}"
-                 + (f"; safe-pretension commands during the run {safe}" if safe else ""))
+                 + (f"; safe-pretension commands during the run {safe}" if safe else "")
+                 + f" (the run ends at {ended})")
     lines.append(_latency_line("latency QTM frame time -> RPDO carrying theta_c",
                                rig["latency_qtm_frame_to_rpdo"]))
     simulator = figures.get("simulator")

@@ -10,6 +10,7 @@ import gc
 import os
 import sys
 import time
+import weakref
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -301,16 +302,19 @@ def create_wire_publisher(node: Node, message_type: type, topic: str,
 #: ``intra_process=True``; None otherwise (every message goes through DDS).
 _intra_process_topics: IntraProcessTopics | None = None
 
-#: s, how long a node that finished its run waits for the readers of its last /diagnostics to
-#: acknowledge them before it is destroyed (:func:`run_nodes`).
+#: s, how long a process whose run is over waits, in all, for the readers of its nodes' last
+#: /diagnostics to acknowledge them before the nodes are destroyed (:func:`run_nodes`).
 DIAGNOSTICS_FLUSH_TIMEOUT = 1.0
-#: The Diagnostics of the nodes of this process (flushed when a run ends, run_nodes).
-_process_diagnostics: list["Diagnostics"] = []
+#: The Diagnostics of this process's nodes (flushed when a run ends, run_nodes); weak, so
+#: that a node built outside run_nodes (a test's) is not kept alive by it.
+_process_diagnostics: "weakref.WeakSet[Diagnostics]" = weakref.WeakSet()
 
 
 class Diagnostics:
     """Publishes one DiagnosticStatus of this node on /diagnostics: at ``period`` seconds and at
-    once whenever the level or message changes, so a fault is never only in a log."""
+    once whenever the level or message changes, so a fault is never only in a log. When the
+    node ends the run (``finished``, :func:`run_nodes`), its last status is waited for to
+    reach the readers (the recorder) before the node goes."""
 
     def __init__(self, node: Node, name: str, period: float = 1.0):
         self._node = node
@@ -321,7 +325,7 @@ class Diagnostics:
         self._values: dict[str, str] = {}
         self._sources: list[tuple[str, Callable[[], Mapping[str, Any]]]] = []
         node.create_timer(period, self._publish)
-        _process_diagnostics.append(self)
+        _process_diagnostics.add(self)
 
     def flush(self, timeout: float = DIAGNOSTICS_FLUSH_TIMEOUT) -> bool:
         """Wait until every reader acknowledged what was published (reliable /diagnostics),
@@ -452,8 +456,12 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: list[str] | None = Non
             # The run is over: its last status ("experiment finished", a failure) reaches the
             # recorder before the node goes (destroyed at once, the rig emulator's end of
             # experiment was missing from the bags of the rehearsal).
-            for diagnostics in _process_diagnostics:
-                diagnostics.flush()
+            deadline = time.monotonic() + DIAGNOSTICS_FLUSH_TIMEOUT
+            for diagnostics in list(_process_diagnostics):
+                try:
+                    diagnostics.flush(max(deadline - time.monotonic(), 0.0))
+                except Exception as error:   # noqa: BLE001 - the shutdown below must run
+                    print(f"diagnostics not flushed: {error}", file=sys.stderr, flush=True)
         _process_diagnostics.clear()
         executor.shutdown()
         for node in nodes:

@@ -10,16 +10,20 @@ import numpy as np
 __all__ = ["rotation_matrix", "quaternion_from_euler", "euler_from_quaternion"]
 
 
-def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R(Theta) = R_z(yaw) R_y(pitch) R_x(roll), mapping {b} to {a} (thesis eqs. 2.1-2.2)."""
+def rotation_entries(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """The nine entries of R(Theta) = R_z(yaw) R_y(pitch) R_x(roll), row by row, as floats
+    (thesis eqs. 2.1-2.2): for a hot path that would only unpack the array."""
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
+
+
+def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R(Theta) = R_z(yaw) R_y(pitch) R_x(roll), mapping {b} to {a} (thesis eqs. 2.1-2.2)."""
+    return np.array(rotation_entries(roll, pitch, yaw)).reshape(3, 3)
 
 
 def quaternion_from_euler(roll: float, pitch: float,

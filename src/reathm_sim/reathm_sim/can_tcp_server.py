@@ -169,12 +169,14 @@ class CanTcpServer:
             self.frames_to_clients += len(messages)
 
     def _from_client(self, client: TcpClient, message: can.Message) -> None:
-        """A frame a client sent: onto the server's bus and to the other clients."""
+        """A frame a client sent: to the other clients (stamped with its reception), then onto
+        the server's bus, whose answers (handed over at once, CanServerBus.attach_receiver)
+        so follow it on every client, as on a bus."""
         self.frames_from_clients += 1
         for tap in self.frame_taps:
             tap(message)
+        self.broadcast_frames([message], exclude=client, on_bus_at=message.timestamp or None)
         self.bus.deliver(message)
-        self.broadcast(message, exclude=client)
 
     def _set_on_bus(self, client: TcpClient, on_bus: bool, may_send: bool) -> None:
         with self._changed:
@@ -258,9 +260,10 @@ class CanServerBus(can.BusABC):
     :class:`CanTcpServer` (``server.bus``).
 
     The frames that the receiving thread (a python-can Notifier's, or the client's reader
-    with :meth:`attach_receiver`, which runs the emulated drives' callbacks) sends while it handles one received frame go out together, in one
-    write, when it comes back for the next frame: a SYNC's answers, the TPDOs of every drive,
-    leave as one TCP segment, as a CAN adapter batches what it received in one USB or TCP
+    with :meth:`attach_receiver`: it runs the emulated drives' callbacks) sends while it
+    handles one received frame go out together, in one write, when it comes back for the next
+    frame (or, handed over, when the handling returns): a SYNC's answers, the TPDOs of every
+    drive, leave as one TCP segment, as a CAN adapter batches what it received in one USB or TCP
     packet, instead of one write (and one wake-up of the master's reader) per frame. They are
     stamped :data:`ANSWER_BUS_TIME` after the frame they answer was on the bus (its reception
     by the server): when real drives put a SYNC's TPDOs on the bus (they sample at the SYNC
@@ -352,4 +355,8 @@ class CanServerBus(can.BusABC):
     def shutdown(self) -> None:
         if not self._closed:
             self._closed = True
+            # A frame being handed over is let finish (its answers sent), so that the drives
+            # are not closed under it; no later one is handed over.
+            if self._dispatch_lock.acquire(timeout=1.0):
+                self._dispatch_lock.release()
             super().shutdown()

@@ -691,16 +691,20 @@ class EmulatedDriveRack:
                  record_history: int = 0, eds: str | Path = WINCH_DRIVE_EDS):
         self.bus = bus
         self.network = canopen.Network(bus)
-        self.network.NOTIFIER_CYCLE = 0.05   # bounds how long close() waits for the notifier
         attach_receiver = getattr(bus, "attach_receiver", None)
         if attach_receiver is not None:
-            # A bus that hands its frames over itself (reathm_sim.can_tcp_server.CanServerBus):
-            # canopen's own listener, called in the bus's reader thread, with no Notifier.
-            def hand_over(message: can.Message, listeners=self.network.listeners) -> None:
-                for listener in listeners:
-                    listener.on_message_received(message)
+            # A bus that hands its frames over itself (reathm_sim.can_tcp_server.CanServerBus),
+            # in its reader thread, with no Notifier: each data frame to the network, as
+            # canopen's own listener does, but an exception of a drive goes to the bus (its
+            # receiver_failure), which the listener would only log.
+            network = self.network
+
+            def hand_over(message: can.Message) -> None:
+                if not (message.is_error_frame or message.is_remote_frame):
+                    network.notify(message.arbitration_id, message.data, message.timestamp)
             attach_receiver(hand_over)
         else:
+            self.network.NOTIFIER_CYCLE = 0.05   # bounds how long close() waits for it
             self.network.connect()
         self.drives: dict[int, Cia402DriveEmulator] = {}
         try:

@@ -108,9 +108,9 @@ class SimSample:
 class RigPhysics:
     """BasinSimulation on the monotonic clock, thread-safe: sim time t = monotonic() - epoch.
 
-    :meth:`run` (a thread) advances it on the 1 ms grid as time passes, keeps the true poses
-    of the last seconds (for the QTM frames) and the samples of the publication grid
-    (``sample_rate``); :meth:`drive_io` and :meth:`pose_at` advance it first when they need a
+    :meth:`run` (a thread, woken at each sample of the publication grid, ``sample_rate``)
+    advances it on the 1 ms grid to the time then, keeps the true poses of the last seconds
+    (for the QTM frames) and the samples of that grid; :meth:`drive_io` and :meth:`pose_at` advance it first when they need a
     later instant. ``sequencer`` releases the platform when the loop is closed.
     ``encoder_counts``: the simulator's encoders (``BasinConfig.encoder_counts``), which the
     drives' readings of past instants are quantised with (:meth:`drive_io`)."""
@@ -191,11 +191,18 @@ class RigPhysics:
         wake-ups (a SYNC, :meth:`drive_io`) advances the physics to it itself. Waking for
         each step cost a thousand wake-ups a second, each preempting whichever loop node
         ran on that core (the rehearsal runs the whole lab on one computer)."""
-        period = self._sample_period
+        step = self.sim.step
         try:
             while not self._stop.is_set():
-                self.advance(self.now())
-                wait = (math.floor(self.sim.time / period + 1e-9) + 1) * period - self.now()
+                target = self.now()
+                # One step per lock: a QTM frame or a SYNC waits for one step, not five.
+                while self.sim.time + step <= target + 1e-9 and not self._stop.is_set():
+                    self.advance(self.sim.time + step)
+                # The next sample's instant, on the step grid (the sample is taken at the
+                # first step at or after it): woken before it, the thread would spin.
+                due = self._next_sample * self._sample_period
+                wake = math.ceil(due / step - 1e-9) * step
+                wait = wake - self.now()
                 if wait > 0.0:
                     self._stop.wait(wait)    # the next sample is due then: a schedule
         except BaseException as error:       # noqa: BLE001 - reported by the owner

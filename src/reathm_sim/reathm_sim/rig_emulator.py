@@ -110,8 +110,9 @@ class RigPhysics:
 
     :meth:`run` (a thread, woken at each sample of the publication grid, ``sample_rate``)
     advances it on the 1 ms grid to the time then, keeps the true poses of the last seconds
-    (for the QTM frames) and the samples of that grid; :meth:`drive_io` and :meth:`pose_at` advance it first when they need a
-    later instant. ``sequencer`` releases the platform when the loop is closed.
+    (for the QTM frames) and the samples of that grid; :meth:`drive_io` and :meth:`pose_at`
+    advance it first when they need a later instant. ``sequencer`` releases the platform when
+    the loop is closed.
     ``encoder_counts``: the simulator's encoders (``BasinConfig.encoder_counts``), which the
     drives' readings of past instants are quantised with (:meth:`drive_io`)."""
 

@@ -214,6 +214,20 @@ Each row: the fault, ``->`` the expected reaction, ``->`` the test(s) that injec
   -> its heartbeat keeps time: the drives' consumers never miss it
   -> test_faults_canopen_limits.py
      ::test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow
+* the bridge's process or host stalled past the heartbeat and feedback timeouts (0.4 s seen
+  in the rig rehearsal, bridge and emulated drives on one 2-core host)
+  -> no drive blamed for silence the bridge did not watch (its own hold-up left out), one
+     WARN; a drive silent before the stall is still found on the silence watched
+  -> test_supervision_hold_ups.py
+     ::test_a_bridge_held_up_past_its_timeouts_blames_no_drive
+  -> test_supervision_hold_ups.py
+     ::test_a_drive_that_went_silent_before_the_bridge_was_held_up_is_still_found
+* an emulated drive's process stalled with its master (the whole host)
+  -> no EMCY 0x8130 for the stall; a master silent while the drive watched is still lost
+  -> test_supervision_hold_ups.py
+     ::test_an_emulated_drive_held_up_with_its_master_does_not_fault
+  -> test_supervision_hold_ups.py
+     ::test_a_master_that_went_silent_before_the_drive_was_held_up_is_still_lost
 
 **Winch controller (WinchForceController, supervisor)**
 

@@ -299,7 +299,7 @@ def test_the_cycle_does_not_send_missed_cycles_back_to_back(monkeypatch, held_up
     monkeypatch.setattr(cycle_module, "time", SimpleNamespace(monotonic=clock))
     calls: list[float] = []
 
-    def cycle_once(_heartbeat_every: int) -> int:
+    def cycle_once(_heartbeat_every: int, _slot: float) -> int:
         calls.append(clock.now)
         if len(calls) == 10:
             clock.now += held_up * PERIOD    # this cycle held up (GIL, scheduler, GC)
@@ -334,7 +334,7 @@ def test_a_cycle_held_up_before_its_sync_sends_the_next_one_a_period_later(monke
     monkeypatch.setattr(cycle_module, "time", SimpleNamespace(monotonic=clock))
     syncs: list[float] = []
 
-    def cycle_once(_heartbeat_every: int) -> int:
+    def cycle_once(_heartbeat_every: int, _slot: float) -> int:
         clock.now += 0.02 * PERIOD           # the targets
         if len(syncs) == 9:
             clock.now += held_up * PERIOD    # held up before the SYNC
@@ -522,7 +522,7 @@ def test_the_bridge_heartbeat_keeps_time_when_the_cycles_are_slow(monkeypatch, c
     calls = [0]
     start = clock.now
 
-    def cycle_once(heartbeat_due: bool) -> int:
+    def cycle_once(heartbeat_due: bool, _slot: float) -> int:
         calls[0] += 1
         if heartbeat_due:
             heartbeats.append(clock.now)

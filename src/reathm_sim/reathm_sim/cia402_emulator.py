@@ -6,7 +6,10 @@ the one the CAN configurations name) with the device side of a servo drive in cy
 synchronous position mode:
 
 * NMT slave with boot-up message and heartbeat producer (0x1017) from the canopen library, and
-  a heartbeat consumer (0x1016) that faults the drive (EMCY 0x8130) when the master goes silent;
+  a heartbeat consumer (0x1016) that faults the drive (EMCY 0x8130) when the master goes silent
+  for longer than the consumer time while the emulator watched (a real drive's firmware does
+  not stall; time in which the emulator's own process was held up is not the master's
+  silence, :class:`~reathm_common.watched_time.WatchedTime`);
 * SDO server (library) with the PDO configuration written by the master applied on NMT start,
   and mapping entries checked against the EDS (abort 0x06040041 / 0x06040042);
 * its own controlword (0x6040) -> statusword (0x6041) state machine after CiA 402: SWITCH ON
@@ -48,6 +51,7 @@ from canopen.objectdictionary import ODArray, ODRecord
 from canopen.sdo import SdoAbortedError
 from reathm_common.waiting import wait_until
 from reathm_common.paths import resolve_package_url
+from reathm_common.watched_time import WatchedTime
 
 __all__ = [
     "WINCH_DRIVE_EDS",
@@ -74,6 +78,9 @@ _ABORT_NOT_IN_OD = 0x06020000
 EMCY_HEARTBEAT_ERROR = 0x8130
 _SUPERVISOR_IDLE = 0.5      # s, the supervisor's longest sleep when no deadline stands
 _SUPERVISOR_LATE = 0.001    # s, how far past a heartbeat deadline the supervisor wakes
+#: While the consumer is armed the supervisor wakes at least this many times per consumer
+#: time, so that a hold-up of its own process is seen for what it is (WatchedTime).
+_SUPERVISOR_WATCHES = 4
 EMCY_SAFE_TORQUE_OFF = 0x5400
 
 _OPERATIONAL = "OPERATIONAL"
@@ -208,6 +215,7 @@ class Cia402DriveEmulator:
         self._consumer_node = 0
         self._consumer_timeout = 0.0
         self._consumer_last: float | None = None
+        self._consumer_watch = WatchedTime(tolerance=0.0, horizon=1.0)   # set with 0x1016
         self._heartbeat_stopped = False
 
         network.add_node(self.node)
@@ -453,6 +461,10 @@ class Cia402DriveEmulator:
                 self._consumer_node = (value >> 16) & 0x7F
                 self._consumer_timeout = (value & 0xFFFF) / 1000.0
                 self._consumer_last = None
+                watch = self._consumer_timeout / _SUPERVISOR_WATCHES
+                self._consumer_watch = WatchedTime(tolerance=watch / 2.0,
+                                                   horizon=max(2.0 * self._consumer_timeout,
+                                                               2.0 * _SUPERVISOR_IDLE))
                 if self._consumer_node:
                     self.network.subscribe(0x700 + self._consumer_node, self._on_master_heartbeat)
             elif index != 0x1017:  # 0x1017: the library's NMT slave (re)starts the heartbeat
@@ -652,17 +664,27 @@ class Cia402DriveEmulator:
         consumer time, the fault reaction's end), woken early when a new one starts (a fault,
         the first heartbeat). A heartbeat that arrives meanwhile only moves the deadline on,
         seen when the thread wakes. (Polled every 5 ms instead, four drives' supervisors took
-        800 wake-ups a second from the rig emulator's process, which holds the physics too.)"""
+        800 wake-ups a second from the rig emulator's process, which holds the physics too.)
+
+        The master's silence is the time since its last heartbeat less the supervisor's own
+        hold-ups (waking more than half a watch late): a stall of the emulator's process or
+        host (0.4 s, seen in the rig rehearsal) stops both the master's heartbeats and their
+        reading, and is no loss of the master. So while armed it also wakes every quarter of
+        the consumer time, to tell such a stall from a silence it watched."""
+        due = time.monotonic()
         while not self._closed.is_set():
-            now = time.monotonic()
             with self._lock:
+                now = time.monotonic()     # once the lock is held: waiting for it is a hold-up
+                watch = self._consumer_watch
+                watch.ran(now, due)
                 if (self._state is DeviceState.FAULT_REACTION_ACTIVE
                         and now >= self._fault_reaction_end):
                     self._state = DeviceState.FAULT                          # 14
                     self._changed.notify_all()
                 consumer_armed = (self._consumer_node and self._consumer_timeout > 0.0
                                   and self._consumer_last is not None)
-                if consumer_armed and now - self._consumer_last > self._consumer_timeout:
+                silence = watch.silence(self._consumer_last, now) if consumer_armed else 0.0
+                if consumer_armed and silence > self._consumer_timeout:
                     self._consumer_last = None      # one event per loss, re-armed on reception
                     consumer_armed = False
                     self._enter_fault(EMCY_HEARTBEAT_ERROR, persistent=False)
@@ -671,9 +693,11 @@ class Cia402DriveEmulator:
                     deadline = min(deadline, self._fault_reaction_end)
                 if consumer_armed:
                     # Just past the deadline: the loss is "more than" the consumer time.
-                    deadline = min(deadline, self._consumer_last + self._consumer_timeout
-                                   + _SUPERVISOR_LATE)
+                    deadline = min(deadline,
+                                   now + self._consumer_timeout - silence + _SUPERVISOR_LATE,
+                                   now + self._consumer_timeout / _SUPERVISOR_WATCHES)
                 self._supervisor_wake.clear()
+            due = deadline
             self._supervisor_wake.wait(max(deadline - time.monotonic(), 0.0))
 
 

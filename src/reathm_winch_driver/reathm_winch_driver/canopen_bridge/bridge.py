@@ -23,7 +23,10 @@ Protocol (canopen library over python-can):
   sampled at the same SYNC;
 * supervision in the same thread: heartbeat consumer (``can.heartbeat_timeout``), stale TPDO
   feedback (``can.feedback_timeout``), stale commands (``can.command_timeout``); EMCY, NMT
-  state changes and CiA 402 faults are handled as they arrive.
+  state changes and CiA 402 faults are handled as they arrive. A heartbeat or feedback
+  silence is the time the cycle watched: a cycle that starts more than a period late was held
+  up itself (no SYNC went out, frames waited unread), and that time is left out
+  (:class:`reathm_common.watched_time.WatchedTime`; a hold-up of half a timeout is reported).
 
 The class is split by responsibility (the package docstring lists the modules): the façade
 here, the bring-up (:mod:`.bringup`), the cycle thread (:mod:`.cycle`), the CAN callbacks
@@ -109,6 +112,7 @@ import can
 import canopen
 
 from reathm_common.waiting import wait_until
+from reathm_common.watched_time import WatchedTime
 
 from . import cia402
 from .bringup import BringUp
@@ -244,6 +248,13 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
         self._syncs_sent = 0            # SYNCs sent since construction (never reset)
         self._sync_sent_time: float | None = None   # monotonic, this cycle's SYNC (cycle.py)
         self._overruns = 0
+        # The cycle's own hold-ups (cycle.py): a cycle this late is held up, and the silences
+        # it judges leave that time out; one longer than _hold_up_reported is reported.
+        self._watched = WatchedTime(tolerance=self.config.sync_period,
+                                    horizon=2.0 * max(self.config.heartbeat_timeout,
+                                                      self.config.feedback_timeout))
+        self._hold_up_reported = 0.5 * min(self.config.heartbeat_timeout,
+                                           self.config.feedback_timeout)
         self._supervising = False
         self._bus_error = ""
         self._error_frames = 0

@@ -66,7 +66,7 @@ class Cycle:
             if heartbeat_due:
                 last_heartbeat = slot
             try:
-                index = self._cycle_once(heartbeat_due)
+                index = self._cycle_once(heartbeat_due, slot)
             except Exception as error:   # never let the cycle die: report and go on
                 index = self._cycle_count
                 self._internal_error(error)
@@ -89,9 +89,11 @@ class Cycle:
             else:
                 self._stop_cycle.wait(next_time - now)
 
-    def _cycle_once(self, heartbeat_due: bool) -> int:
-        now = time.monotonic()
+    def _cycle_once(self, heartbeat_due: bool, slot: float) -> int:
         with self._lock:
+            # Read once the lock is held: a cycle kept waiting for it was held up as well.
+            now = time.monotonic()
+            self._note_hold_up(now, slot)
             if self._supervising:
                 self._supervise(now)
             following = self._policy.update(self._phase is BridgePhase.RUNNING)
@@ -136,22 +138,40 @@ class Cycle:
         return index
 
 
+    def _note_hold_up(self, now: float, slot: float) -> None:
+        """This cycle starts at ``now``, due at ``slot``: a start more than a period late is
+        the bridge's own hold-up (its process or host stalled: no SYNC went out, and what the
+        drives sent waited unread), which the silences judged below leave out
+        (:class:`~reathm_common.watched_time.WatchedTime`). One long enough to have turned a
+        verdict is reported."""
+        held_up = self._watched.ran(now, slot)
+        if held_up > self._hold_up_reported:
+            self._log.report(DiagnosticLevel.WARN, None,
+                             f"CAN cycle held up over {self._hold_up_reported * 1e3:.0f} ms "
+                             "(its process or host stalled): the silence of the drives in "
+                             "that time is not counted against them")
+
     def _supervise(self, now: float) -> None:
+        """Heartbeat consumer and stale feedback, on the silence the cycle watched: the time
+        since the last reception less the cycle's own hold-ups since (``_note_hold_up``)."""
         config = self.config
+        silence = self._watched.silence
         for link in self._links.values():
             if (link.started and not link.heartbeat_lost and link.heartbeat_time is not None
-                    and now - link.heartbeat_time > config.heartbeat_timeout):
+                    and silence(link.heartbeat_time, now) > config.heartbeat_timeout):
                 link.heartbeat_lost = True
-                age = now - link.heartbeat_time
+                watched = silence(link.heartbeat_time, now)
                 for name in self._winches_of_node[link.node_id]:
                     self._fault(name, f"heartbeat {link.node_id}",
-                                f"lost heartbeat of {link.label}: none for {age:.3f} s "
+                                f"lost heartbeat of {link.label}: none for {watched:.3f} s "
                                 f"(timeout {config.heartbeat_timeout} s)")
         for drive in self._drives.values():
             stale = [(age, what) for age, what in (
-                (drive.feedback_age(now), f"statusword/position of node {drive.link.node_id}"),
-                (drive.drum_age(now), f"drum angle {drive.config.drum_angle.label}"),
-                (drive.force_age(now), f"force {drive.config.force.label}"))
+                (silence(drive.feedback_received(), now),
+                 f"statusword/position of node {drive.link.node_id}"),
+                (silence(drive.drum_received(), now),
+                 f"drum angle {drive.config.drum_angle.label}"),
+                (silence(drive.force_received(), now), f"force {drive.config.force.label}"))
                 if config.feedback_timeout < age < math.inf]
             if stale:
                 oldest = max(age for age, _ in stale)

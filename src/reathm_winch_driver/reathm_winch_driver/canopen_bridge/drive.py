@@ -123,9 +123,9 @@ class NodeLink:
         self.values.clear()
         self.value_time.clear()
 
-    def value_age(self, key: tuple[int, int], now: float) -> float:
-        received = self.value_time.get(key)
-        return math.inf if received is None else now - received
+    def value_received(self, key: tuple[int, int]) -> float | None:
+        """Monotonic time the value ``key`` was last received (None: not since the start)."""
+        return self.value_time.get(key)
 
     def _heartbeat_received(self, state: int) -> None:
         self.heartbeat_time = time.monotonic()
@@ -364,16 +364,17 @@ class WinchDrive:
     def force(self) -> float:
         return self._signal(self.force_link, self.config.force)
 
-    def feedback_age(self, now: float) -> float:
-        return self.link.value_age((cia402.STATUSWORD, 0), now)
+    def feedback_received(self) -> float | None:
+        """Monotonic time of the last statusword / position TPDO (None: none yet)."""
+        return self.link.value_received((cia402.STATUSWORD, 0))
 
-    def drum_age(self, now: float) -> float:
+    def drum_received(self) -> float | None:
         source = self.config.drum_angle
-        return self.drum_link.value_age((source.index, source.subindex), now)
+        return self.drum_link.value_received((source.index, source.subindex))
 
-    def force_age(self, now: float) -> float:
+    def force_received(self) -> float | None:
         source = self.config.force
-        return self.force_link.value_age((source.index, source.subindex), now)
+        return self.force_link.value_received((source.index, source.subindex))
 
     @property
     def feedback_stamp(self) -> float:

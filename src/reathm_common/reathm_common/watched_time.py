@@ -10,13 +10,17 @@ bridge latched "stale feedback" and "lost heartbeat" while the drives faulted on
 heartbeat (EMCY 0x8130), though neither end had been silent while the other was watching.
 
 A supervisor that runs on a schedule knows when it was held up: it ran later than it was due.
-:class:`WatchedTime` keeps those hold-ups (the part of each past a tolerance) and
-:meth:`~WatchedTime.silence` subtracts them from the time since the last reception. A silence
-during which the supervisor ran on time is judged in full, so a dead end is still found; its
-detection is delayed by the supervisor's own hold-ups only, which are reported where they
-are long. How finely a supervisor can tell is set by how often it is due: a supervisor asleep
-until a deadline cannot tell a stall that began while it slept, so one that judges a silence
-wakes at least a few times per timeout.
+:class:`WatchedTime` keeps those hold-ups and :meth:`~WatchedTime.silence` subtracts them from
+the time since the last reception, up to a cap. What it may leave out is bounded twice:
+
+* only a hold-up longer than ``threshold`` counts (scheduling jitter, a GIL hand-over, never
+  do), and its owner reports each one it counts;
+* a silence is shortened by at most ``cap`` (the check's timeout), so that a dead end is
+  found at most ``cap`` later than on the wall clock, however often the supervisor stalls.
+
+A silence during which the supervisor ran on time is judged in full. How finely a supervisor
+can tell is set by how often it is due: a supervisor asleep until a deadline cannot tell a
+stall that began while it slept, so one that judges a silence wakes a few times per timeout.
 """
 from __future__ import annotations
 
@@ -29,37 +33,32 @@ __all__ = ["WatchedTime"]
 class WatchedTime:
     """The hold-ups of one supervisor, on the monotonic clock of its ``ran`` calls.
 
-    ``tolerance``: s, how late past its due time the supervisor may run before the rest is its
-    own hold-up (its scheduling jitter; about a period of a periodic supervisor).
-    ``horizon``: s, the longest silence it is asked about (its largest timeout): hold-ups that
-    ended longer ago are forgotten.
+    ``threshold``: s, the shortest lateness counted as a hold-up (below it: jitter).
+    ``horizon``: s, how long a hold-up is remembered (at least the longest silence asked
+    about; older ones are forgotten, which can only lengthen a silence).
     """
 
-    def __init__(self, tolerance: float, horizon: float):
-        if not (math.isfinite(tolerance) and tolerance >= 0.0):
-            raise ValueError(f"tolerance must be finite and >= 0 s, got {tolerance!r}")
+    def __init__(self, threshold: float, horizon: float):
+        if not (math.isfinite(threshold) and threshold >= 0.0):
+            raise ValueError(f"threshold must be finite and >= 0 s, got {threshold!r}")
         if not (math.isfinite(horizon) and horizon > 0.0):
             raise ValueError(f"horizon must be finite and > 0 s, got {horizon!r}")
-        self.tolerance = tolerance
+        self.threshold = threshold
         self.horizon = horizon
         self._held_up: deque[tuple[float, float]] = deque()   # (start, end), oldest first
 
-    def clear(self) -> None:
-        """Forget every hold-up (a new session of the supervisor)."""
-        self._held_up.clear()
-
     def ran(self, now: float, due: float) -> float:
-        """The supervisor runs at ``now``, due at ``due``: returns the hold-up (s) this adds,
-        the time past ``due + tolerance`` (0 for a run on time, or early)."""
-        start = due + self.tolerance
+        """The supervisor runs at ``now``, due at ``due``: returns the hold-up (s) this
+        counts, ``now - due`` when that exceeds the threshold, else 0."""
         while self._held_up and self._held_up[0][1] < now - self.horizon:
             self._held_up.popleft()
-        if not now > start:
+        if not now - due > self.threshold:
             return 0.0
+        start = due
         if self._held_up and start < self._held_up[-1][1]:   # overlaps the last: merge
-            start = self._held_up.pop()[0]
+            start = min(start, self._held_up.pop()[0])
         self._held_up.append((start, now))
-        return now - start
+        return now - due
 
     def unwatched(self, since: float, now: float) -> float:
         """s of ``[since, now]`` in which the supervisor was held up."""
@@ -70,10 +69,11 @@ class WatchedTime:
             total += max(min(end, now) - max(start, since), 0.0)
         return total
 
-    def silence(self, since: float | None, now: float) -> float:
+    def silence(self, since: float | None, now: float, cap: float) -> float:
         """s of ``[since, now]`` the supervisor watched: the time since ``since`` (the last
-        reception) less its own hold-ups in between; inf for ``since`` None (nothing
-        received yet)."""
+        reception) less its own hold-ups in between, less ``cap`` s at most; inf for
+        ``since`` None (nothing received yet)."""
         if since is None:
             return math.inf
-        return max(now - since - self.unwatched(since, now), 0.0)
+        elapsed = now - since
+        return max(elapsed - min(self.unwatched(since, now), cap), 0.0)

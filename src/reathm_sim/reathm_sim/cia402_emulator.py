@@ -215,7 +215,7 @@ class Cia402DriveEmulator:
         self._consumer_node = 0
         self._consumer_timeout = 0.0
         self._consumer_last: float | None = None
-        self._consumer_watch = WatchedTime(tolerance=0.0, horizon=1.0)   # set with 0x1016
+        self._consumer_watch = WatchedTime(threshold=0.0, horizon=1.0)   # set with 0x1016
         self._heartbeat_stopped = False
 
         network.add_node(self.node)
@@ -462,7 +462,7 @@ class Cia402DriveEmulator:
                 self._consumer_timeout = (value & 0xFFFF) / 1000.0
                 self._consumer_last = None
                 watch = self._consumer_timeout / _SUPERVISOR_WATCHES
-                self._consumer_watch = WatchedTime(tolerance=watch / 2.0,
+                self._consumer_watch = WatchedTime(threshold=watch / 2.0,
                                                    horizon=max(2.0 * self._consumer_timeout,
                                                                2.0 * _SUPERVISOR_IDLE))
                 if self._consumer_node:
@@ -667,23 +667,26 @@ class Cia402DriveEmulator:
         800 wake-ups a second from the rig emulator's process, which holds the physics too.)
 
         The master's silence is the time since its last heartbeat less the supervisor's own
-        hold-ups (waking more than half a watch late): a stall of the emulator's process or
-        host (0.4 s, seen in the rig rehearsal) stops both the master's heartbeats and their
-        reading, and is no loss of the master. So while armed it also wakes every quarter of
-        the consumer time, to tell such a stall from a silence it watched."""
+        hold-ups (waking more than half a watch late), less one consumer time at most: a
+        stall of the emulator's process or host (0.4 s, seen in the rig rehearsal) stops both
+        the master's heartbeats and their reading, and is no loss of the master. So while
+        armed it also wakes every quarter of the consumer time, to tell such a stall from a
+        silence it watched."""
         due = time.monotonic()
         while not self._closed.is_set():
+            woke = time.monotonic()        # woken early (an event), it was due then
             with self._lock:
                 now = time.monotonic()     # once the lock is held: waiting for it is a hold-up
                 watch = self._consumer_watch
-                watch.ran(now, due)
+                watch.ran(now, min(due, woke))
                 if (self._state is DeviceState.FAULT_REACTION_ACTIVE
                         and now >= self._fault_reaction_end):
                     self._state = DeviceState.FAULT                          # 14
                     self._changed.notify_all()
                 consumer_armed = (self._consumer_node and self._consumer_timeout > 0.0
                                   and self._consumer_last is not None)
-                silence = watch.silence(self._consumer_last, now) if consumer_armed else 0.0
+                silence = (watch.silence(self._consumer_last, now, self._consumer_timeout)
+                           if consumer_armed else 0.0)
                 if consumer_armed and silence > self._consumer_timeout:
                     self._consumer_last = None      # one event per loss, re-armed on reception
                     consumer_armed = False

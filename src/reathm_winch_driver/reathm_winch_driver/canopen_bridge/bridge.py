@@ -24,9 +24,10 @@ Protocol (canopen library over python-can):
 * supervision in the same thread: heartbeat consumer (``can.heartbeat_timeout``), stale TPDO
   feedback (``can.feedback_timeout``), stale commands (``can.command_timeout``); EMCY, NMT
   state changes and CiA 402 faults are handled as they arrive. A heartbeat or feedback
-  silence is the time the cycle watched: a cycle that starts more than a period late was held
-  up itself (no SYNC went out, frames waited unread), and that time is left out
-  (:class:`reathm_common.watched_time.WatchedTime`; a hold-up of half a timeout is reported).
+  silence is the time the cycle watched: a cycle that starts later than a quarter of the
+  smaller timeout past its due time was held up itself (no SYNC went out, frames may have
+  waited unread); that time is left out of the silences, up to one timeout each, and reported
+  (:class:`reathm_common.watched_time.WatchedTime`).
 
 The class is split by responsibility (the package docstring lists the modules): the façade
 here, the bring-up (:mod:`.bringup`), the cycle thread (:mod:`.cycle`), the CAN callbacks
@@ -102,6 +103,7 @@ they have, and then shuts down.
 from __future__ import annotations
 
 import logging
+import math
 import socket
 import threading
 import time
@@ -124,6 +126,7 @@ from .drive import NodeLink, WinchDrive, WinchDriveState
 from .errors import BridgeError, BridgeStateError, BringUpCancelled, BringUpError
 from .policy import SafePretensionPolicy, is_feedback_fault
 from .reporting import DiagnosticsLog
+from .socketcand_batch import BatchedSocketcandBus
 from .status import BridgePhase, BridgeStatus
 
 __all__ = ["CanopenBridge", "BridgePhase", "BridgeStatus", "open_bus"]
@@ -138,7 +141,8 @@ def open_bus(params: Mapping[str, Any] | BridgeConfig) -> can.BusABC:
     with a ``socket://HOST:PORT`` channel, which python-can opens with pyserial's
     ``serial_for_url``), set to the bit rate and opened. ``socketcand``: python-can's
     socketcand interface to the daemon at ``can.socketcand.host``:``.port``, bus
-    ``can.channel``, tuned for latency (TCP_NODELAY). A TCP adapter that refuses the
+    ``can.channel``, tuned for latency (TCP_NODELAY), a cycle's frames in one write
+    (:class:`.socketcand_batch.BatchedSocketcandBus`). A TCP adapter that refuses the
     connection is retried with back-off, a line on the log each time, for
     ``can.connect_timeout`` s (its server may start after the bridge); then
     CanInitializationError naming the key."""
@@ -149,9 +153,8 @@ def open_bus(params: Mapping[str, Any] | BridgeConfig) -> can.BusABC:
         _wait_for_listener(config.socketcand_host, config.socketcand_port,
                            config.connect_timeout, "can.socketcand.port")
         try:
-            return can.Bus(interface="socketcand", channel=config.channel,
-                           host=config.socketcand_host, port=config.socketcand_port,
-                           tcp_tune=True)
+            return BatchedSocketcandBus(channel=config.channel, host=config.socketcand_host,
+                                        port=config.socketcand_port, tcp_tune=True)
         except (can.CanError, OSError) as error:
             raise can.CanInitializationError(
                 f"socketcand {config.socketcand_host}:{config.socketcand_port} bus "
@@ -248,13 +251,13 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
         self._syncs_sent = 0            # SYNCs sent since construction (never reset)
         self._sync_sent_time: float | None = None   # monotonic, this cycle's SYNC (cycle.py)
         self._overruns = 0
-        # The cycle's own hold-ups (cycle.py): a cycle this late is held up, and the silences
-        # it judges leave that time out; one longer than _hold_up_reported is reported.
-        self._watched = WatchedTime(tolerance=self.config.sync_period,
+        # The cycle's own hold-ups (cycle.py): a cycle late by a quarter of the smaller
+        # timeout was held up, and the silences it judges leave that time out (reported).
+        self._watched = WatchedTime(threshold=0.25 * min(self.config.heartbeat_timeout,
+                                                         self.config.feedback_timeout),
                                     horizon=2.0 * max(self.config.heartbeat_timeout,
                                                       self.config.feedback_timeout))
-        self._hold_up_reported = 0.5 * min(self.config.heartbeat_timeout,
-                                           self.config.feedback_timeout)
+        self._last_cycle_start = -math.inf
         self._supervising = False
         self._bus_error = ""
         self._error_frames = 0

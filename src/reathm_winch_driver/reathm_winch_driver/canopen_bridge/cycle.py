@@ -7,6 +7,7 @@ reported once and the next cycle runs.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
@@ -28,6 +29,7 @@ class Cycle:
 
     def _start_cycle_thread(self) -> None:
         self._stop_cycle.clear()
+        self._last_cycle_start = -math.inf     # a new run of cycles: nothing was due yet
         self._cycle_thread = threading.Thread(target=self._run_cycles, daemon=True,
                                               name="canopen-bridge-cycle")
         self._cycle_thread.start()
@@ -113,17 +115,21 @@ class Cycle:
             self._syncs_sent += 1
             sync_number = self._syncs_sent
         try:
-            for cob_id, data in sending:
-                self._network.send_message(cob_id, data)
-            with self._lock:
-                # Its send time, right before it goes out: a TPDO received later answers it
-                # (or a later one), one received before answers an earlier SYNC.
-                self._policy.sync_sent(sync_number)
-            self._network.sync.transmit()
+            # A bus that can (socketcand) writes the cycle's frames at once, at the block's end.
+            batch = getattr(self._bus, "batch", None)
+            with batch() if batch is not None else contextlib.nullcontext():
+                for cob_id, data in sending:
+                    self._network.send_message(cob_id, data)
+                with self._lock:
+                    # Its send time, before it goes out: a TPDO received later answers it (or
+                    # a later one), one received before answers an earlier SYNC.
+                    self._policy.sync_sent(sync_number)
+                self._network.sync.transmit()
+                if heartbeat_due:
+                    self._network.send_message(0x700 + self.config.master_node_id,
+                                               [NMT_OPERATIONAL])
             # When it went out (handed to the bus): the next SYNC a period later (_run_cycles).
             self._sync_sent_time = time.monotonic()
-            if heartbeat_due:
-                self._network.send_message(0x700 + self.config.master_node_id, [NMT_OPERATIONAL])
         except (can.CanError, RuntimeError) as error:
             self._bus_failure("transmit failed", error)
         else:
@@ -139,40 +145,47 @@ class Cycle:
 
 
     def _note_hold_up(self, now: float, slot: float) -> None:
-        """This cycle starts at ``now``, due at ``slot``: a start more than a period late is
-        the bridge's own hold-up (its process or host stalled: no SYNC went out, and what the
-        drives sent waited unread), which the silences judged below leave out
-        (:class:`~reathm_common.watched_time.WatchedTime`). One long enough to have turned a
-        verdict is reported."""
-        held_up = self._watched.ran(now, slot)
-        if held_up > self._hold_up_reported:
+        """This cycle starts at ``now``, due at its slot or a period after the last cycle's
+        start, whichever is earlier (a stall in the last cycle's body counts too). Late by
+        more than a quarter of the smaller timeout, the bridge was held up itself (its process
+        or host stalled: no SYNC went out, frames may have waited unread): that time is left
+        out of the silences judged below, up to a timeout each
+        (:class:`~reathm_common.watched_time.WatchedTime`), and reported."""
+        previous, self._last_cycle_start = self._last_cycle_start, now
+        due = min(slot, previous + self.config.sync_period)
+        held_up = self._watched.ran(now, due)
+        if held_up > 0.0 and self._supervising:
             self._log.report(DiagnosticLevel.WARN, None,
-                             f"CAN cycle held up over {self._hold_up_reported * 1e3:.0f} ms "
-                             "(its process or host stalled): the silence of the drives in "
-                             "that time is not counted against them")
+                             f"CAN cycle held up {held_up * 1e3:.0f} ms (its process or host "
+                             "stalled): the drives' silence in it is not counted against "
+                             "them, up to a timeout")
 
     def _supervise(self, now: float) -> None:
         """Heartbeat consumer and stale feedback, on the silence the cycle watched: the time
-        since the last reception less the cycle's own hold-ups since (``_note_hold_up``)."""
+        since the last reception less the cycle's own hold-ups since (``_note_hold_up``),
+        less one timeout at most."""
         config = self.config
         silence = self._watched.silence
         for link in self._links.values():
-            if (link.started and not link.heartbeat_lost and link.heartbeat_time is not None
-                    and silence(link.heartbeat_time, now) > config.heartbeat_timeout):
-                link.heartbeat_lost = True
-                watched = silence(link.heartbeat_time, now)
-                for name in self._winches_of_node[link.node_id]:
-                    self._fault(name, f"heartbeat {link.node_id}",
-                                f"lost heartbeat of {link.label}: none for {watched:.3f} s "
-                                f"(timeout {config.heartbeat_timeout} s)")
+            if link.started and not link.heartbeat_lost and link.heartbeat_time is not None:
+                watched = silence(link.heartbeat_time, now, config.heartbeat_timeout)
+                if watched > config.heartbeat_timeout:
+                    link.heartbeat_lost = True
+                    for name in self._winches_of_node[link.node_id]:
+                        self._fault(name, f"heartbeat {link.node_id}",
+                                    f"lost heartbeat of {link.label}: none for {watched:.3f} s"
+                                    f"{_held_up_part(now - link.heartbeat_time, watched)} "
+                                    f"(timeout {config.heartbeat_timeout} s)")
         for drive in self._drives.values():
+            timeout = config.feedback_timeout
             stale = [(age, what) for age, what in (
-                (silence(drive.feedback_received(), now),
+                (silence(drive.feedback_received(), now, timeout),
                  f"statusword/position of node {drive.link.node_id}"),
-                (silence(drive.drum_received(), now),
+                (silence(drive.drum_received(), now, timeout),
                  f"drum angle {drive.config.drum_angle.label}"),
-                (silence(drive.force_received(), now), f"force {drive.config.force.label}"))
-                if config.feedback_timeout < age < math.inf]
+                (silence(drive.force_received(), now, timeout),
+                 f"force {drive.config.force.label}"))
+                if timeout < age < math.inf]
             if stale:
                 oldest = max(age for age, _ in stale)
                 names = ", ".join(what for _, what in stale)
@@ -191,3 +204,9 @@ class Cycle:
             self._log.report(DiagnosticLevel.ERROR, None,
                              f"internal error in the CAN cycle: {text}")
 
+
+def _held_up_part(elapsed: float, watched: float) -> str:
+    """The part of a reported silence the bridge did not watch, when there is one."""
+    if elapsed - watched < 1e-3:
+        return ""
+    return f" watched, {elapsed:.3f} s since the last, the rest the bridge held up"

@@ -4,8 +4,9 @@ python-can's ``SocketCanDaemonBus`` writes each frame on its own (``sendall`` an
 ``TCP_QUICKACK``): a cycle of four RPDOs, the SYNC and the heartbeat made six writes, six
 segments and six wake-ups of the daemon's reader, every 5 ms. Within :meth:`batch` the frames
 that the batching thread sends are kept and written together when it ends, in their order,
-as one stream of ``< send ... >`` commands (socketcand reads its commands from a stream). Frames other
-threads send meanwhile (an SDO of a bring-up, canopen's periodic tasks) go at once.
+as one stream of ``< send ... >`` commands (socketcand reads its commands from a stream).
+Frames other threads send meanwhile (an SDO of a bring-up, canopen's periodic tasks) go at
+once.
 
 A write that fails (the daemon gone: ``BrokenPipeError``) raises ``can.CanOperationError``,
 as a bus whose transmission failed does, where python-can's own lets the ``OSError`` out.

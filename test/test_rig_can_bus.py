@@ -153,6 +153,51 @@ class Answerer(can.Listener):
                                           is_extended_id=False))
 
 
+def test_a_client_that_stops_reading_is_dropped_and_never_waited_for():
+    """The bus writes to a client that does not read without blocking: once its buffers
+    are full it is disconnected, and the others go on getting every frame."""
+    with SocketcandServer() as server, raw_client_in_raw_mode(server) as stuck, \
+            raw_client_in_raw_mode(server) as reading:
+        for client in (stuck, reading):      # on the bus from its first message after rawmode
+            client.sendall(b"< echo >")
+            assert client.recv(64) == b"< echo >"
+        assert server.wait_for(lambda: server.clients_on_bus == 2, WAIT)
+        frames = [can.Message(arbitration_id=0x181 + k % 4, data=bytes(8),
+                              is_extended_id=False) for k in range(64)]
+        received = bytearray()
+        arrived = threading.Condition()
+
+        def drain() -> None:
+            while True:
+                try:
+                    chunk = reading.recv(1 << 16)
+                except OSError:
+                    return
+                if not chunk:
+                    return
+                with arrived:
+                    received.extend(chunk)
+                    arrived.notify_all()
+        threading.Thread(target=drain, daemon=True).start()
+        batches = 0
+        # Far more than both of the stuck client's buffers can hold: each write returns at
+        # once (a blocking one would hang here), and the stuck client is let go.
+        while server.clients_on_bus == 2 and batches < 20_000:
+            writer = threading.Thread(target=server.broadcast_frames, args=(frames,))
+            writer.start()
+            writer.join(WAIT)
+            assert not writer.is_alive(), "a write to a client that does not read blocked"
+            batches += 1
+        assert server.wait_for(lambda: server.clients_on_bus == 1, WAIT), batches
+        assert stuck.fileno() >= 0                  # it was the server that let go
+        with arrived:
+            before = received.count(b"< frame ")
+        server.broadcast(can.Message(arbitration_id=0x77F, data=b"\x05",
+                                     is_extended_id=False))
+        with arrived:
+            assert arrived.wait_for(lambda: received.count(b"< frame ") > before, WAIT)
+
+
 @pytest.mark.parametrize("handed_over", [False, True], ids=["notifier", "attach_receiver"])
 def test_the_answers_to_one_frame_go_out_in_one_write_and_in_order(handed_over):
     """The frames sent while the server's bus handles one received frame (a SYNC's TPDOs)

@@ -13,11 +13,15 @@ ASCII, python-can's ``slcan`` interface over pyserial's ``socket://`` URL) and
 mode, python-can's ``socketcand`` interface).
 
 Malformed input is counted (:attr:`CanTcpServer.malformed_lines`) and skipped, never a crash;
-a client that stops reading is disconnected once :data:`MAX_UNSENT_BYTES` wait for it. The bit
-rate is not emulated: frames are not delayed (the CANopen timing is the master's SYNC).
+a client that stops reading is disconnected, never waited for: every write is non-blocking,
+and one its socket refuses, its buffers full (the send buffer is set to
+:data:`MAX_UNSENT_BYTES`), drops it (a blocking write to it held up the thread that wrote: the
+drives' reader, answering every SYNC). The bit rate is not emulated: frames are not delayed
+(the CANopen timing is the master's SYNC).
 """
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import queue
 import socket
@@ -31,7 +35,8 @@ from reathm_common.waiting import wait_until
 
 __all__ = ["CanTcpServer", "CanServerBus", "TcpClient", "MAX_UNSENT_BYTES"]
 
-#: A client whose socket refuses this much unsent data is not reading: it is disconnected.
+#: Each client's socket send buffer: a client that leaves it full (and its receive buffer)
+#: is not reading, and is disconnected.
 MAX_UNSENT_BYTES = 1 << 20
 
 
@@ -48,13 +53,22 @@ class TcpClient:
         self.alive = True
 
     def send(self, data: bytes) -> None:
+        """Write ``data`` without waiting (MSG_DONTWAIT): a write the socket does not take
+        whole (its buffers are full: the client does not read) disconnects the client."""
         with self.write_lock:
             if not self.alive:
                 return
             try:
-                self.connection.sendall(data)
+                sent = self.connection.send(data, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                sent = 0
             except OSError:
                 self.alive = False
+                return
+            if sent < len(data):
+                self.alive = False
+                with contextlib.suppress(OSError):    # the reader thread sees it and ends
+                    self.connection.shutdown(socket.SHUT_RDWR)
 
 
 class CanTcpServer:
@@ -213,6 +227,7 @@ class CanTcpServer:
             except OSError:
                 return
             connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, MAX_UNSENT_BYTES)
             client = TcpClient(connection, address)
             with self._changed:
                 self._clients.add(client)

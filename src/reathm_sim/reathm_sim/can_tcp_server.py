@@ -63,12 +63,17 @@ class TcpClient:
             except BlockingIOError:
                 sent = 0
             except OSError:
-                self.alive = False
-                return
+                sent = -1
             if sent < len(data):
                 self.alive = False
                 with contextlib.suppress(OSError):    # the reader thread sees it and ends
                     self.connection.shutdown(socket.SHUT_RDWR)
+
+    def close(self) -> None:
+        """The reader's end: not while a write is under way (its descriptor could be reused)."""
+        with self.write_lock:
+            self.alive = False
+            self.connection.close()
 
 
 class CanTcpServer:
@@ -266,7 +271,7 @@ class CanTcpServer:
                 client.alive = False
                 self._clients.discard(client)
                 self._changed.notify_all()
-            client.connection.close()
+            client.close()
 
 
 class CanServerBus(can.BusABC):

@@ -257,7 +257,7 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
                                                          self.config.feedback_timeout),
                                     horizon=2.0 * max(self.config.heartbeat_timeout,
                                                       self.config.feedback_timeout))
-        self._last_cycle_start = -math.inf
+        self._last_cycle_start = math.inf    # none yet: the first cycle is due at its slot
         self._supervising = False
         self._bus_error = ""
         self._error_frames = 0

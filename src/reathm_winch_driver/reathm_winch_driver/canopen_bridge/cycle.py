@@ -29,7 +29,7 @@ class Cycle:
 
     def _start_cycle_thread(self) -> None:
         self._stop_cycle.clear()
-        self._last_cycle_start = -math.inf     # a new run of cycles: nothing was due yet
+        self._last_cycle_start = math.inf      # a new run: the first cycle is due at its slot
         self._cycle_thread = threading.Thread(target=self._run_cycles, daemon=True,
                                               name="canopen-bridge-cycle")
         self._cycle_thread.start()
@@ -178,19 +178,19 @@ class Cycle:
                                     f"(timeout {config.heartbeat_timeout} s)")
         for drive in self._drives.values():
             timeout = config.feedback_timeout
-            stale = [(age, what) for age, what in (
-                (silence(drive.feedback_received(), now, timeout),
-                 f"statusword/position of node {drive.link.node_id}"),
-                (silence(drive.drum_received(), now, timeout),
-                 f"drum angle {drive.config.drum_angle.label}"),
-                (silence(drive.force_received(), now, timeout),
-                 f"force {drive.config.force.label}"))
+            stale = [(age, received, what) for age, received, what in (
+                (silence(received, now, timeout), received, what) for received, what in (
+                    (drive.feedback_received(),
+                     f"statusword/position of node {drive.link.node_id}"),
+                    (drive.drum_received(), f"drum angle {drive.config.drum_angle.label}"),
+                    (drive.force_received(), f"force {drive.config.force.label}")))
                 if timeout < age < math.inf]
             if stale:
-                oldest = max(age for age, _ in stale)
-                names = ", ".join(what for _, what in stale)
+                oldest, received, _ = max(stale, key=lambda item: item[0])
+                names = ", ".join(what for _, _, what in stale)
                 self._fault(drive.name, f"stale {names}",
-                            f"stale feedback: no TPDO with {names} for {oldest:.3f} s "
+                            f"stale feedback: no TPDO with {names} for {oldest:.3f} s"
+                            f"{_held_up_part(now - received, oldest)} "
                             f"(timeout {config.feedback_timeout} s)")
 
 

@@ -1,6 +1,7 @@
 """python-can's socketcand bus, with the frames of one bridge cycle sent in one TCP write.
 
-python-can's ``SocketCanDaemonBus`` writes each frame on its own (``sendall`` and, tuned,
+python-can's ``SocketCanDaemonBus`` (4.6: its ``_tcp_send``, which this builds on, is not a
+public API) writes each frame on its own (``sendall`` and, tuned,
 ``TCP_QUICKACK``): a cycle of four RPDOs, the SYNC and the heartbeat made six writes, six
 segments and six wake-ups of the daemon's reader, every 5 ms. Within :meth:`batch` the frames
 that the batching thread sends are kept and written together when it ends, in their order,
@@ -33,6 +34,7 @@ class BatchedSocketcandBus(SocketCanDaemonBus):
         super().__init__(*args, **kwargs)
         self._batch_thread: int | None = None
         self._batched: list[str] = []
+        self._write_lock = threading.Lock()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         text = convert_can_message_to_ascii_message(msg)
@@ -57,7 +59,9 @@ class BatchedSocketcandBus(SocketCanDaemonBus):
                 self._write("".join(frames))
 
     def _write(self, text: str) -> None:
+        """One write at a time: a batch and another thread's frame never interleave."""
         try:
-            self._tcp_send(text)
+            with self._write_lock:
+                self._tcp_send(text)
         except OSError as error:
             raise can.CanOperationError(f"socketcand write failed: {error}") from error

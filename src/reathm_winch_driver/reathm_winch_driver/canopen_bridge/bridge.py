@@ -210,6 +210,7 @@ class CanopenBridge(BringUp, Cycle, CanCallbacks):
         self.config = (config if isinstance(config, BridgeConfig)
                        else bridge_config_from_params(config))
         self._bus = bus
+        self._bus_batch = getattr(bus, "batch", None)   # one write per cycle, where it can
         self._network = canopen.Network(bus)
         self._network.NOTIFIER_CYCLE = 0.05   # receive timeout: bounds how long stop() waits
         # Every frame passes the bridge's screening first (it forwards to the library).

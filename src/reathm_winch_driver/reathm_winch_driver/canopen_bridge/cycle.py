@@ -116,7 +116,7 @@ class Cycle:
             sync_number = self._syncs_sent
         try:
             # A bus that can (socketcand) writes the cycle's frames at once, at the block's end.
-            batch = getattr(self._bus, "batch", None)
+            batch = self._bus_batch
             with batch() if batch is not None else contextlib.nullcontext():
                 for cob_id, data in sending:
                     self._network.send_message(cob_id, data)
